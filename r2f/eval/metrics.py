@@ -1,0 +1,499 @@
+"""Episode metrics: success, SPL, path length, distance to goal, steps, wall time.
+
+Each metric is a small function tested on its own; :class:`EpisodeMetrics`
+is the per-episode accumulator that the runner feeds step by step.
+
+Definitions (paper, Sections III-A and IV):
+
+* **success**: STOP issued at step ``t <= T_max`` and the agent's planar (XZ)
+  distance to the nearest goal centre ``<= delta`` (1.5 m). The Habitat
+  variant (``success_mode="view_points"``) uses the distance to the nearest
+  goal view point, geodesic when a simulator is given, with a strict ``<``.
+* **SPL**: ``S * L* / max(L, L*)`` with ``L`` the executed planar path length
+  and ``L*`` the geodesic distance from the start to the nearest navigable
+  point within ``delta`` (planar) of a goal centre (:func:`optimal_path_length`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any, Literal, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from r2f.types import Action, Episode, Goal
+
+__all__ = [
+    "AUTHORS_CODE_METRICS",
+    "HABITAT_METRICS",
+    "PAPER_METRICS",
+    "EpisodeMetrics",
+    "EpisodeMetricsResult",
+    "MetricsConfig",
+    "NavigationOracle",
+    "false_positive_stop",
+    "geodesic_distance_to_points",
+    "goal_positions",
+    "is_success",
+    "optimal_path_length",
+    "path_length",
+    "planar_distance",
+    "planar_distance_to_goals",
+    "spl",
+    "success_points",
+    "view_point_positions",
+]
+
+
+@dataclass(frozen=True)
+class MetricsConfig:
+    """Thresholds of the episode metrics.
+
+    Attributes:
+        success_radius: delta, metres; planar distance to a goal centre (or
+            distance to a view point) that counts as reached. Paper: 1.5 m.
+        max_steps: T_max, the step budget; STOP must come at step <= T_max.
+            Paper: 1000; the project's evaluations use 500.
+        success_mode: ``"planar"`` (paper: planar distance to goal centres) or
+            ``"view_points"`` (Habitat: distance to the nearest view point,
+            geodesic when a simulator is available, strict ``<``).
+        require_stop: whether success needs an explicit STOP (paper and Habitat:
+            yes; the authors' released code: no, the final position decides).
+        success_point_spacing: grid spacing (m) at which the disc of radius
+            ``success_radius`` around each goal is sampled for navigable points
+            when computing ``L*`` (:func:`optimal_path_length`).
+    """
+
+    success_radius: float = 1.5
+    max_steps: int = 1000
+    success_mode: Literal["planar", "view_points"] = "planar"
+    require_stop: bool = True
+    success_point_spacing: float = 0.1
+
+    def __post_init__(self) -> None:
+        if not self.success_radius > 0:
+            raise ValueError(f"success_radius must be positive, got {self.success_radius}")
+        if self.max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
+        if self.success_mode not in ("planar", "view_points"):
+            raise ValueError(f"success_mode must be 'planar' or 'view_points', got {self.success_mode!r}")
+        if not self.success_point_spacing > 0:
+            raise ValueError(f"success_point_spacing must be positive, got {self.success_point_spacing}")
+
+
+PAPER_METRICS = MetricsConfig()
+"""The paper's protocol: STOP within 1000 steps, planar distance <= 1.5 m."""
+
+HABITAT_METRICS = MetricsConfig(success_radius=0.1, max_steps=500, success_mode="view_points")
+"""habitat-lab ObjectNav: STOP, geodesic distance to a view point < 0.1 m, 500 steps."""
+
+AUTHORS_CODE_METRICS = MetricsConfig(success_mode="view_points", require_stop=False)
+"""The authors' released code: final planar distance < 1.5 m to any view point, no STOP needed."""
+
+
+@runtime_checkable
+class NavigationOracle(Protocol):
+    """The part of :class:`r2f.sim.base.Simulator` that the metrics need."""
+
+    def geodesic_distance(self, a: ArrayLike, b: ArrayLike) -> float:
+        """Shortest path length (m) from ``a`` (3,) to the nearest of ``b`` (3,) or (N, 3); inf if none."""
+        ...
+
+    def snap_to_navigable(self, p: ArrayLike) -> NDArray[np.float64]:
+        """Nearest navigable floor point (3,) to ``p`` (3,)."""
+        ...
+
+    def is_navigable(self, p: ArrayLike) -> bool:
+        """Whether the agent's body fits at floor point ``p`` (3,)."""
+        ...
+
+
+# --------------------------------------------------------------------------- small units
+
+
+def goal_positions(goals: Sequence[Goal] | ArrayLike) -> NDArray[np.float64]:
+    """(N, 3) goal centres of ``goals`` (a list of :class:`Goal` or an array (N, 3) / (3,))."""
+    if isinstance(goals, Sequence) and goals and isinstance(goals[0], Goal):
+        pts = np.stack([np.asarray(g.position, dtype=np.float64) for g in goals])  # type: ignore[union-attr]
+    else:
+        pts = np.asarray(goals, dtype=np.float64)
+        if pts.size == 0:
+            return np.zeros((0, 3))
+        pts = pts.reshape(-1, 3)
+    return pts
+
+
+def view_point_positions(goals: Sequence[Goal]) -> NDArray[np.float64]:
+    """(M, 3) positions of every view point of ``goals`` (goals without view points add none)."""
+    parts: list[NDArray[np.float64]] = []
+    for g in goals:
+        vps = getattr(g, "view_points", None) or []
+        parts.extend(np.asarray(vp.position, dtype=np.float64) for vp in vps)
+    return np.stack(parts) if parts else np.zeros((0, 3))
+
+
+def planar_distance(a: ArrayLike, b: ArrayLike) -> float:
+    """Distance (m) between the floor-plane (XZ) projections of points ``a`` (3,) and ``b`` (3,)."""
+    pa = np.asarray(a, dtype=np.float64).reshape(3)
+    pb = np.asarray(b, dtype=np.float64).reshape(3)
+    return float(math.hypot(pa[0] - pb[0], pa[2] - pb[2]))
+
+
+def planar_distance_to_goals(position: ArrayLike, goals: Sequence[Goal] | ArrayLike) -> float:
+    """Planar (XZ) distance (m) from ``position`` (3,) to the nearest goal centre; inf without goals."""
+    pts = goal_positions(goals)
+    if len(pts) == 0:
+        return math.inf
+    p = np.asarray(position, dtype=np.float64).reshape(3)
+    return float(np.min(np.hypot(pts[:, 0] - p[0], pts[:, 2] - p[2])))
+
+
+def geodesic_distance_to_points(sim: NavigationOracle, position: ArrayLike, points: ArrayLike) -> float:
+    """Geodesic distance (m) from ``position`` (3,) to the nearest of ``points`` (N, 3); inf if none."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(pts) == 0:
+        return math.inf
+    return float(sim.geodesic_distance(np.asarray(position, dtype=np.float64), pts))
+
+
+def path_length(positions: ArrayLike) -> float:
+    """Sum of planar (XZ) displacements (m) between consecutive ``positions`` (T, 3)."""
+    p = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    if len(p) < 2:
+        return 0.0
+    d = np.diff(p[:, [0, 2]], axis=0)
+    return float(np.sum(np.hypot(d[:, 0], d[:, 1])))
+
+
+def is_success(
+    stopped: bool,
+    stop_step: int | None,
+    distance: float,
+    config: MetricsConfig = PAPER_METRICS,
+    *,
+    strict: bool = False,
+) -> bool:
+    """Success test.
+
+    Args:
+        stopped: whether STOP was issued.
+        stop_step: 1-based index of the STOP action (``None`` if none).
+        distance: the distance that decides (planar to goal centre, or to a view point).
+        config: radius, step budget and whether STOP is required.
+        strict: use ``distance < radius`` (Habitat) instead of ``<=`` (paper).
+    """
+    if config.require_stop:
+        if not stopped or stop_step is None or stop_step > config.max_steps:
+            return False
+    close = distance < config.success_radius if strict else distance <= config.success_radius
+    return bool(close)
+
+
+def spl(success: bool, optimal: float, length: float) -> float:
+    """Success weighted by path length: ``S * L* / max(L, L*)``.
+
+    ``0`` when not successful or ``L*`` is not finite; ``1`` when ``L = L* = 0``.
+    """
+    if not success or not math.isfinite(optimal):
+        return 0.0
+    denom = max(length, optimal)
+    if denom <= 0.0:
+        return 1.0
+    return float(optimal / denom)
+
+
+def false_positive_stop(
+    stopped: bool,
+    success: bool,
+    position: ArrayLike,
+    distractors: ArrayLike,
+    radius: float = 1.5,
+) -> bool:
+    """VLN false-positive stop: STOP issued, not a success, and the agent within
+    ``radius`` (planar, ``<=``) of a distractor: a non-target instance of the
+    target's category, given as centres (N, 3)."""
+    if not stopped or success:
+        return False
+    return planar_distance_to_goals(position, distractors) <= radius
+
+
+def _disc_offsets(radius: float, spacing: float) -> NDArray[np.float64]:
+    n = math.floor(radius / spacing)
+    r = np.arange(-n, n + 1, dtype=np.float64) * spacing
+    dx, dz = np.meshgrid(r, r, indexing="ij")
+    keep = np.hypot(dx, dz) <= radius + 1e-9
+    return np.stack([dx[keep], dz[keep]], axis=-1)
+
+
+def success_points(
+    sim: NavigationOracle,
+    goals: Sequence[Goal] | ArrayLike,
+    radius: float = 1.5,
+    spacing: float = 0.1,
+) -> NDArray[np.float64]:
+    """Navigable floor points (M, 3) within planar ``radius`` of some goal centre.
+
+    The disc around each goal centre is sampled on a ``spacing`` grid at the
+    floor height of the goal's nearest navigable point; a simulator with a
+    vectorised ``navigable_mask(points (N, 3)) -> (N,) bool`` is used through
+    it, otherwise ``is_navigable`` is called per point.
+    """
+    pts = goal_positions(goals)
+    offsets = _disc_offsets(radius, spacing)
+    out = []
+    for g in pts:
+        floor_y = float(np.asarray(sim.snap_to_navigable(g), dtype=np.float64).reshape(3)[1])
+        cand = np.empty((len(offsets), 3))
+        cand[:, 0] = g[0] + offsets[:, 0]
+        cand[:, 1] = floor_y
+        cand[:, 2] = g[2] + offsets[:, 1]
+        mask_fn: Callable[[NDArray[np.float64]], Any] | None = getattr(sim, "navigable_mask", None)
+        if mask_fn is not None:
+            mask = np.asarray(mask_fn(cand), dtype=bool).reshape(len(cand))
+        else:
+            mask = np.fromiter((bool(sim.is_navigable(c)) for c in cand), dtype=bool, count=len(cand))
+        out.append(cand[mask])
+    return np.concatenate(out) if out else np.zeros((0, 3))
+
+
+def optimal_path_length(
+    sim: NavigationOracle,
+    start: ArrayLike,
+    goals: Sequence[Goal] | ArrayLike,
+    radius: float = 1.5,
+    spacing: float = 0.1,
+    points: NDArray[np.float64] | None = None,
+) -> float:
+    """L*: geodesic distance (m) from ``start`` (3,) to the nearest navigable point within
+    planar ``radius`` of a goal; 0 when the start already is within it; inf when unreachable.
+
+    ``points`` (M, 3) may pass precomputed :func:`success_points`.
+    """
+    if planar_distance_to_goals(start, goals) <= radius:
+        return 0.0
+    if points is None:
+        points = success_points(sim, goals, radius, spacing)
+    return geodesic_distance_to_points(sim, start, points)
+
+
+# --------------------------------------------------------------------------- accumulator
+
+
+@dataclass
+class EpisodeMetricsResult:
+    """Metrics of one finished episode.
+
+    Attributes:
+        success: see :func:`is_success` (mode from the config).
+        spl: see :func:`spl`.
+        steps: actions taken, STOP included.
+        stopped: whether STOP was issued.
+        stop_step: 1-based index of the STOP action, or ``None``.
+        path_length: executed planar path length (m).
+        optimal_path_length: L* (m); ``inf`` if unreachable, ``nan`` if unknown.
+        distance_to_goal: final planar distance to the nearest goal centre (m).
+        geodesic_distance_to_goal: final geodesic distance to the success region
+            (navigable points within the radius of a goal; 0 inside it), when a
+            simulator was given.
+        view_point_success: the Habitat-style success, when goals have view points.
+        false_positive_stop: VLN only (distractors given), see :func:`false_positive_stop`.
+        episode_s: wall time from ``on_reset`` to ``finalize`` (s).
+        mean_step_ms: ``episode_s`` / ``steps`` in milliseconds (0 without steps).
+    """
+
+    success: bool
+    spl: float
+    steps: int
+    stopped: bool
+    stop_step: int | None
+    path_length: float
+    optimal_path_length: float
+    distance_to_goal: float
+    geodesic_distance_to_goal: float | None = None
+    view_point_success: bool | None = None
+    false_positive_stop: bool | None = None
+    episode_s: float = 0.0
+    mean_step_ms: float = 0.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict (non-finite floats become ``None``)."""
+        d = asdict(self)
+        extra = d.pop("extra")
+        for k, v in list(d.items()):
+            if isinstance(v, float) and not math.isfinite(v):
+                d[k] = None
+        d.update(extra)
+        return d
+
+
+class EpisodeMetrics:
+    """Per-episode accumulator: ``on_reset``, then ``on_step`` per action, then ``finalize``.
+
+    Args:
+        goals: the episode's goal instances (or centres (N, 3)).
+        config: thresholds (:class:`MetricsConfig`).
+        sim: optional navigation oracle for L* and geodesic distances.
+        distractors: (N, 3) centres of same-category non-target instances (VLN).
+        clock: seconds clock (injectable for tests).
+    """
+
+    def __init__(
+        self,
+        goals: Sequence[Goal] | ArrayLike,
+        config: MetricsConfig = PAPER_METRICS,
+        sim: NavigationOracle | None = None,
+        distractors: ArrayLike | None = None,
+        clock: Callable[[], float] = time.perf_counter,
+    ) -> None:
+        self.config = config
+        self.sim = sim
+        self.clock = clock
+        self._goals = goals
+        self._centres = goal_positions(goals)
+        if len(self._centres) == 0:
+            raise ValueError("EpisodeMetrics needs at least one goal")
+        self._view_points = (
+            view_point_positions(goals)  # type: ignore[arg-type]
+            if isinstance(goals, Sequence) and goals and isinstance(goals[0], Goal)
+            else np.zeros((0, 3))
+        )
+        if config.success_mode == "view_points" and len(self._view_points) == 0:
+            raise ValueError("success_mode='view_points' needs goals with view points")
+        self._distractors = None if distractors is None else goal_positions(distractors)
+        self._success_pts: NDArray[np.float64] | None = None
+        self._positions: list[NDArray[np.float64]] = []
+        self._steps = 0
+        self._stop_step: int | None = None
+        self._t0: float | None = None
+        self._optimal = math.nan
+
+    @classmethod
+    def for_episode(
+        cls,
+        episode: Episode,
+        config: MetricsConfig = PAPER_METRICS,
+        sim: NavigationOracle | None = None,
+        clock: Callable[[], float] = time.perf_counter,
+    ) -> EpisodeMetrics:
+        """Accumulator for ``episode``; distractors come from ``info["distractors"]`` (VLN)."""
+        dis = episode.info.get("distractors")
+        distractors = None
+        if episode.instruction_text is not None and isinstance(dis, list):
+            distractors = np.asarray([d["position"] for d in dis], dtype=np.float64).reshape(-1, 3)
+        return cls(episode.goals, config, sim, distractors, clock)
+
+    def _points(self) -> NDArray[np.float64]:
+        if self._success_pts is None:
+            assert self.sim is not None
+            self._success_pts = success_points(
+                self.sim, self._centres, self.config.success_radius, self.config.success_point_spacing
+            )
+        return self._success_pts
+
+    def on_reset(self, position: ArrayLike, optimal_path_length: float | None = None) -> None:
+        """Start the episode at ``position`` (3,); ``optimal_path_length`` overrides L*.
+
+        Without it, L* is computed through the simulator when one was given
+        (else it stays unknown, ``nan``, and SPL is 0).
+        """
+        p = np.asarray(position, dtype=np.float64).reshape(3).copy()
+        self._positions = [p]
+        self._steps = 0
+        self._stop_step = None
+        self._t0 = self.clock()
+        if optimal_path_length is not None:
+            self._optimal = float(optimal_path_length)
+        elif self.sim is not None:
+            r = self.config.success_radius
+            if planar_distance_to_goals(p, self._centres) <= r:
+                self._optimal = 0.0
+            else:
+                self._optimal = geodesic_distance_to_points(self.sim, p, self._points())
+        else:
+            self._optimal = math.nan
+
+    def on_step(self, position: ArrayLike, action: Action | int) -> None:
+        """Record one action and the agent's ``position`` (3,) after it."""
+        if self._t0 is None:
+            raise RuntimeError("on_step before on_reset")
+        if self._stop_step is not None:
+            raise RuntimeError(f"on_step after STOP (at step {self._stop_step})")
+        self._steps += 1
+        self._positions.append(np.asarray(position, dtype=np.float64).reshape(3).copy())
+        if Action(action) == Action.STOP:
+            self._stop_step = self._steps
+
+    @property
+    def steps(self) -> int:
+        return self._steps
+
+    @property
+    def positions(self) -> NDArray[np.float64]:
+        """(T + 1, 3) positions so far, the start included."""
+        return np.stack(self._positions) if self._positions else np.zeros((0, 3))
+
+    def finalize(self, stopped: bool | None = None, **extra: Any) -> EpisodeMetricsResult:
+        """Compute the episode's metrics.
+
+        Args:
+            stopped: whether STOP was issued; by default, whether a STOP action
+                reached :meth:`on_step`. ``stopped=True`` without a recorded STOP
+                counts the last step as the STOP.
+            extra: added to the result's dict (e.g. ``episode_id``).
+        """
+        if self._t0 is None:
+            raise RuntimeError("finalize before on_reset")
+        elapsed = self.clock() - self._t0
+        stop_step = self._stop_step
+        if stopped is None:
+            stopped = stop_step is not None
+        elif stopped and stop_step is None:
+            stop_step = self._steps
+        elif not stopped:
+            stop_step = None
+        cfg = self.config
+        final = self._positions[-1]
+        d_planar = planar_distance_to_goals(final, self._centres)
+        geo: float | None = None
+        if self.sim is not None:
+            geo = 0.0 if d_planar <= cfg.success_radius else geodesic_distance_to_points(
+                self.sim, final, self._points()
+            )
+        vp_success: bool | None = None
+        if len(self._view_points):
+            if self.sim is not None:
+                d_vp = geodesic_distance_to_points(self.sim, final, self._view_points)
+            else:
+                d_vp = planar_distance_to_goals(final, self._view_points)
+            vp_success = is_success(stopped, stop_step, d_vp, cfg, strict=True)
+        if cfg.success_mode == "view_points":
+            assert vp_success is not None
+            success = vp_success
+        else:
+            success = is_success(stopped, stop_step, d_planar, cfg)
+        length = path_length(self.positions)
+        optimal = self._optimal
+        fp = None
+        if self._distractors is not None:
+            fp = false_positive_stop(stopped, success, final, self._distractors, cfg.success_radius)
+        return EpisodeMetricsResult(
+            success=success,
+            spl=spl(success, optimal, length) if math.isfinite(optimal) else 0.0,
+            steps=self._steps,
+            stopped=bool(stopped),
+            stop_step=stop_step,
+            path_length=length,
+            optimal_path_length=optimal,
+            distance_to_goal=d_planar,
+            geodesic_distance_to_goal=geo,
+            view_point_success=vp_success,
+            false_positive_stop=fp,
+            episode_s=float(elapsed),
+            mean_step_ms=1000.0 * elapsed / self._steps if self._steps else 0.0,
+            extra=dict(extra),
+        )

@@ -1,0 +1,138 @@
+"""Evaluation summaries (``summary.json``) and the per-category table.
+
+A *record* is the dict of one finished episode as written to
+``episodes.jsonl``: at least ``episode_id`` and ``scene_id``, usually
+``object_category``, ``success``, ``spl``, ``steps``, ``episode_s``,
+``mean_step_ms``, and ``error`` (``None``, or ``"<type>: <message>"`` for an
+episode that raised). VLN records may carry ``false_positive_stop``.
+
+Aggregation rules (:func:`summarize`):
+
+* ``success_rate`` and ``spl``: means over *all* records; an errored record
+  counts as a failure (success 0, SPL 0).
+* ``mean_steps``, ``mean_episode_s``: means over records without error.
+* ``mean_step_ms``: total episode time / total steps (records without error).
+* ``false_positive_stops`` (VLN): number of records with
+  ``false_positive_stop`` true; ``false_positive_stop_rate`` the fraction.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+from rich.console import Console
+from rich.table import Table
+
+__all__ = ["format_table", "print_table", "summarize"]
+
+
+def _num(r: Mapping[str, Any], key: str) -> float:
+    v = r.get(key)
+    if v is None:
+        return 0.0
+    if isinstance(v, bool):
+        return float(v)
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return 0.0
+    return f if math.isfinite(f) else 0.0
+
+
+def _mean(values: Sequence[float]) -> float:
+    return float(sum(values) / len(values)) if values else 0.0
+
+
+def _aggregate(records: Sequence[Mapping[str, Any]], vln: bool) -> dict[str, Any]:
+    ok = [r for r in records if not r.get("error")]
+    n = len(records)
+    total_steps = sum(_num(r, "steps") for r in ok)
+    total_s = sum(_num(r, "episode_s") for r in ok)
+    out: dict[str, Any] = {
+        "episodes": n,
+        "success_rate": _mean([0.0 if r.get("error") else float(bool(r.get("success"))) for r in records]),
+        "spl": _mean([0.0 if r.get("error") else _num(r, "spl") for r in records]),
+        "mean_steps": _mean([_num(r, "steps") for r in ok]),
+        "mean_episode_s": _mean([_num(r, "episode_s") for r in ok]),
+        "mean_step_ms": 1000.0 * total_s / total_steps if total_steps else 0.0,
+        "errors": n - len(ok),
+    }
+    dtg = [float(r["distance_to_goal"]) for r in ok if isinstance(r.get("distance_to_goal"), int | float)]
+    if dtg:
+        out["mean_distance_to_goal"] = _mean(dtg)
+    if vln:
+        fps = sum(1 for r in records if r.get("false_positive_stop"))
+        out["false_positive_stops"] = fps
+        out["false_positive_stop_rate"] = fps / n if n else 0.0
+    return out
+
+
+def summarize(
+    records: Iterable[Mapping[str, Any]],
+    *,
+    task: str = "objectnav",
+    policy: str = "",
+    encoder: str = "",
+    extra: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The ``summary.json`` dict of ``records`` (see the module docstring for the rules).
+
+    Keys: ``task``, ``policy``, ``encoder``, ``episodes``, ``success_rate``,
+    ``spl``, ``mean_steps``, ``mean_episode_s``, ``mean_step_ms``, ``errors``,
+    ``mean_distance_to_goal`` (when known), VLN: ``false_positive_stops`` and
+    ``false_positive_stop_rate``; ``per_category``: the same aggregates per
+    ``object_category``; plus ``extra``.
+    """
+    recs = list(records)
+    vln = task == "vln"
+    summary: dict[str, Any] = {"task": task, "policy": policy, "encoder": encoder}
+    summary.update(_aggregate(recs, vln))
+    by_cat: dict[str, list[Mapping[str, Any]]] = {}
+    for r in recs:
+        by_cat.setdefault(str(r.get("object_category", "?")), []).append(r)
+    summary["per_category"] = {c: _aggregate(rs, vln) for c, rs in sorted(by_cat.items())}
+    if extra:
+        summary.update(extra)
+    return summary
+
+
+def format_table(summary: Mapping[str, Any]) -> Table:
+    """A rich table: one row per category and a total row."""
+    vln = summary.get("task") == "vln"
+    title = (
+        f"{summary.get('task', '?')} | policy {summary.get('policy', '?')}"
+        f" | encoder {summary.get('encoder', '?')}"
+    )
+    table = Table(title=title)
+    table.add_column("category")
+    for col in ("episodes", "SR %", "SPL %", "steps", "s/episode", "ms/step", "errors"):
+        table.add_column(col, justify="right")
+    if vln:
+        table.add_column("FP stops", justify="right")
+
+    def row(name: str, a: Mapping[str, Any], style: str | None = None) -> None:
+        cells = [
+            name,
+            str(a["episodes"]),
+            f"{100 * a['success_rate']:.1f}",
+            f"{100 * a['spl']:.1f}",
+            f"{a['mean_steps']:.1f}",
+            f"{a['mean_episode_s']:.2f}",
+            f"{a['mean_step_ms']:.1f}",
+            str(a["errors"]),
+        ]
+        if vln:
+            cells.append(str(a.get("false_positive_stops", 0)))
+        table.add_row(*cells, style=style)
+
+    for cat, agg in summary.get("per_category", {}).items():
+        row(cat, agg)
+    row("all", summary, style="bold")
+    return table
+
+
+def print_table(summary: Mapping[str, Any], console: Console | None = None) -> None:
+    """Print :func:`format_table` of ``summary`` to ``console`` (stdout by default)."""
+    (console or Console()).print(format_table(summary))
