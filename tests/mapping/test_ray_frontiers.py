@@ -1,0 +1,329 @@
+"""Semantic Ray Frontiers against brute-force per-ray references."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from r2f.geometry import camera_pose, direction_bins, world_directions
+from r2f.mapping.ray_frontiers import (
+    RayFrontierConfig,
+    SemanticRayFrontiers,
+    associate_rays,
+    out_of_range_mask,
+)
+from r2f.types import CameraIntrinsics, FeatureMap, Observation
+
+
+def _unit(a: np.ndarray) -> np.ndarray:
+    return a / np.linalg.norm(a, axis=-1, keepdims=True)
+
+
+def _obs(depth: np.ndarray, pose: np.ndarray, intr: CameraIntrinsics) -> Observation:
+    h, w = depth.shape
+    return Observation(np.zeros((h, w, 3), np.uint8), depth.astype(np.float32), pose, intr, pose[:3, 3], 0.0)
+
+
+def _brute_associate(origin, dirs, cents, tau_perp, tau_r, w_perp=1.0, w_r=1.0):
+    out, costs = [], []
+    for d in dirs:
+        best, best_c = -1, math.inf
+        for m, c in enumerate(cents):
+            v = c - origin
+            along = float(d @ v)
+            if along <= 0:
+                continue
+            perp = float(np.linalg.norm(v - along * d))
+            r = float(np.linalg.norm(v))
+            if perp > tau_perp or r > tau_r:
+                continue
+            cost = w_perp * perp / tau_perp + w_r * r / tau_r
+            if cost < best_c:
+                best, best_c = m, cost
+        out.append(best)
+        costs.append(best_c)
+    return np.array(out), np.array(costs)
+
+
+# ----------------------------------------------------------------------------- association
+
+
+def test_association_constructed_geometry() -> None:
+    o = np.zeros(3)
+    d = np.array([[1.0, 0.0, 0.0]])
+    cents = np.array(
+        [
+            [-5.0, 0.0, 0.0],  # 0: behind
+            [3.0, 0.0, 1.2],  # 1: perpendicular 1.2 > 1.0
+            [15.0, 0.0, 0.0],  # 2: radial 15 > 14
+            [5.0, 0.5, 0.0],  # 3: ok, cost 0.5 + 5/14 = 0.857
+            [2.0, 0.9, 0.0],  # 4: ok, cost 0.9 + 2.2/14 = 1.057
+        ]
+    )
+    idx, cost = associate_rays(o, d, cents, 1.0, 14.0)
+    assert idx.tolist() == [3]
+    assert cost[0] == pytest.approx(0.5 + math.hypot(5, 0.5) / 14.0)
+    # Weighting the radial term heavily makes the nearer region win.
+    idx, _ = associate_rays(o, d, cents, 1.0, 14.0, w_perp=1.0, w_r=10.0)
+    assert idx.tolist() == [4]
+    # Only incompatible regions: no assignment.
+    idx, cost = associate_rays(o, d, cents[:3], 1.0, 14.0)
+    assert idx.tolist() == [-1] and np.isinf(cost[0])
+    # Limits are inclusive: exactly tau_perp away still associates.
+    idx, _ = associate_rays(o, d, np.array([[4.0, 1.0, 0.0]]), 1.0, 14.0)
+    assert idx.tolist() == [0]
+    # Perpendicular, not in front (d . v = 0): rejected.
+    idx, _ = associate_rays(o, d, np.array([[0.0, 0.5, 0.0]]), 1.0, 14.0)
+    assert idx.tolist() == [-1]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_association_matches_brute_force(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    origin = rng.normal(size=3)
+    dirs = _unit(rng.normal(size=(300, 3)))
+    cents = origin + rng.uniform(-16, 16, size=(40, 3))
+    for wp, wr in [(1.0, 1.0), (1.0, 0.0), (0.3, 2.0)]:
+        idx, cost = associate_rays(origin, dirs, cents, 1.0, 14.0, wp, wr)
+        ref_idx, ref_cost = _brute_associate(origin, dirs, cents, 1.0, 14.0, wp, wr)
+        assert (idx >= 0).sum() > 5
+        np.testing.assert_array_equal(idx, ref_idx)
+        np.testing.assert_allclose(cost, ref_cost)
+
+
+# ----------------------------------------------------------------------------- mask
+
+
+def test_erosion_matches_scipy_and_removes_edge_pixels() -> None:
+    rng = np.random.default_rng(3)
+    depth = rng.uniform(0.5, 3.0, size=(60, 80)).astype(np.float32)
+    depth[5:40, 10:70] = np.inf
+    depth[0:20, 0:30] = 3.5  # >= r_max counts as out of range
+    depth[25, 40] = np.nan  # invalid: not out of range, erodes like in-range
+    depth[50:60, 60:80] = 7.0  # touches the border
+    for r in (0, 1, 3, 4):
+        mask, n = out_of_range_mask(depth, 3.5, r)
+        oor = depth >= 3.5
+        assert n == int(oor.sum())
+        ref = oor if r == 0 else ndimage.binary_erosion(oor, np.ones((2 * r + 1,) * 2, bool), border_value=1)
+        np.testing.assert_array_equal(mask, ref)
+    mask, _ = out_of_range_mask(depth, 3.5, 3)
+    assert not mask[25, 40] and not mask[22, 40] and not mask[25, 43]
+    assert mask[25, 44] and mask[21, 40]
+    assert mask[59, 79]  # image border does not erode
+
+
+# ----------------------------------------------------------------------------- bins
+
+
+def test_ray_lands_in_expected_bin() -> None:
+    intr = CameraIntrinsics(41, 31, 20.0, 20.0, 20.0, 15.0)
+    depth = np.full((31, 41), 1.0, np.float32)
+    depth[12:19, 17:24] = np.inf  # 7x7 block: only the centre pixel survives erosion 3
+    e = np.zeros(4, np.float32)
+    e[2] = 1.0
+    fm = FeatureMap(np.broadcast_to(e, (3, 3, 4)).copy(), 31, 41)
+    for yaw, (direction, expected_bin) in {
+        -math.pi / 2: ((1.0, 0.0, 0.0), 6 * 6 + 3),  # theta = pi, phi = 90 deg
+        0.0: ((0.0, 0.0, -1.0), 3 * 6 + 3),  # theta = pi / 2
+        math.pi / 2: ((-1.0, 0.0, 0.0), 0 * 6 + 3),  # theta = 0
+    }.items():
+        pose = camera_pose([0.0, 0.0, 0.0], yaw, 1.0)
+        srf = SemanticRayFrontiers(RayFrontierConfig(), rng=0)
+        cen = pose[:3, 3] + 5.0 * np.asarray(direction)
+        st = srf.accumulate(_obs(depth, pose, intr), fm, np.array([7]), cen[None])
+        assert st.n_eroded == 1 and st.n_assigned == 1
+        bins, means, w = srf.bin_means(7)
+        assert bins.tolist() == [expected_bin] and w.tolist() == [1.0]
+        np.testing.assert_allclose(means[0], e)
+        sc = srf.scores(e)
+        assert sc.best_bin[0] == expected_bin and sc.score[0] == pytest.approx(1.0)
+        np.testing.assert_allclose(sc.direction[0], direction, atol=1e-12)
+    # Direct checks of the shared binning on known directions (elevation bins).
+    dirs = np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0], _unit(np.array([1.0, 1.0, 0.0]))])
+    assert direction_bins(dirs, 30.0).tolist() == [6 * 6 + 0, 6 * 6 + 5, 6 * 6 + 3, 6 * 6 + 1]
+
+
+# ----------------------------------------------------------------------------- accumulation
+
+
+def _random_scene(rng: np.random.Generator, dim: int, n_regions: int = 12):
+    intr = CameraIntrinsics.from_hfov(64, 48, 90.0)
+    fm_list, obs_list = [], []
+    for _ in range(6):
+        depth = rng.uniform(0.5, 3.0, size=(48, 64)).astype(np.float32)
+        r0, c0 = rng.integers(0, 20), rng.integers(0, 30)
+        depth[r0 : r0 + 25, c0 : c0 + 30] = np.inf
+        depth[rng.integers(0, 48), rng.integers(0, 64)] = np.nan
+        pose = camera_pose(rng.uniform(-1, 1, 3) * [1, 0, 1], rng.uniform(-math.pi, math.pi), 1.25)
+        obs_list.append(_obs(depth, pose, intr))
+        f = _unit(rng.normal(size=(6, 8, dim))).astype(np.float32)
+        fm_list.append(FeatureMap(f, 48, 64))
+    n = n_regions
+    cents = np.c_[rng.uniform(-6, 6, n), rng.uniform(0.3, 1.5, n), rng.uniform(-6, 6, n)]
+    ids = rng.permutation(100)[:n_regions]
+    return obs_list, fm_list, ids, cents
+
+
+@pytest.mark.parametrize("weighting", ["uniform", "cost"])
+def test_running_average_equals_direct_weighted_mean(weighting: str) -> None:
+    rng = np.random.default_rng(11)
+    dim = 16
+    obs_list, fm_list, ids, cents = _random_scene(rng, dim)
+    cfg = RayFrontierConfig(max_rays=60, ray_weight=weighting, tau_perp=1.5)  # type: ignore[arg-type]
+    srf = SemanticRayFrontiers(cfg, rng=5)
+    sampler = SemanticRayFrontiers(cfg, rng=5)  # same stream: reproduces the sampled pixels
+    ref: dict[tuple[int, int], list] = {}
+    n_assigned = n_ref = 0
+    for obs, fm in zip(obs_list, fm_list, strict=True):
+        u, v, _, _ = sampler.sample_rays(obs)
+        st = srf.accumulate(obs, fm, ids, cents)
+        n_assigned += st.n_assigned
+        origin = obs.pose[:3, 3]
+        for uu, vv in zip(u, v, strict=True):  # per-ray reference loop
+            d = world_directions(np.array([float(uu)]), np.array([float(vv)]), obs.intrinsics, obs.pose)
+            m, cost = _brute_associate(origin, d, cents, cfg.tau_perp, cfg.tau_r)
+            if m[0] < 0:
+                continue
+            n_ref += 1
+            w = 1.0 if weighting == "uniform" else max(1.0 - cost[0] / 2.0, cfg.min_ray_weight)
+            b = int(direction_bins(d, 30.0)[0])
+            f = fm.features[(vv * 6) // 48, (uu * 8) // 64].astype(np.float64)
+            acc = ref.setdefault((int(ids[m[0]]), b), [np.zeros(dim), 0.0, np.zeros(3)])
+            acc[0] += w * f
+            acc[1] += w
+            acc[2] += w * d[0]
+    assert n_assigned == n_ref
+    assert len(ref) >= 3
+    for rid in ids:
+        bins, means, wts = srf.bin_means(int(rid))
+        ref_bins = sorted(b for (r, b) in ref if r == rid)
+        assert bins.tolist() == ref_bins
+        for b, mu, w in zip(bins, means, wts, strict=True):
+            s, wr, _ = ref[(int(rid), int(b))]
+            assert w == pytest.approx(wr)
+            np.testing.assert_allclose(mu, s / wr, rtol=1e-5, atol=1e-6)
+        assert srf.has_evidence(int(rid)) == bool(ref_bins)
+    # Scores: max over bins of the normalised mean . t, and the best bin's mean direction.
+    t = _unit(rng.normal(size=dim))
+    sc = srf.scores(t)
+    for i, rid in enumerate(ids):
+        cand = {b: float(_unit(s) @ t) for (r, b), (s, _, _) in ref.items() if r == rid}
+        if not cand:
+            assert not sc.has_evidence[i] and np.isnan(sc.score[i]) and sc.best_bin[i] == -1
+            continue
+        b_best = max(cand, key=lambda b: cand[b])
+        assert sc.has_evidence[i] and sc.best_bin[i] == b_best
+        assert sc.score[i] == pytest.approx(cand[b_best], abs=1e-6)
+        np.testing.assert_allclose(sc.direction[i], _unit(ref[(int(rid), b_best)][2]), atol=1e-6)
+    ranked = sc.ranked()
+    assert np.all(np.diff([sc.as_dict()[int(r)][0] for r in ranked]) <= 0)
+
+
+def test_ray_budget_and_determinism() -> None:
+    rng = np.random.default_rng(2)
+    obs_list, fm_list, ids, cents = _random_scene(rng, 8)
+    runs = []
+    for _ in range(2):
+        srf = SemanticRayFrontiers(RayFrontierConfig(max_rays=50), rng=123)
+        stats = [srf.accumulate(o, f, ids, cents) for o, f in zip(obs_list, fm_list, strict=True)]
+        assert all(s.n_sampled == min(50, s.n_eroded) for s in stats)
+        runs.append(srf.scores(np.ones(8)).score)
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
+# ----------------------------------------------------------------------------- sync
+
+
+def test_sync_keeps_survivors_drops_vanished_and_folds_merges() -> None:
+    rng = np.random.default_rng(7)
+    dim = 8
+    obs_list, fm_list, ids, cents = _random_scene(rng, dim, n_regions=10)
+    cfg = RayFrontierConfig(max_rays=200, tau_perp=2.0)
+    srf = SemanticRayFrontiers(cfg, rng=1)
+    for o, f in zip(obs_list, fm_list, strict=True):
+        srf.accumulate(o, f, ids, cents)
+    with_ev = [int(i) for i in ids if srf.has_evidence(int(i))]
+    assert len(with_ev) >= 4
+    before = {i: srf.bin_means(i) for i in with_ev}
+    keep, gone, merged_src, merged_dst = with_ev[0], with_ev[1], with_ev[2], with_ev[3]
+    new_ids = np.array([keep, merged_dst, 1000])
+    new_cents = np.array([cents[list(ids).index(keep)], cents[list(ids).index(merged_dst)], [0.0, 0.5, 0.0]])
+    srf.sync(new_ids, new_cents, merged_into={merged_src: merged_dst, gone: 999})
+    # Survivor: unchanged.
+    b0, m0, w0 = before[keep]
+    b1, m1, w1 = srf.bin_means(keep)
+    np.testing.assert_array_equal(b0, b1)
+    np.testing.assert_allclose(m0, m1)
+    np.testing.assert_allclose(w0, w1)
+    # Vanished: dropped (its merge target 999 is not a current region).
+    assert not srf.has_evidence(gone) and srf.bin_means(gone)[0].size == 0
+    assert not srf.has_evidence(merged_src)
+    assert not srf.has_evidence(1000)
+    # Merged: bin-wise weighted combination of both memories.
+    exp: dict[int, tuple[np.ndarray, float]] = {}
+    for rid in (merged_src, merged_dst):
+        for b, mu, w in zip(*before[rid], strict=True):
+            s, ww = exp.get(int(b), (np.zeros(dim), 0.0))
+            exp[int(b)] = (s + mu * w, ww + w)
+    b2, m2, w2 = srf.bin_means(merged_dst)
+    assert b2.tolist() == sorted(exp)
+    for b, mu, w in zip(b2, m2, w2, strict=True):
+        s, ww = exp[int(b)]
+        assert w == pytest.approx(ww)
+        np.testing.assert_allclose(mu, s / ww, atol=1e-9)
+    sc = srf.scores(np.ones(dim))
+    assert sc.ids.tolist() == new_ids.tolist()
+    assert sc.has_evidence.tolist() == [True, True, False]
+    # Further accumulation after sync still works (slots / rows reused, compaction).
+    for _ in range(3):
+        srf.sync(np.array([keep]), new_cents[:1])
+        srf.accumulate(obs_list[0], fm_list[0], np.array([keep]), new_cents[:1])
+    assert srf.region_ids.tolist() == [keep]
+
+
+def test_compaction_preserves_memory() -> None:
+    rng = np.random.default_rng(9)
+    dim = 4
+    intr = CameraIntrinsics.from_hfov(64, 48, 90.0)
+    depth = np.full((48, 64), np.inf, np.float32)
+    srf = SemanticRayFrontiers(RayFrontierConfig(max_rays=400, erosion_px=0, tau_perp=3.0), rng=0)
+    fm = FeatureMap(_unit(rng.normal(size=(6, 8, dim))).astype(np.float32), 48, 64)
+    pose = camera_pose([0.0, 0.0, 0.0], 0.0, 1.0)
+    # Many regions all around, then keep only one: forces compaction of dead rows.
+    ang = np.linspace(-math.pi, math.pi, 60, endpoint=False)
+    cents = np.c_[3 * np.sin(ang), np.full(60, 1.0), -3 * np.cos(ang)]
+    ids = np.arange(60)
+    for yaw in np.linspace(-math.pi, math.pi, 12, endpoint=False):
+        pose = camera_pose([0.0, 0.0, 0.0], yaw, 1.0)
+        srf.accumulate(_obs(depth, pose, intr), fm, ids, cents)
+    survivor = next(int(i) for i in ids if srf.has_evidence(int(i)))
+    before = srf.bin_means(survivor)
+    rows_before = srf.n_rows
+    srf.sync(np.array([survivor]), cents[survivor][None])
+    assert srf.n_rows < rows_before
+    after = srf.bin_means(survivor)
+    np.testing.assert_array_equal(before[0], after[0])
+    np.testing.assert_allclose(before[1], after[1])
+
+
+def test_empty_inputs() -> None:
+    srf = SemanticRayFrontiers()
+    intr = CameraIntrinsics.from_hfov(32, 24, 90.0)
+    pose = camera_pose([0.0, 0.0, 0.0], 0.0, 1.0)
+    fm = FeatureMap(np.ones((2, 2, 3), np.float32) / math.sqrt(3), 24, 32)
+    st = srf.accumulate(_obs(np.full((24, 32), 1.0), pose, intr), fm, np.zeros(0, np.int64), np.zeros((0, 3)))
+    assert st.n_sampled == 0 and st.n_assigned == 0
+    sc = srf.scores(np.ones(3))
+    assert sc.ids.size == 0
+    oor = _obs(np.full((24, 32), np.inf), pose, intr)
+    st = srf.accumulate(oor, fm, np.array([1]), np.array([[0, 1, -5.0]]))
+    assert st.n_assigned > 0
+    assert srf.has_evidence(1)
+    with pytest.raises(ValueError):
+        srf.scores(np.ones(4))
+    srf.reset()
+    assert not srf.has_evidence(1)
