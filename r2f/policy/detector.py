@@ -1,0 +1,219 @@
+"""Dense goal detector (paper Section III-E).
+
+Every step the detector takes the maximum cosine similarity between the query
+embedding and the patches of the current feature map. The goal is declared
+found once that maximum is ``>= tau_g`` for ``N_cons`` consecutive frames (a
+frame below the threshold resets the counter). The argmax patch's centre pixel
+is reprojected with the depth inside that patch to a 3D world goal point.
+
+Depth of a patch: the median of the finite, in-range (``< r_max``) depth values
+of the pixels the patch covers, when at least ``min_valid_fraction`` of them are
+valid. Depth is z-depth (along the optical axis), so the point is
+``pose @ (K^-1 (u, v, 1) * z)``. When the patch has too little valid depth (the
+object is beyond ``r_max``, or the depth is invalid) there is no goal point:
+the detection carries the world ray direction through the patch centre and a
+distance estimate ``beyond_range_distance`` (default ``r_max``: a lower bound
+on the range of an out-of-range object), measured along the ray.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from r2f.geometry import world_directions
+from r2f.types import FeatureMap, Observation
+
+log = logging.getLogger(__name__)
+
+__all__ = ["Detection", "DetectorConfig", "GoalDetector", "patch_depth"]
+
+
+@dataclass
+class DetectorConfig:
+    """Settings of :class:`GoalDetector`."""
+
+    tau_g: float = 0.14
+    """Detection threshold on the max patch cosine similarity (paper: 0.14 in SigLIP space;
+    same in the authors' code). The label encoder's similarities are ~1 for the
+    target and lower otherwise, so 0.14 also works there."""
+
+    n_cons: int = 3
+    """Consecutive frames at or above ``tau_g`` needed to fire (paper and authors' code: 3)."""
+
+    r_max: float = 3.5
+    """Depth range (m); depths ``>= r_max`` (or ``inf``) are out of range."""
+
+    min_valid_fraction: float = 0.1
+    """Fraction of a patch's pixels that must have finite in-range depth for the patch
+    depth to be trusted (ours; the paper does not say)."""
+
+    beyond_range_distance: float | None = None
+    """Distance (m, along the ray) reported for a patch without valid depth; ``None`` = ``r_max``."""
+
+    def __post_init__(self) -> None:
+        if self.n_cons < 1:
+            raise ValueError(f"n_cons must be >= 1, got {self.n_cons}")
+        if not 0.0 <= self.min_valid_fraction <= 1.0:
+            raise ValueError("min_valid_fraction must be in [0, 1]")
+
+    @classmethod
+    def paper(cls) -> DetectorConfig:
+        return cls()
+
+    @classmethod
+    def authors_code(cls) -> DetectorConfig:
+        """The authors' code: max patch similarity >= 0.14 for 3 frames."""
+        return cls(tau_g=0.14, n_cons=3, r_max=3.5)
+
+
+@dataclass
+class Detection:
+    """The detector's output for one frame.
+
+    Attributes:
+        score: max patch similarity of this frame.
+        consecutive: frames in a row (this one included) with ``score >= tau_g``.
+        fired: ``consecutive >= n_cons``: the goal is declared found.
+        goal_point: (3,) world point of the argmax patch, or ``None`` when the
+            patch has no valid depth (see ``distance``).
+        pixel: (u, v) image pixel at the argmax patch's centre.
+        patch: (row, col) of the argmax patch in the feature grid.
+        direction: (3,) unit world direction of the ray through ``pixel``.
+        distance: metres along ``direction`` from the camera to ``goal_point``, or
+            the estimate ``beyond_range_distance`` when there is no valid depth.
+        depth_valid: whether ``goal_point`` comes from measured depth.
+        camera_position: (3,) ray origin.
+    """
+
+    score: float
+    consecutive: int
+    fired: bool
+    goal_point: NDArray[np.float64] | None
+    pixel: tuple[float, float]
+    patch: tuple[int, int]
+    direction: NDArray[np.float64]
+    distance: float
+    depth_valid: bool
+    camera_position: NDArray[np.float64]
+
+    @property
+    def hit(self) -> bool:
+        """Whether this frame was above the threshold."""
+        return self.consecutive > 0
+
+    def estimated_point(self) -> NDArray[np.float64]:
+        """``goal_point``, or the point ``distance`` along the ray when there is none."""
+        if self.goal_point is not None:
+            return self.goal_point
+        return self.camera_position + self.distance * self.direction
+
+
+def patch_depth(
+    depth: NDArray[np.floating[Any]], feature_map: FeatureMap, row: int, col: int, r_max: float
+) -> tuple[float, float]:
+    """Median finite in-range depth of the pixels covered by patch (row, col).
+
+    Args:
+        depth: (H, W) metres.
+        feature_map: gives the patch tiling (``cells_of_pixels``).
+        row, col: the patch.
+        r_max: values ``>= r_max`` are out of range and ignored.
+
+    Returns:
+        (median depth or ``nan`` when none is valid, fraction of valid pixels).
+    """
+    h, w = feature_map.grid_shape
+    H, W = feature_map.image_height, feature_map.image_width
+    # Pixels v with floor(v * h / H) == row: v in [ceil(row H / h), ceil((row + 1) H / h)).
+    v0, v1 = -(-row * H // h), -(-(row + 1) * H // h)
+    u0, u1 = -(-col * W // w), -(-(col + 1) * W // w)
+    block = np.asarray(depth[v0:v1, u0:u1], dtype=np.float64)
+    if block.size == 0:
+        return math.nan, 0.0
+    ok = np.isfinite(block) & (block < r_max)
+    frac = float(np.count_nonzero(ok)) / block.size
+    if not ok.any():
+        return math.nan, frac
+    return float(np.median(block[ok])), frac
+
+
+class GoalDetector:
+    """Max-patch-similarity goal detector with an ``N_cons`` consecutive-frame rule."""
+
+    def __init__(self, config: DetectorConfig | None = None):
+        self.config = config or DetectorConfig()
+        self.consecutive = 0
+        self.last: Detection | None = None
+
+    def reset(self) -> None:
+        """New episode / new query: clear the counter."""
+        self.consecutive = 0
+        self.last = None
+
+    @staticmethod
+    def similarity_map(
+        feature_map: FeatureMap, text_embedding: NDArray[np.floating[Any]]
+    ) -> NDArray[np.float32]:
+        """(h, w) cosine similarity of every patch with the (normalised) query (D,)."""
+        t = np.asarray(text_embedding, dtype=np.float32).reshape(-1)
+        t = t / max(float(np.linalg.norm(t)), 1e-12)
+        return np.asarray(feature_map.features @ t, dtype=np.float32)
+
+    def update(
+        self, obs: Observation, feature_map: FeatureMap, text_embedding: NDArray[np.floating[Any]]
+    ) -> Detection:
+        """Process one frame.
+
+        Args:
+            obs: the frame (depth (H, W), pose, intrinsics).
+            feature_map: its dense features (h, w, D).
+            text_embedding: (D,) query embedding.
+        """
+        cfg = self.config
+        sim = self.similarity_map(feature_map, text_embedding)
+        flat = int(np.argmax(sim))
+        row, col = divmod(flat, sim.shape[1])
+        score = float(sim[row, col])
+        self.consecutive = self.consecutive + 1 if score >= cfg.tau_g else 0
+        fired = self.consecutive >= cfg.n_cons
+        if (feature_map.image_height, feature_map.image_width) != obs.depth.shape:
+            raise ValueError(
+                f"feature map of a {feature_map.image_height}x{feature_map.image_width} image "
+                f"does not match depth {obs.depth.shape}"
+            )
+        u_img, v_img = feature_map.cell_center_pixel(row, col)
+        direction = world_directions(np.array([u_img]), np.array([v_img]), obs.intrinsics, obs.pose)[0]
+        origin = np.asarray(obs.pose[:3, 3], dtype=np.float64)
+        z, frac = patch_depth(obs.depth, feature_map, row, col, cfg.r_max)
+        goal: NDArray[np.float64] | None = None
+        valid = bool(np.isfinite(z)) and frac >= cfg.min_valid_fraction and frac > 0.0
+        if valid:
+            k = obs.intrinsics
+            p_cam = np.array([(u_img - k.cx) / k.fx * z, (v_img - k.cy) / k.fy * z, z])
+            goal = obs.pose[:3, :3] @ p_cam + origin
+            distance = float(np.linalg.norm(goal - origin))
+        else:
+            est = cfg.beyond_range_distance
+            distance = float(cfg.r_max if est is None else est)
+        det = Detection(
+            score=score,
+            consecutive=self.consecutive,
+            fired=fired,
+            goal_point=goal,
+            pixel=(float(u_img), float(v_img)),
+            patch=(int(row), int(col)),
+            direction=direction,
+            distance=distance,
+            depth_valid=valid,
+            camera_position=origin,
+        )
+        if fired and (self.last is None or not self.last.fired):
+            log.debug("goal detector fired: score %.3f at patch %s, point %s", score, det.patch, goal)
+        self.last = det
+        return det
