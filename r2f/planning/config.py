@@ -1,0 +1,143 @@
+"""Configuration dataclasses of the grid planner and the local controller.
+
+Defaults follow the paper's action space (move_forward 0.25 m, turn 15 deg)
+and the Habitat agent radius (0.18 m); ``*_authors`` presets reproduce the
+released R2F code's stall rule and recovery.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from r2f.types import Action
+
+
+@dataclass
+class PlannerConfig:
+    """Settings of :class:`r2f.planning.grid_planner.GridPlanner`."""
+
+    agent_radius: float = 0.18
+    """Agent body radius (m). A cell is blocked when its centre lies closer than
+    ``agent_radius + inflation_margin + resolution / 2`` to the centre of an
+    obstacle cell (the half cell accounts for the obstacle cell's extent)."""
+
+    inflation_margin: float = 0.0
+    """Extra clearance (m) added to ``agent_radius`` for the hard inflation."""
+
+    unknown_traversable: bool = True
+    """Plan through unknown cells (optimistic planning, the usual choice for
+    frontier exploration on the agent's own map). When False, unknown cells are
+    blocked, but frontier goals on the free/unknown boundary stay reachable."""
+
+    unknown_cost: float = 3.0
+    """Cost multiplier per metre travelled through an unknown cell (free = 1).
+    Must be >= 1 so that the A* heuristic stays admissible."""
+
+    inflate_unknown: bool = False
+    """Also inflate around unknown cells (pessimistic); off by default since it
+    would push frontier goals (which touch unknown space) out of reach."""
+
+    clearance_distance: float = 0.3
+    """Width (m) of a soft-cost band beyond the hard inflation that keeps paths
+    off walls; 0 disables it."""
+
+    clearance_cost: float = 2.0
+    """Extra cost multiplier at the inner edge of the clearance band, falling
+    linearly to 0 at its outer edge."""
+
+    goal_snap_radius: float = 1.0
+    """When the goal cell is blocked or unreachable, go to the reachable cell
+    nearest to it (Euclidean) within this radius (m); ``plan`` returns None
+    when there is none."""
+
+    start_snap_radius: float = 0.5
+    """When the start cell is blocked (agent pressed against an inflated wall,
+    map noise), start from the nearest traversable cell within this radius (m)."""
+
+    simplify: bool = True
+    """Shorten the cell path by line of sight on the inflated grid. A shortcut
+    never touches a blocked cell, never enters unknown space the path avoids,
+    and costs at most ``simplify_cost_slack`` more than the stretch it replaces."""
+
+    simplify_cost_slack: float = 0.1
+    """A shortcut is accepted while its cost integral is at most (1 + slack)
+    times that of the stretch of path it replaces (and it touches no blocked
+    cell and enters no unknown cell the stretch avoids). A little slack removes
+    the small jogs an 8-connected path makes around the clearance band."""
+
+    def __post_init__(self) -> None:
+        if self.agent_radius < 0 or self.inflation_margin < 0:
+            raise ValueError("agent_radius and inflation_margin must be >= 0")
+        if self.unknown_cost < 1.0:
+            raise ValueError(f"unknown_cost must be >= 1, got {self.unknown_cost}")
+        if self.clearance_distance < 0 or self.clearance_cost < 0:
+            raise ValueError("clearance_distance and clearance_cost must be >= 0")
+        if self.simplify_cost_slack < 0:
+            raise ValueError("simplify_cost_slack must be >= 0")
+        if self.goal_snap_radius < 0 or self.start_snap_radius < 0:
+            raise ValueError("snap radii must be >= 0")
+
+
+def _default_recovery() -> list[Action]:
+    # 180 deg turn (12 x 15 deg), two steps forward, turn back.
+    return [Action.TURN_LEFT] * 12 + [Action.MOVE_FORWARD] * 2 + [Action.TURN_LEFT] * 12
+
+
+@dataclass
+class ControllerConfig:
+    """Settings of :class:`r2f.planning.controller.WaypointController` and
+    :class:`r2f.planning.controller.StallDetector`."""
+
+    forward_step: float = 0.25
+    """Distance (m) of one MOVE_FORWARD (must match the simulator)."""
+
+    turn_angle_deg: float = 15.0
+    """Angle (deg) of one TURN_LEFT / TURN_RIGHT (must match the simulator)."""
+
+    heading_tolerance_deg: float | None = None
+    """Turn toward the next waypoint while the heading error exceeds this (deg);
+    None means half a turn step, so the residual error is the smallest the
+    discrete turns allow."""
+
+    reach_radius: float = 0.2
+    """An intermediate waypoint counts as passed within this planar distance (m)."""
+
+    goal_radius: float = 0.25
+    """``arrived`` is set within this planar distance (m) of the final waypoint."""
+
+    overshoot_guard: bool = True
+    """Do not move forward if the step would end farther from the final waypoint
+    than now while already within ``forward_step`` of it (stop short instead)."""
+
+    stall_window: int = 15
+    """Number of steps over which stall progress is measured (authors' code: 15)."""
+
+    stall_min_motion: float = 0.1
+    """Stalled when the agent moved less than this (m, planar, max displacement
+    from the window's first pose) over ``stall_window`` steps (authors' code: 0.1)."""
+
+    recovery_actions: list[Action] = field(default_factory=_default_recovery)
+    """Action sequence executed after a stall: by default turn 180 deg, two steps
+    forward, turn back (the released R2F code's recovery)."""
+
+    def __post_init__(self) -> None:
+        if self.forward_step <= 0 or self.turn_angle_deg <= 0:
+            raise ValueError("forward_step and turn_angle_deg must be > 0")
+        if self.stall_window < 2:
+            raise ValueError("stall_window must be >= 2")
+
+    @property
+    def tolerance_rad(self) -> float:
+        """Heading tolerance in radians (see ``heading_tolerance_deg``)."""
+        deg = self.turn_angle_deg / 2.0 if self.heading_tolerance_deg is None else self.heading_tolerance_deg
+        return math.radians(deg)
+
+
+def authors_controller_config() -> ControllerConfig:
+    """The released R2F code's action space (turn 10 deg) and stall rule."""
+    n = 18  # 180 deg at 10 deg per turn
+    return ControllerConfig(
+        turn_angle_deg=10.0,
+        recovery_actions=[Action.TURN_LEFT] * n + [Action.MOVE_FORWARD] * 2 + [Action.TURN_LEFT] * n,
+    )
