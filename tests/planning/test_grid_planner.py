@@ -260,12 +260,13 @@ def test_codes_match_occupancy_convention_and_path_lengths() -> None:
         wp = p.plan(start, goals[k])
         assert wp is not None
         # 8-connected lengths overestimate straight shortcuts by at most 8.3 %.
-        assert lengths[k] <= 1.083 * p.path_length(wp) + 1e-9
+        rest = np.hypot(*(wp[-1] - goals[k]))  # snapped goals: offset from the path end
+        assert lengths[k] <= 1.083 * p.path_length(wp) + rest + 1e-9
         assert lengths[k] >= np.hypot(*(goals[k] - start)) - 1e-9
     assert np.isinf(lengths[3])
     # Goal on the wall: nearest traversable point beside it.
-    q = p.nearest_traversable((0.55, 0.0, 1.05))
+    q = p.nearest_traversable((1.05, 0.0, 0.55))
     assert q is not None and p.is_traversable(q)
-    assert np.hypot(q[0] - 0.55, q[1] - 1.05) == pytest.approx(0.1)
+    assert np.hypot(q[0] - 1.05, q[1] - 0.55) == pytest.approx(0.1)
     assert p.nearest_traversable((0.55, 0.55)) is not None
     assert p.nearest_traversable((50.0, 50.0)) is None
