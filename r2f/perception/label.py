@@ -1,0 +1,226 @@
+"""Ground-truth label encoder: rendered semantic ids -> category names -> text embeddings.
+
+The embedded default for the built-in simulator, an explicit perception mode
+for controlled experiments. It reads only what a camera would deliver in a
+simulator — the rendered per-pixel instance-id image ``obs.semantic`` — and a
+``category_of`` lookup (instance id -> category name, from the scene), never
+object positions.
+
+Per frame:
+
+1. each instance id present in the frame is mapped to its category name
+   (ProcTHOR objectTypes such as ``"ArmChair"`` are split into words,
+   ``"arm chair"``), and the name to its all-MiniLM-L6-v2 embedding (cached);
+2. pixels with id ``-1`` (the ray hit nothing) or an id ``category_of`` does not
+   know get the embedding of ``LabelEncoderConfig.background_text``
+   ("nothing"; structure such as walls and floors has its own ids and names in
+   the built-in simulator, so it embeds as "wall", "floor", "ceiling", "door");
+3. per-pixel embeddings are averaged over 16 x 16 px patches (so patches on a
+   boundary blend their categories, like a ViT's) and renormalised;
+4. optional seeded Gaussian noise is added per patch, then renormalised.
+
+Queries go through the same text model, so a patch of a pure category has
+similarity 1.0 to its own name. The work is vectorised: ids are mapped
+through a lookup table and patch means are one ``bincount`` over
+(patch, id) pairs followed by a (patches x ids) @ (ids x D) product.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from r2f.perception.base import DenseEncoder, EncoderThresholds, l2_normalize
+from r2f.perception.presets import LABEL_MINILM_THRESHOLDS
+from r2f.perception.text import MiniLMTextModel, TextModelConfig
+from r2f.types import FeatureMap, Observation
+
+log = logging.getLogger(__name__)
+
+CategoryLookup = Callable[[int], str | None] | Mapping[int, str]
+"""Instance id -> category name (``None`` or missing = unknown)."""
+
+
+@dataclass(frozen=True)
+class LabelEncoderConfig:
+    """Settings of :class:`LabelEncoder`."""
+
+    patch_size: int = 16
+    """Patch side in pixels; the grid is (round(H / p), round(W / p)) cells tiling the image."""
+    background_text: str = "nothing"
+    """Text embedded for id -1 and unknown ids. "nothing" has the lowest similarity to the
+    six ObjectNav queries of the candidates measured (max 0.344 vs 0.378 "background",
+    0.469 "wall", 0.485 "floor"; scripts/calibrate_label_encoder.py)."""
+    split_camel_case: bool = True
+    """Turn ProcTHOR objectTypes into words ("ArmChair" -> "arm chair", "TVStand" -> "tv stand")."""
+    noise_std: float = 0.0
+    """Std of Gaussian noise added to each patch feature before renormalising (0 = none).
+    MiniLM features have 384 dims, so noise_std 0.05 changes a unit vector by about 0.05*sqrt(384)."""
+    seed: int = 0
+    """Seed of the noise generator (re-seeded by :meth:`LabelEncoder.reset`)."""
+    max_lut_id: int = 1 << 22
+    """Largest instance id mapped with a dense lookup table; larger ids fall back to np.unique."""
+    text: TextModelConfig = field(default_factory=TextModelConfig)
+    """Text model settings."""
+
+
+_CAMEL = re.compile(r"[A-Z]+(?=[A-Z][a-z])|[A-Z]?[a-z]+|[A-Z]+|\d+")
+
+
+def category_text(name: str, split_camel_case: bool = True) -> str:
+    """Text for a category name: ``"ArmChair"`` -> ``"arm chair"``, ``"TVStand"`` -> ``"tv stand"``.
+
+    Names that already contain spaces or underscores are only lower-cased
+    (underscores become spaces).
+    """
+    n = name.strip().replace("_", " ")
+    if split_camel_case and " " not in n:
+        words = _CAMEL.findall(n)
+        if words:
+            n = " ".join(words)
+    return n.lower()
+
+
+class LabelEncoder(DenseEncoder):
+    """Ground-truth semantic encoder in the all-MiniLM-L6-v2 text space (D = 384).
+
+    Args:
+        category_of: instance id -> category name (a callable such as
+            ``Scene.category_of`` or a mapping); can be (re)set with :meth:`reset`.
+        config: encoder settings.
+        text_model: a loaded text model (the process-wide shared one by default).
+        thresholds: override of the measured thresholds.
+    """
+
+    def __init__(
+        self,
+        category_of: CategoryLookup | None = None,
+        config: LabelEncoderConfig | None = None,
+        text_model: MiniLMTextModel | None = None,
+        thresholds: EncoderThresholds | None = None,
+    ) -> None:
+        super().__init__()
+        self.config = config or LabelEncoderConfig()
+        self.text_model = text_model or MiniLMTextModel.shared(self.config.text)
+        self._thresholds = thresholds or LABEL_MINILM_THRESHOLDS
+        self._category_of: CategoryLookup | None = category_of
+        self._id_rows: dict[int, int] = {}  # instance id -> row of self._table
+        self._table = np.zeros((0, self.dim), dtype=np.float32)
+        self._text_rows: dict[str, int] = {}
+        self._cells: dict[tuple[int, int], tuple[int, int, NDArray[np.int64]]] = {}
+        self._rng = np.random.default_rng(self.config.seed)
+        self._background_row = self._row_for_text(self.config.background_text)
+
+    @property
+    def name(self) -> str:
+        return "label"
+
+    @property
+    def dim(self) -> int:
+        return self.text_model.dim
+
+    @property
+    def thresholds(self) -> EncoderThresholds:
+        return self._thresholds
+
+    def reset(
+        self, category_of: CategoryLookup | None = None, seed: int | None = None, **kwargs: object
+    ) -> None:
+        """Start a new scene/episode: set ``category_of`` (ids are per scene) and re-seed the noise."""
+        super().reset(**kwargs)
+        if category_of is not None:
+            self._category_of = category_of
+        self._id_rows.clear()
+        self._rng = np.random.default_rng(self.config.seed if seed is None else seed)
+
+    # -- helpers ---------------------------------------------------------
+    def _name_of(self, inst: int) -> str | None:
+        if inst < 0 or self._category_of is None:
+            return None
+        lookup = self._category_of
+        name = lookup.get(inst) if isinstance(lookup, Mapping) else lookup(inst)
+        return name if name else None
+
+    def _row_for_text(self, text: str) -> int:
+        row = self._text_rows.get(text)
+        if row is None:
+            emb = self.encode_text([text])
+            row = len(self._table)
+            self._table = np.concatenate([self._table, emb], axis=0)
+            self._text_rows[text] = row
+        return row
+
+    def _row_for_id(self, inst: int) -> int:
+        row = self._id_rows.get(inst)
+        if row is None:
+            name = self._name_of(inst)
+            if name is None:
+                if inst >= 0:
+                    log.debug("label encoder: no category for instance %d, using background", inst)
+                row = self._background_row
+            else:
+                row = self._row_for_text(category_text(name, self.config.split_camel_case))
+            self._id_rows[inst] = row
+        return row
+
+    def _cell_index(self, h_img: int, w_img: int) -> tuple[int, int, NDArray[np.int64]]:
+        key = (h_img, w_img)
+        if key not in self._cells:
+            p = self.config.patch_size
+            gh, gw = max(1, round(h_img / p)), max(1, round(w_img / p))
+            rows = (np.arange(h_img, dtype=np.int64) * gh) // h_img
+            cols = (np.arange(w_img, dtype=np.int64) * gw) // w_img
+            self._cells[key] = (gh, gw, (rows[:, None] * gw + cols[None, :]).reshape(-1))
+        return self._cells[key]
+
+    # -- encoding ----------------------------------------------------------
+    def text_of_pixels(self, semantic: NDArray[np.integer]) -> list[str]:
+        """Texts embedded for the distinct ids of a semantic image (for inspection and tests)."""
+        inv = {r: t for t, r in self._text_rows.items()}
+        return [inv[self._row_for_id(int(i))] for i in np.unique(semantic)]
+
+    def _pixel_rows(self, sem: NDArray[np.integer]) -> NDArray[np.int64]:
+        """Row of the embedding table (H*W,) for each pixel."""
+        flat = sem.reshape(-1).astype(np.int64, copy=False)
+        lo, hi = int(flat.min()), int(flat.max())
+        if lo >= -1 and hi < self.config.max_lut_id:
+            shifted = flat + 1  # -1 -> 0
+            present = np.flatnonzero(np.bincount(shifted, minlength=1))
+            lut = np.empty(hi + 2, dtype=np.int64)
+            lut[present] = [self._row_for_id(int(i) - 1) for i in present]
+            return lut[shifted]
+        uniq, inv = np.unique(flat, return_inverse=True)
+        rows = np.array([self._row_for_id(int(i)) for i in uniq], dtype=np.int64)
+        return rows[inv.reshape(-1)]
+
+    def encode_semantic(self, semantic: NDArray[np.integer]) -> NDArray[np.float32]:
+        """Patch features (h, w, 384) float32, unit norm, of an (H, W) instance-id image."""
+        if semantic.ndim != 2:
+            raise ValueError(f"semantic must be (H, W), got {semantic.shape}")
+        hi, wi = semantic.shape
+        gh, gw, cells = self._cell_index(hi, wi)
+        rows = self._pixel_rows(semantic)
+        n_rows = len(self._table)
+        counts = np.bincount(cells * n_rows + rows, minlength=gh * gw * n_rows).reshape(gh * gw, n_rows)
+        used = np.flatnonzero(counts.any(axis=0))
+        feats = counts[:, used].astype(np.float32) @ self._table[used]  # (cells, D)
+        if self.config.noise_std > 0:
+            feats = l2_normalize(feats)
+            feats += self._rng.normal(0.0, self.config.noise_std, size=feats.shape).astype(np.float32)
+        return l2_normalize(feats).reshape(gh, gw, self.dim)
+
+    def _encode_image(self, obs: Observation) -> FeatureMap:
+        if obs.semantic is None:
+            raise ValueError("the label encoder needs obs.semantic (a rendered instance-id image)")
+        if self._category_of is None:
+            raise RuntimeError("LabelEncoder has no category_of: pass it at construction or to reset()")
+        feats = self.encode_semantic(obs.semantic)
+        return FeatureMap(feats, int(obs.semantic.shape[0]), int(obs.semantic.shape[1]))
+
+    def _encode_texts(self, texts: list[str]) -> NDArray[np.float32]:
+        return self.text_model.embed(list(texts))
