@@ -1,0 +1,231 @@
+"""The ``r2f`` command line."""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+import time
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, help="R2F: LLM-free open-vocabulary navigation.")
+scene_app = typer.Typer(no_args_is_help=True, help="Inspect ProcTHOR-schema houses.")
+houses_app = typer.Typer(no_args_is_help=True, help="Generate houses.")
+episodes_app = typer.Typer(no_args_is_help=True, help="Make episode files.")
+bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks (see benchmarks/RESULTS.md).")
+app.add_typer(scene_app, name="scene")
+app.add_typer(houses_app, name="houses")
+app.add_typer(episodes_app, name="episodes")
+app.add_typer(bench_app, name="bench")
+
+log = logging.getLogger("r2f")
+
+
+def _setup_logging(verbose: bool) -> None:
+    logging.basicConfig(
+        level=logging.DEBUG if verbose else logging.INFO,
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+        datefmt="%H:%M:%S",
+    )
+
+
+def _fail(msg: str) -> None:
+    typer.secho(f"error: {msg}", fg=typer.colors.RED, err=True)
+    raise typer.Exit(2)
+
+
+@app.callback()
+def main(verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Debug logging.")] = False) -> None:
+    _setup_logging(verbose)
+
+
+@app.command()
+def demo(
+    seed: Annotated[int, typer.Option(help="Seed of the house, the episode and the agent.")] = 0,
+    rooms: Annotated[int, typer.Option(help="Rooms in the generated house (3-10).")] = 6,
+    policy: Annotated[str, typer.Option(help="r2f, nearest-frontier, value-map or random.")] = "r2f",
+    planning: Annotated[str, typer.Option(help="navmesh (simulator planner) or map (own map).")] = "navmesh",
+    max_steps: Annotated[int, typer.Option(help="Step budget.")] = 500,
+    out: Annotated[Path, typer.Option(help="Output folder for the replay.")] = Path("out/demo"),
+    gif: Annotated[bool, typer.Option(help="Also write an animated GIF.")] = True,
+) -> None:
+    """One ObjectNav episode with R2F and the label encoder in a generated house, with a replay."""
+    from r2f.demo import run_demo
+
+    try:
+        record = run_demo(seed=seed, n_rooms=rooms, policy=policy, planning=planning, max_steps=max_steps,
+                          out_dir=out, gif=gif)
+    except ValueError as e:
+        _fail(str(e))
+        return
+    typer.echo(
+        f"query={record['query']!r} success={record['success']} spl={record['spl']:.3f} "
+        f"steps={record['steps']} seconds={record['wall_s']:.1f} "
+        f"replay={out / 'replay.png'}"
+    )
+
+
+@app.command("eval")
+def evaluate(
+    episodes: Annotated[Path, typer.Option(help="Episode file (Habitat objectnav / VLN json.gz).")],
+    out: Annotated[Path, typer.Option(help="Output folder (episodes.jsonl, summary.json).")],
+    policy: Annotated[str, typer.Option(help="r2f, r2f-vln, nearest-frontier, value-map, random.")] = "r2f",
+    encoder: Annotated[str, typer.Option(help="label, naradio or naclip.")] = "label",
+    scenes_dir: Annotated[Path | None, typer.Option(help="Folder the scene ids are relative to.")] = None,
+    task: Annotated[str | None, typer.Option(help="objectnav or vln (default: from the file).")] = None,
+    planning: Annotated[str, typer.Option(help="navmesh or map.")] = "navmesh",
+    workers: Annotated[int, typer.Option(help="Parallel worker processes.")] = 1,
+    max_steps: Annotated[int, typer.Option(help="Step budget per episode.")] = 500,
+    limit: Annotated[int | None, typer.Option(help="Only the first N episodes.")] = None,
+    seed: Annotated[int, typer.Option(help="Agent seed.")] = 0,
+) -> None:
+    """Evaluate a policy on every episode of a file (resumable)."""
+    from r2f.eval.episodes import load_episodes
+    from r2f.eval.runner import PerProcess, run_evaluation
+    from r2f.evaluation import EpisodeRunnerFactory
+
+    try:
+        eps = load_episodes(episodes)
+    except (OSError, ValueError) as e:
+        _fail(str(e))
+        return
+    if limit is not None:
+        eps = eps[:limit]
+    is_vln = any(e.instruction_text for e in eps)
+    task = task or ("vln" if is_vln else "objectnav")
+    factory = EpisodeRunnerFactory(
+        episodes_file=str(episodes), scenes_dir=None if scenes_dir is None else str(scenes_dir),
+        policy=policy, encoder=encoder, planning=planning, max_steps=max_steps, seed=seed,
+    )
+    try:
+        factory.check()
+    except ValueError as e:
+        _fail(str(e))
+    summary = run_evaluation(eps, PerProcess(factory), out, workers=workers, task=task, policy=policy,
+                             encoder=encoder)
+    typer.echo(json.dumps({k: summary[k] for k in ("episodes", "success_rate", "spl") if k in summary}))
+
+
+@houses_app.command("make")
+def houses_make(
+    out: Annotated[Path, typer.Option(help="Output .jsonl.gz (one house per line).")],
+    n: Annotated[int, typer.Option(help="Number of houses.")] = 10,
+    seed: Annotated[int, typer.Option(help="Seed of the first house; house i uses seed + i.")] = 0,
+) -> None:
+    """Generate ProcTHOR-schema houses."""
+    from r2f.sim.generator import write_houses
+
+    write_houses(out, list(range(seed, seed + n)))
+    typer.echo(f"wrote {n} houses to {out}")
+
+
+@episodes_app.command("make")
+def episodes_make(
+    houses: Annotated[Path, typer.Argument(help="Houses file (.jsonl.gz).")],
+    out: Annotated[Path, typer.Option(help="Output episode file (.json.gz).")],
+    task: Annotated[str, typer.Option(help="objectnav or vln.")] = "objectnav",
+    per_house: Annotated[int | None, typer.Option(help="Episodes per house (6 ObjectNav / 5 VLN).")] = None,
+    seed: Annotated[int, typer.Option(help="Seed.")] = 0,
+) -> None:
+    """Sample Habitat-schema episodes from a houses file."""
+    from r2f.eval.generate import make_episodes
+
+    if task not in ("objectnav", "vln"):
+        _fail(f"task must be objectnav or vln, got {task!r}")
+    try:
+        eps = make_episodes(houses, out, task=task, per_house=per_house, seed=seed)  # type: ignore[arg-type]
+    except (OSError, ValueError) as e:
+        _fail(str(e))
+        return
+    typer.echo(f"wrote {len(eps)} {task} episodes to {out}")
+
+
+@scene_app.command("show")
+def scene_show(
+    scene_ref: Annotated[str, typer.Argument(help="FILE.jsonl.gz#INDEX or a .json house.")],
+    out: Annotated[Path, typer.Option(help="Output PNG.")] = Path("scene.png"),
+) -> None:
+    """Top-down picture of a house: walls, doors, labelled objects, navigable area."""
+    from r2f.sim.navigation import NavGrid
+    from r2f.sim.procthor import load_scene
+    from r2f.viz.scene_plot import plot_scene_topdown
+
+    try:
+        scene = load_scene(scene_ref)
+    except (OSError, ValueError) as e:
+        _fail(str(e))
+        return
+    plot_scene_topdown(scene, out, navgrid=NavGrid(scene))
+    typer.echo(f"wrote {out} ({len(scene.objects)} objects, {len(scene.rooms)} rooms, "
+               f"{scene.n_unknown_assets} unknown assets)")
+
+
+@app.command()
+def render(
+    scene_ref: Annotated[str, typer.Argument(help="FILE.jsonl.gz#INDEX or a .json house.")],
+    out: Annotated[Path, typer.Option(help="Output folder for rgb.png, depth.png, semantic.png.")] = Path("render"),
+) -> None:
+    """Render RGB, depth and semantic images at the house's start pose."""
+    from r2f.viz.scene_plot import render_views
+
+    try:
+        paths = render_views(scene_ref, out)
+    except (OSError, ValueError) as e:
+        _fail(str(e))
+        return
+    typer.echo(f"wrote {', '.join(str(p) for p in paths)}")
+
+
+@app.command()
+def parse(instruction: Annotated[str, typer.Argument(help="A free-form instruction.")]) -> None:
+    """Show R2F-VLN's parse: target phrase, landmarks, relations."""
+    from r2f.language.parser import InstructionParseError, parse_instruction
+
+    try:
+        parsed = parse_instruction(instruction)
+    except InstructionParseError as e:
+        _fail(str(e))
+        return
+    typer.echo(json.dumps(parsed.to_dict(), indent=2))
+
+
+@bench_app.command("mapping")
+def bench_mapping(
+    as_json: Annotated[bool, typer.Option("--json", help="Last line is one JSON object.")] = False,
+    frames: Annotated[int, typer.Option(help="Depth frames along the trajectory.")] = 120,
+) -> None:
+    """Occupancy integration vs OctoMap on the same frames; frontier extraction time."""
+    sys.path.insert(0, str(_repo_root() / "benchmarks"))
+    from mapping import run_mapping_benchmark  # type: ignore[import-not-found]
+
+    run_mapping_benchmark(frames=frames, as_json=as_json)
+
+
+@bench_app.command("step")
+def bench_step(
+    as_json: Annotated[bool, typer.Option("--json", help="Last line is one JSON object.")] = False,
+    seed: Annotated[int, typer.Option(help="Demo seed of the episode.")] = 0,
+    max_steps: Annotated[int, typer.Option(help="Step budget.")] = 500,
+) -> None:
+    """Median ms per step for each phase over a real R2F episode."""
+    from r2f.demo import run_demo
+
+    t0 = time.perf_counter()
+    record = run_demo(seed=seed, policy="r2f", max_steps=max_steps, out_dir=None, gif=False, progress=False)
+    result: dict[str, Any] = {"steps": record["steps"], "episode_s": round(time.perf_counter() - t0, 3)}
+    result.update({f"{k}_ms": round(v, 3) for k, v in record["step_ms"].items()})
+    for k, v in result.items():
+        typer.echo(f"{k:>20}: {v}")
+    if as_json:
+        typer.echo(json.dumps(result))
+
+
+def _repo_root() -> Path:
+    return Path(__file__).resolve().parents[1]
+
+
+if __name__ == "__main__":  # pragma: no cover
+    app()

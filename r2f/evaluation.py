@@ -1,0 +1,83 @@
+"""Glue between the episode runner (:mod:`r2f.eval.runner`) and the agent on the built-in simulator.
+
+:class:`EpisodeRunnerFactory` is picklable: with ``--workers N`` each worker
+process builds its own simulator, encoder and agent once, then runs episodes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from r2f.agent import POLICIES, Agent, AgentConfig, StepCallback, run_episode
+from r2f.eval.metrics import MetricsConfig
+from r2f.perception.base import ENCODER_NAMES, make_encoder
+from r2f.planning.config import ControllerConfig
+from r2f.sim.config import SimConfig
+from r2f.types import Episode
+
+log = logging.getLogger(__name__)
+
+
+def agent_config_for(sim_config: SimConfig, policy: str, planning: str = "navmesh", seed: int = 0) -> AgentConfig:
+    """An :class:`AgentConfig` whose action space, body and depth range match the simulator's."""
+    cfg = AgentConfig(policy=policy, planning=planning, seed=seed)
+    cfg.controller = dataclasses.replace(
+        ControllerConfig(), forward_step=sim_config.agent.forward_step, turn_angle_deg=sim_config.agent.turn_deg
+    )
+    cfg.planner = dataclasses.replace(cfg.planner, agent_radius=sim_config.nav.agent_radius)
+    r_max = sim_config.render.r_max
+    cfg.world.ray_frontiers = dataclasses.replace(cfg.world.ray_frontiers, r_max=r_max, seed=seed)
+    cfg.world.detector = dataclasses.replace(cfg.world.detector, r_max=r_max)
+    cfg.world.mapping = dataclasses.replace(cfg.world.mapping, r_max=r_max)
+    cfg.world.seed = seed
+    return cfg
+
+
+@dataclass
+class EpisodeRunnerFactory:
+    """Builds (lazily, once per process) a simulator + encoder + agent and runs episodes."""
+
+    episodes_file: str | None = None
+    """Episode file the scene ids are relative to (when ``scenes_dir`` is None)."""
+    scenes_dir: str | None = None
+    """Folder the scene ids are relative to."""
+    policy: str = "r2f"
+    encoder: str = "label"
+    planning: str = "navmesh"
+    max_steps: int = 500
+    seed: int = 0
+    sim_preset: str = "paper"
+
+    def check(self) -> None:
+        """Validate names before any work starts (clear errors instead of crashed workers)."""
+        if self.policy not in POLICIES:
+            raise ValueError(f"unknown policy {self.policy!r}; choose one of {', '.join(POLICIES)}")
+        if self.encoder not in ENCODER_NAMES:
+            raise ValueError(f"unknown encoder {self.encoder!r}; choose one of {', '.join(ENCODER_NAMES)}")
+        if self.max_steps < 1:
+            raise ValueError("max_steps must be >= 1")
+        SimConfig.preset(self.sim_preset)
+
+    def __call__(self) -> Callable[[Episode], dict[str, Any]]:
+        """Build the per-process episode function (called once in each worker)."""
+        from r2f.sim.builtin import BuiltinSimulator
+
+        self.check()
+        sim_config = SimConfig.preset(self.sim_preset)
+        scenes_dir = self.scenes_dir
+        if scenes_dir is None and self.episodes_file is not None:
+            scenes_dir = str(Path(self.episodes_file).resolve().parent)
+        sim = BuiltinSimulator(sim_config, scenes_dir=scenes_dir)
+        encoder = make_encoder(self.encoder)
+        agent = Agent(agent_config_for(sim_config, self.policy, self.planning, self.seed), encoder, sim)
+        metrics = dataclasses.replace(MetricsConfig(), max_steps=self.max_steps)
+
+        def run(episode: Episode, on_step: StepCallback | None = None) -> dict[str, Any]:
+            return run_episode(sim, agent, episode, self.max_steps, metrics, on_step=on_step)
+
+        return run

@@ -1,0 +1,344 @@
+"""The ``Policy`` seam and the frontier-navigation state machine shared by all policies.
+
+R2F and the baselines differ only in how they *choose* the next exploration
+goal (:meth:`FrontierNavigationPolicy.choose_goal`); goal tracking, the dense
+goal detector's approach-and-stop, stall recovery and termination are the same
+state machine, so comparisons isolate the goal-selection rule.
+
+Modes (:class:`Mode`) and their handlers:
+
+* ``SELECT_GOAL``   pick a goal, plan a path -> ``TRACK_GOAL`` (none left -> look around, then STOP)
+* ``TRACK_GOAL``    follow waypoints; arrival -> invalidate region, look along its best bin -> ``SELECT_GOAL``
+* ``APPROACH``      the detector fired: drive to the reprojected target, STOP when close
+* ``VERIFY``        (R2F-VLN) rotational sweep checking landmarks before the approach
+
+A queue of scripted actions (initial spin, recovery, look-at turns, sweeps)
+takes precedence over the handlers.
+"""
+
+from __future__ import annotations
+
+import abc
+import enum
+import logging
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from r2f.planning.backends import PlannerBackend
+from r2f.planning.config import ControllerConfig
+from r2f.planning.controller import StallDetector, WaypointController, turn_actions_towards
+from r2f.policy.config import PolicyConfig
+from r2f.types import Action, Observation
+from r2f.world import WorldModel
+
+log = logging.getLogger(__name__)
+
+
+class Mode(enum.Enum):
+    """State-machine modes (see module docstring)."""
+
+    SELECT_GOAL = "select_goal"
+    TRACK_GOAL = "track_goal"
+    APPROACH = "approach"
+    VERIFY = "verify"
+    DONE = "done"
+
+
+@dataclass
+class ExplorationGoal:
+    """A navigation goal chosen by a policy.
+
+    Attributes:
+        target: (3,) navigable floor point the agent drives to.
+        region_id: frontier region the goal came from, or None.
+        centroid: (3,) the region centroid (before projection).
+        preferred_direction: (3,) unit direction of the region's best bin, if any.
+        score: semantic score of the region, if any.
+        reason: which rule chose it ("semantic", "nearest", "value", "random").
+    """
+
+    target: NDArray[np.float64]
+    region_id: int | None = None
+    centroid: NDArray[np.float64] | None = None
+    preferred_direction: NDArray[np.float64] | None = None
+    score: float | None = None
+    reason: str = ""
+
+
+@dataclass
+class Candidate:
+    """A frontier region as seen by goal selection: id, centroid (3,), projected target (3,)."""
+
+    region_id: int
+    centroid: NDArray[np.float64]
+    target: NDArray[np.float64]
+    path_length: float = math.inf
+
+
+@dataclass
+class PolicyTrace:
+    """What the policy did, for replays and tests."""
+
+    modes: list[str] = field(default_factory=list)
+    goals: list[ExplorationGoal] = field(default_factory=list)
+    target_point: NDArray[np.float64] | None = None
+    stop_reason: str = ""
+
+
+class FrontierNavigationPolicy(abc.ABC):
+    """Shared state machine; subclasses implement :meth:`choose_goal`."""
+
+    name = "frontier"
+    needs_value_map = False
+
+    def __init__(
+        self,
+        planner: PlannerBackend,
+        config: PolicyConfig | None = None,
+        controller_config: ControllerConfig | None = None,
+    ) -> None:
+        self.config = config or PolicyConfig()
+        self.controller_config = controller_config or ControllerConfig()
+        self.planner = planner
+        self.controller = WaypointController(self.controller_config)
+        self.stall = StallDetector(self.controller_config)
+        self.reset("")
+
+    # -- episode ----------------------------------------------------------
+    def reset(self, query: str) -> None:
+        """Forget everything about the last episode; ``query`` is the text to find."""
+        self.query = query
+        self.mode = Mode.SELECT_GOAL
+        self.queue: deque[Action] = deque()
+        self.goal: ExplorationGoal | None = None
+        self.path: NDArray[np.float64] | None = None
+        self.steps_on_goal = 0
+        self.stalls_on_goal = 0
+        self.no_goal_turns = 0
+        self.target_point: NDArray[np.float64] | None = None
+        self.approach_steps = 0
+        self.rejected: list[NDArray[np.float64]] = []
+        self.trace = PolicyTrace()
+        self.stall.reset()
+        if self.config.initial_spin:
+            n = round(360.0 / self.controller_config.turn_angle_deg)
+            self.queue.extend([Action.TURN_LEFT] * n)
+
+    def target_phrase(self, query: str) -> str:
+        """The text whose embedding scores frontiers and drives the detector (the query itself)."""
+        return query
+
+    def act(self, obs: Observation, world: WorldModel) -> Action:
+        """Next action given the current frame and the updated world model."""
+        if self.mode is Mode.DONE:
+            return Action.STOP
+        self._check_detection(obs, world)
+        if self.queue and self.mode is not Mode.VERIFY:
+            return self._emit(self.queue.popleft())
+        handler = {
+            Mode.SELECT_GOAL: self._select_goal,
+            Mode.TRACK_GOAL: self._track_goal,
+            Mode.APPROACH: self._approach,
+            Mode.VERIFY: self._verify,
+        }[self.mode]
+        return self._emit(handler(obs, world))
+
+    def _emit(self, action: Action) -> Action:
+        self.trace.modes.append(self.mode.value)
+        if action is Action.STOP:
+            self.mode = Mode.DONE
+        return action
+
+    # -- goal selection ---------------------------------------------------
+    @abc.abstractmethod
+    def choose_goal(
+        self, obs: Observation, world: WorldModel, candidates: list[Candidate]
+    ) -> ExplorationGoal | None:
+        """Pick the next exploration goal among reachable frontier ``candidates`` (may be empty)."""
+
+    def candidates(self, obs: Observation, world: WorldModel) -> list[Candidate]:
+        """Valid frontier regions with their navigable projections, nearest first by path length."""
+        ids, cents = world.region_ids(), world.region_centroids()
+        out: list[Candidate] = []
+        for rid, c in zip(ids.tolist(), cents, strict=True):
+            target = self.planner.project(c)
+            if target is None:
+                continue
+            if np.linalg.norm((target - c)[[0, 2]]) > self.config.goal_snap_max:
+                continue
+            if np.linalg.norm((target - obs.agent_position)[[0, 2]]) < self.config.min_goal_distance:
+                continue
+            out.append(Candidate(int(rid), c, target))
+        if out:
+            lengths = self.planner.path_lengths(obs.agent_position, np.stack([c.target for c in out]))
+            for cand, length in zip(out, lengths, strict=True):
+                cand.path_length = float(length)
+            out = [c for c in out if math.isfinite(c.path_length)]
+            out.sort(key=lambda c: c.path_length)
+        return out
+
+    def _select_goal(self, obs: Observation, world: WorldModel) -> Action:
+        cands = self.candidates(obs, world)
+        for _ in range(self.config.max_planning_candidates):
+            goal = self.choose_goal(obs, world, cands)
+            if goal is None:
+                break
+            path = self.planner.plan(obs.agent_position, goal.target)
+            if path is not None and len(path) > 0:
+                self._start_goal(goal, path)
+                return self._track_goal(obs, world)
+            # Unreachable: drop it and ask again.
+            cands = [c for c in cands if c.region_id != goal.region_id]
+            if goal.region_id is not None:
+                world.invalidate_near(goal.centroid if goal.centroid is not None else goal.target, 0.1)
+        if self.no_goal_turns < self.config.no_goal_turns:
+            self.no_goal_turns += 1
+            return Action.TURN_LEFT
+        self.trace.stop_reason = "no frontier left"
+        return Action.STOP
+
+    def _start_goal(self, goal: ExplorationGoal, path: NDArray[np.float64]) -> None:
+        self.goal = goal
+        self.path = path
+        self.controller.set_path(path)
+        self.steps_on_goal = 0
+        self.stalls_on_goal = 0
+        self.no_goal_turns = 0
+        self.stall.reset()
+        self.trace.goals.append(goal)
+        self.mode = Mode.TRACK_GOAL
+        log.debug("goal %s (%s) at %s", goal.region_id, goal.reason, goal.target)
+
+    def _abandon_goal(self, world: WorldModel, why: str) -> None:
+        if self.goal is not None:
+            where = self.goal.centroid if self.goal.centroid is not None else self.goal.target
+            world.invalidate_near(where, self.config.invalidation_radius)
+            log.debug("abandon goal %s: %s", self.goal.region_id, why)
+        self.goal = None
+        self.mode = Mode.SELECT_GOAL
+
+    # -- goal tracking ----------------------------------------------------
+    def _track_goal(self, obs: Observation, world: WorldModel) -> Action:
+        assert self.goal is not None
+        self.steps_on_goal += 1
+        if self.steps_on_goal > self.config.max_steps_per_goal:
+            self._abandon_goal(world, "step cap")
+            return self._select_goal(obs, world)
+        if self.goal.region_id is not None and world.regions_changed and self.goal.region_id not in set(
+            world.region_ids().tolist()
+        ):
+            # The frontier was explored on the way: choose again with the new evidence.
+            self.goal = None
+            self.mode = Mode.SELECT_GOAL
+            return self._select_goal(obs, world)
+        if self.stall.update(obs.agent_position):
+            self.stalls_on_goal += 1
+            if self.stalls_on_goal >= self.config.max_stalls_per_goal:
+                self._abandon_goal(world, "stalled")
+            self.queue.extend(self.controller_config.recovery_actions)
+            self.stall.reset()
+            self.path = None
+            return self.queue.popleft()
+        if self.path is None or self.steps_on_goal % self.config.replan_every == 0:
+            path = self.planner.plan(obs.agent_position, self.goal.target)
+            if path is None:
+                self._abandon_goal(world, "unreachable")
+                return self._select_goal(obs, world)
+            self.path = path
+            self.controller.set_path(path)
+        action = self.controller.act(obs.agent_position, obs.agent_yaw)
+        if self.controller.arrived:
+            return self._on_arrival(obs, world)
+        return action
+
+    def _on_arrival(self, obs: Observation, world: WorldModel) -> Action:
+        goal = self.goal
+        assert goal is not None
+        world.invalidate_near(goal.centroid if goal.centroid is not None else goal.target,
+                              self.config.invalidation_radius)
+        self.goal = None
+        self.mode = Mode.SELECT_GOAL
+        if self.config.look_at_preferred_bin and goal.preferred_direction is not None:
+            turns = turn_actions_towards(obs.agent_yaw, goal.preferred_direction, self.controller_config)
+            if turns:
+                self.queue.extend(turns[1:])
+                return turns[0]
+        return self._select_goal(obs, world)
+
+    # -- detection and approach ------------------------------------------
+    def _is_rejected(self, point: NDArray[np.float64]) -> bool:
+        r = self.config.rejected_radius
+        return any(np.linalg.norm((point - q)[[0, 2]]) <= r for q in self.rejected)
+
+    def _check_detection(self, obs: Observation, world: WorldModel) -> None:
+        det = world.detection
+        if det is None or self.mode in (Mode.DONE, Mode.VERIFY):
+            return
+        point = det.estimated_point()
+        if self.mode is Mode.APPROACH:
+            # Refine the target while it stays in view (closer views reproject better).
+            if det.hit and det.depth_valid and not self._is_rejected(point):
+                self.target_point = point
+            return
+        if not det.fired or self._is_rejected(point):
+            return
+        self.on_candidate(obs, world, point)
+
+    def on_candidate(self, obs: Observation, world: WorldModel, point: NDArray[np.float64]) -> None:
+        """The detector fired at ``point`` (3,): approach it (R2F-VLN verifies first)."""
+        self.begin_approach(point)
+
+    def begin_approach(self, point: NDArray[np.float64]) -> None:
+        self.queue.clear()
+        self.target_point = point
+        self.trace.target_point = point
+        self.approach_steps = 0
+        self.path = None
+        self.mode = Mode.APPROACH
+
+    def reject_candidate(self, point: NDArray[np.float64]) -> None:
+        """Remember ``point`` (3,) as a wrong target and go back to exploring."""
+        self.rejected.append(np.asarray(point, dtype=np.float64))
+        self.target_point = None
+        self.mode = Mode.SELECT_GOAL
+
+    def _approach(self, obs: Observation, world: WorldModel) -> Action:
+        assert self.target_point is not None
+        self.approach_steps += 1
+        dist = float(np.linalg.norm((self.target_point - obs.agent_position)[[0, 2]]))
+        if dist <= self.config.stop_distance:
+            self.trace.stop_reason = "target reached"
+            return Action.STOP
+        if self.approach_steps > self.config.max_approach_steps:
+            self.reject_candidate(self.target_point)
+            return self._select_goal(obs, world)
+        if self.path is None or self.approach_steps % self.config.replan_every == 0:
+            self.path = self.planner.plan(obs.agent_position, self.target_point)
+            if self.path is None:
+                if dist <= self.config.accept_distance:
+                    self.trace.stop_reason = "target reached (unreachable surface)"
+                    return Action.STOP
+                self.reject_candidate(self.target_point)
+                return self._select_goal(obs, world)
+            self.controller.set_path(self.path)
+        action = self.controller.act(obs.agent_position, obs.agent_yaw)
+        if self.controller.arrived:
+            if dist <= self.config.accept_distance:
+                self.trace.stop_reason = "target reached (path end)"
+                return Action.STOP
+            # The path ends short of the target: face it and look again.
+            turns = turn_actions_towards(obs.agent_yaw, self.target_point - obs.agent_position,
+                                         self.controller_config)
+            self.reject_candidate(self.target_point)
+            if turns:
+                self.queue.extend(turns[1:])
+                return turns[0]
+            return self._select_goal(obs, world)
+        return action
+
+    def _verify(self, obs: Observation, world: WorldModel) -> Action:  # pragma: no cover - VLN only
+        raise NotImplementedError(f"{self.name} has no verification stage")

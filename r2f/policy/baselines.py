@@ -1,0 +1,76 @@
+"""Baselines with R2F's perception, detector and controller; only goal selection differs.
+
+* ``nearest-frontier``: Yamauchi's geometric exploration, the closest frontier by path length.
+* ``value-map``: VLFM-style; the image-level query similarity is painted over the field of
+  view into a 2D value map (confidence weighted) and the frontier of highest value wins.
+* ``random``: a uniformly random reachable frontier (seeded).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from r2f.planning.backends import PlannerBackend
+from r2f.planning.config import ControllerConfig
+from r2f.policy.base import Candidate, ExplorationGoal, FrontierNavigationPolicy
+from r2f.policy.config import PolicyConfig
+from r2f.policy.r2f_policy import nearest_goal
+from r2f.types import Observation
+from r2f.world import WorldModel
+
+
+class NearestFrontierPolicy(FrontierNavigationPolicy):
+    """Closest reachable frontier first (geometric only)."""
+
+    name = "nearest-frontier"
+
+    def choose_goal(
+        self, obs: Observation, world: WorldModel, candidates: list[Candidate]
+    ) -> ExplorationGoal | None:
+        return nearest_goal(candidates)
+
+
+class ValueMapPolicy(FrontierNavigationPolicy):
+    """Frontier with the highest value in a VLFM-style 2D value map."""
+
+    name = "value-map"
+    needs_value_map = True
+
+    def choose_goal(
+        self, obs: Observation, world: WorldModel, candidates: list[Candidate]
+    ) -> ExplorationGoal | None:
+        if not candidates:
+            return None
+        if world.value_map is None:
+            raise RuntimeError("value-map policy needs a world model built with use_value_map=True")
+        values = world.value_map.value_at(np.stack([c.centroid for c in candidates]))
+        if not np.any(values > 0):
+            return nearest_goal(candidates)
+        # Stable argmax: ties go to the nearer frontier (candidates are sorted nearest first).
+        i = int(np.argmax(values))
+        c = candidates[i]
+        return ExplorationGoal(c.target, c.region_id, c.centroid, score=float(values[i]), reason="value")
+
+
+class RandomFrontierPolicy(FrontierNavigationPolicy):
+    """A uniformly random reachable frontier."""
+
+    name = "random"
+
+    def __init__(
+        self,
+        planner: PlannerBackend,
+        config: PolicyConfig | None = None,
+        controller_config: ControllerConfig | None = None,
+        seed: int = 0,
+    ) -> None:
+        self.rng = np.random.default_rng(seed)
+        super().__init__(planner, config, controller_config)
+
+    def choose_goal(
+        self, obs: Observation, world: WorldModel, candidates: list[Candidate]
+    ) -> ExplorationGoal | None:
+        if not candidates:
+            return None
+        c = candidates[int(self.rng.integers(len(candidates)))]
+        return ExplorationGoal(c.target, c.region_id, c.centroid, reason="random")

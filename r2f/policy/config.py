@@ -1,0 +1,48 @@
+"""Settings of the frontier-navigation state machine shared by R2F and the baselines."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass
+class PolicyConfig:
+    """State-machine thresholds. Defaults follow the paper; see ``authors_policy_config``."""
+
+    initial_spin: bool = True
+    """Turn a full circle at the start of an episode to seed the map and the ray frontiers
+    (turns add no path length, so SPL is unaffected)."""
+    goal_snap_max: float = 2.0
+    """A region whose centroid lies farther than this (m) from its projection onto the
+    navigable surface is skipped (authors' code: 2 m)."""
+    min_goal_distance: float = 0.5
+    """Regions whose projected goal is closer than this (m) to the agent are skipped: the
+    agent is already there, the region just has not been invalidated yet."""
+    max_steps_per_goal: int = 80
+    """Give up on a frontier goal (and invalidate it) after this many steps (authors' code: 80)."""
+    replan_every: int = 10
+    """Replan the path to the current goal every this many steps (the map changes)."""
+    max_stalls_per_goal: int = 2
+    """Invalidate a goal after this many stalls on the way to it (authors' code: 2)."""
+    invalidation_radius: float = 1.0
+    """Frontier regions within this radius (m) of a reached goal are invalidated (paper: 1.0 m)."""
+    look_at_preferred_bin: bool = True
+    """On arrival at a semantic goal, turn toward the direction of its best bin."""
+    stop_distance: float = 0.9
+    """STOP once the agent is within this planar distance (m) of the detected target point."""
+    accept_distance: float = 1.3
+    """When the approach path ends farther than ``stop_distance`` from the target point, STOP
+    anyway if within this distance (the target's surface is hard to reach); else keep exploring."""
+    max_approach_steps: int = 60
+    """Give up an approach (reject the candidate, resume exploring) after this many steps."""
+    rejected_radius: float = 1.0
+    """A detection within this distance (m) of a rejected candidate does not retrigger."""
+    no_goal_turns: int = 24
+    """With no frontier left, look around for this many turns before terminating with STOP."""
+    max_planning_candidates: int = 8
+    """At most this many candidate goals are tried (projection + planning) per selection."""
+
+
+def authors_policy_config() -> PolicyConfig:
+    """The released R2F code's policy constants (see ../shared/REFERENCE.md)."""
+    return PolicyConfig(initial_spin=False, max_steps_per_goal=80, max_stalls_per_goal=2)

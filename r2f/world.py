@@ -1,0 +1,156 @@
+"""The agent's world model: perception and mapping, updated once per step.
+
+Everything a policy may read lives here: the dense feature map of the current
+frame, the log-odds occupancy map, frontier regions with stable ids, the
+Semantic Ray Frontiers memory, the goal detector's state and (for the
+VLFM-style baseline) a 2D value map. Nothing here reads simulator ground
+truth; the ``label`` encoder's use of the rendered semantic image is the
+encoder's business (see :mod:`r2f.perception.label`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from r2f.mapping.config import MappingConfig
+from r2f.mapping.frontiers import FrontierExtractor
+from r2f.mapping.occupancy import OccupancyMap
+from r2f.mapping.ray_frontiers import RayFrontierConfig, SemanticRayFrontiers
+from r2f.mapping.regions import FrontierRegions
+from r2f.mapping.value_map import ValueMap, ValueMapConfig
+from r2f.perception.base import DenseEncoder
+from r2f.policy.detector import Detection, DetectorConfig, GoalDetector
+from r2f.types import FeatureMap, Observation
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class WorldConfig:
+    """Settings of the per-step perception and mapping pipeline."""
+
+    n_map: int = 5
+    """Frontier extraction and region synchronisation period in steps (paper: N_map = 5)."""
+    mapping: MappingConfig = field(default_factory=MappingConfig)
+    """Occupancy, frontier and region settings."""
+    ray_frontiers: RayFrontierConfig = field(default_factory=RayFrontierConfig)
+    """Semantic Ray Frontier settings."""
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
+    """Dense goal detector settings (its ``tau_g`` is overridden by ``detector_tau_g``)."""
+    detector_tau_g: float | None = None
+    """Detection threshold; None takes the encoder's calibrated ``tau_g`` (0.14 is a SigLIP value)."""
+    value_map: ValueMapConfig = field(default_factory=ValueMapConfig)
+    """Value-map settings (only used by the ``value-map`` baseline)."""
+    seed: int = 0
+    """Seed of the ray subsampling."""
+
+
+@dataclass
+class StepTimings:
+    """Wall time (s) of the phases of the last step."""
+
+    encode: float = 0.0
+    integrate: float = 0.0
+    frontiers: float = 0.0
+    ray_frontiers: float = 0.0
+    detect: float = 0.0
+    value_map: float = 0.0
+
+
+class WorldModel:
+    """Perception + mapping state of one episode (see module docstring)."""
+
+    def __init__(
+        self, config: WorldConfig, encoder: DenseEncoder, *, use_value_map: bool = False
+    ) -> None:
+        self.config = config
+        self.encoder = encoder
+        self.use_value_map = use_value_map
+        self.timings = StepTimings()
+        self.query = ""
+        self.query_embedding = np.zeros(encoder.dim, dtype=np.float32)
+        self.floor_y = 0.0
+        self.steps = 0
+        self.features: FeatureMap | None = None
+        self.detection: Detection | None = None
+        self.regions_changed = False
+        self._reset_state()
+
+    def _reset_state(self) -> None:
+        cfg = self.config
+        self.occupancy = OccupancyMap(cfg.mapping)
+        self.frontier_extractor = FrontierExtractor(cfg.mapping)
+        self.regions = FrontierRegions(cfg.mapping)
+        self.ray_frontiers = SemanticRayFrontiers(cfg.ray_frontiers, rng=np.random.default_rng(cfg.seed))
+        tau_g = cfg.detector_tau_g if cfg.detector_tau_g is not None else self.encoder.thresholds.tau_g
+        self.detector = GoalDetector(dataclasses.replace(cfg.detector, tau_g=tau_g))
+        self.value_map = ValueMap(cfg.value_map) if self.use_value_map else None
+        self.frontier_points = np.zeros((0, 3))
+
+    def reset(self, query: str, first_obs: Observation) -> None:
+        """Start a new episode for ``query`` (a target phrase), with the agent standing at ``first_obs``."""
+        self.query = query
+        self.query_embedding = self.encoder.encode_text([query])[0]
+        self.floor_y = float(first_obs.agent_position[1])
+        self.steps = 0
+        self.features = None
+        self.detection = None
+        self._reset_state()
+
+    # -- per step ---------------------------------------------------------
+    def update(self, obs: Observation) -> None:
+        """Integrate one frame: encode, map, (every N_map steps) frontiers, ray frontiers, detect."""
+        obs.validate()
+        t = self.timings
+        t0 = time.perf_counter()
+        self.features = self.encoder.encode_image(obs)
+        t1 = time.perf_counter()
+        self.occupancy.integrate(obs.depth, obs.intrinsics, obs.pose)
+        self.regions.mark_visited(obs.agent_position)
+        t2 = time.perf_counter()
+        self.regions_changed = False
+        if self.steps % self.config.n_map == 0:
+            self.recompute_frontiers()
+        t3 = time.perf_counter()
+        self.ray_frontiers.accumulate(obs, self.features, self.regions.ids(), self.regions.centroids())
+        t4 = time.perf_counter()
+        self.detection = self.detector.update(obs, self.features, self.query_embedding)
+        t5 = time.perf_counter()
+        if self.value_map is not None:
+            self.value_map.update(obs, self.features, self.query_embedding)
+        t6 = time.perf_counter()
+        t.encode, t.integrate, t.frontiers = t1 - t0, t2 - t1, t3 - t2
+        t.ray_frontiers, t.detect, t.value_map = t4 - t3, t5 - t4, t6 - t5
+        self.steps += 1
+
+    def recompute_frontiers(self) -> None:
+        """Extract frontier voxels, re-cluster regions and carry ray-frontier memory across."""
+        self.frontier_points = self.frontier_extractor.extract(self.occupancy, self.floor_y)
+        update = self.regions.update(self.frontier_points)
+        self.ray_frontiers.sync(self.regions.ids(), self.regions.centroids(), merged_into=update.merged_into)
+        self.regions_changed = True
+
+    # -- queries for policies ---------------------------------------------
+    def region_ids(self) -> NDArray[np.int64]:
+        """Ids (M,) of the current valid frontier regions."""
+        return self.regions.ids()
+
+    def region_centroids(self) -> NDArray[np.float64]:
+        """Centroids (M, 3) of the current valid frontier regions, in ``region_ids`` order."""
+        return self.regions.centroids()
+
+    def invalidate_near(self, point: NDArray[np.float64], radius: float | None = None) -> None:
+        """Invalidate frontier regions near ``point`` (3,) (reached or unreachable goals)."""
+        self.regions.invalidate_near(point, radius)
+        self.ray_frontiers.sync(self.regions.ids(), self.regions.centroids())
+
+    def navigability_grid(self) -> tuple[NDArray[np.uint8], NDArray[np.float64], float, float]:
+        """2D grid of the own map for the ``map`` planner: (classes, origin_xz, resolution, floor_y)."""
+        grid = self.occupancy.navigability_2d(self.floor_y)
+        return grid.classes, grid.origin_xz, grid.resolution, self.floor_y
