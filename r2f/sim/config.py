@@ -1,0 +1,189 @@
+"""Configuration of the built-in simulator: scene building, rendering, navigation, agent.
+
+Every threshold of :mod:`r2f.sim` lives here as a dataclass field whose
+default is the paper's value (``../shared/REFERENCE.md``), unless the field's
+docstring says otherwise. Named presets reproduce other protocols:
+
+* ``paper``: 640x480, hfov 79, camera 1.25 m, radius 0.18 m, forward 0.25 m,
+  turn 15 deg, r_max 3.5 m, no sliding.
+* ``authors_code``: the authors' released code: hfov 90, radius 0.1 m,
+  turn 10 deg, sliding on.
+* ``habitat``: habitat-lab ObjectNav HM3D: hfov 79, camera 0.88 m, radius
+  0.18 m, turn 30 deg, depth 5.0 m, no sliding.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+
+@dataclass
+class SceneConfig:
+    """How a ProcTHOR-schema house becomes geometry."""
+
+    wall_thickness: float = 0.02
+    """Each wall copy is moved ``wall_thickness / 2`` (m) off the wall line towards
+    its own room (exterior walls: away from the house), so the two copies of an
+    interior wall never share a plane and each room sees its own wall colour."""
+
+    default_wall_height: float = 2.5
+    """Ceiling height (m) of a room none of whose walls gives a height."""
+
+    floor_obstacle_max_base: float = 0.1
+    """An object is a floor obstacle only if its box bottom is at most this high (m)
+    above the floor: items on furniture (children) are inside their parent's footprint."""
+
+    wall_mounted_categories: tuple[str, ...] = (
+        "Painting",
+        "Television",
+        "Mirror",
+        "LightSwitch",
+        "Window",
+        "Poster",
+    )
+    """Object types mounted on walls; never floor obstacles even when low."""
+
+    closed_door_openness: float = 0.0
+    """A door whose ``openness`` is at or below this value is closed: its hole is
+    filled with a door panel (an obstacle) instead of left open."""
+
+    door_panel_thickness: float = 0.04
+    """Thickness (m) of the panel that fills a closed door's hole."""
+
+    hole_wall_tolerance: float = 0.05
+    """A door/window hole is cut into every wall lying within this distance (m) of
+    the hole's wall line (both copies of an interior wall, the exterior copy)."""
+
+
+@dataclass
+class RenderConfig:
+    """Camera and shading of the ray-cast renderer."""
+
+    width: int = 640
+    """Image width (pixels)."""
+
+    height: int = 480
+    """Image height (pixels)."""
+
+    hfov_deg: float = 79.0
+    """Horizontal field of view (degrees)."""
+
+    r_max: float = 3.5
+    """Depth range (m): z-depth beyond it is written as ``inf`` (semantics are not clipped)."""
+
+    r_min: float = 0.0
+    """Minimum depth (m): returns closer than this are written as ``nan`` (invalid);
+    0 keeps every return."""
+
+    ambient: float = 0.45
+    """Ambient share of the Lambert shading (0..1)."""
+
+    light_direction: tuple[float, float, float] = (0.35, 1.0, 0.55)
+    """World direction *towards* the key light (normalised on use); shading is
+    two-sided: ``ambient + (1 - ambient) * |n . l|``."""
+
+    sky_color: tuple[int, int, int] = (200, 220, 255)
+    """RGB of pixels whose ray hits nothing (through a window, outside)."""
+
+    n_threads: int = 0
+    """Threads of the Open3D ray caster; 0 uses every core (``os.cpu_count()``)."""
+
+
+@dataclass
+class NavConfig:
+    """The navigable grid (the built-in equivalent of Habitat's navmesh)."""
+
+    resolution: float = 0.05
+    """Grid cell size (m)."""
+
+    agent_radius: float = 0.18
+    """Radius (m) of the agent's cylindrical body."""
+
+    agent_height: float = 1.5
+    """Height (m) of the agent's body: geometry lower than this blocks it."""
+
+    step_height: float = 0.05
+    """Door holes whose bottom is at most this high (m) above the floor can be walked through."""
+
+    clearance_margin: float | None = None
+    """Extra clearance (m) a cell centre needs beyond ``agent_radius`` to be navigable.
+    ``None`` uses one ``resolution``, which guarantees that every point within a
+    navigable cell (and on a motion sampled at half-cell spacing) keeps the full
+    radius from every wall and obstacle."""
+
+    border: float = 0.5
+    """Margin (m) of the grid around the house's floor."""
+
+    max_snap_distance: float = 5.0
+    """``snap_to_navigable`` looks this far (m) for a navigable cell; it raises
+    ``ValueError`` when none is found."""
+
+    path_simplify: bool = True
+    """Simplify ``shortest_path`` waypoints by line-of-sight shortcuts on the grid."""
+
+    geodesic_cache_size: int = 16
+    """How many single-source distance fields ``geodesic_distance`` keeps (LRU)."""
+
+    @property
+    def margin(self) -> float:
+        """Effective clearance margin (m)."""
+        return self.resolution if self.clearance_margin is None else self.clearance_margin
+
+
+@dataclass
+class AgentConfig:
+    """Discrete actions and the camera rig."""
+
+    forward_step: float = 0.25
+    """``move_forward`` distance (m)."""
+
+    turn_deg: float = 15.0
+    """``turn_left`` / ``turn_right`` angle (degrees)."""
+
+    camera_height: float = 1.25
+    """Camera height (m) above the agent's base."""
+
+    allow_sliding: bool = False
+    """On collision, slide along the obstacle instead of stopping at contact."""
+
+    snap_start: bool = True
+    """Snap a start position that is not navigable to the nearest navigable point
+    (counted in ``BuiltinSimulator.start_snap_distance``) instead of raising."""
+
+
+@dataclass
+class SimConfig:
+    """Everything the built-in simulator needs."""
+
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    render: RenderConfig = field(default_factory=RenderConfig)
+    nav: NavConfig = field(default_factory=NavConfig)
+    agent: AgentConfig = field(default_factory=AgentConfig)
+
+    @classmethod
+    def preset(cls, name: str) -> SimConfig:
+        """A named preset: ``paper``, ``authors_code`` or ``habitat``."""
+        if name == "paper":
+            return cls()
+        if name == "authors_code":
+            return cls(
+                render=RenderConfig(hfov_deg=90.0),
+                nav=NavConfig(agent_radius=0.1),
+                agent=AgentConfig(turn_deg=10.0, camera_height=1.25, allow_sliding=True),
+            )
+        if name == "habitat":
+            return cls(
+                render=RenderConfig(hfov_deg=79.0, r_max=5.0, r_min=0.5),
+                nav=NavConfig(agent_radius=0.18),
+                agent=AgentConfig(turn_deg=30.0, camera_height=0.88, allow_sliding=False),
+            )
+        raise ValueError(f"unknown simulator preset {name!r}; choose one of {PRESETS}")
+
+    def replace(self, **changes: object) -> SimConfig:
+        """A copy with top-level sections replaced."""
+        return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
+
+
+PRESETS: tuple[str, ...] = ("paper", "authors_code", "habitat")
+"""Names accepted by :meth:`SimConfig.preset`."""
