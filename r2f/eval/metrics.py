@@ -222,7 +222,7 @@ def false_positive_stop(
 
 
 def _disc_offsets(radius: float, spacing: float) -> NDArray[np.float64]:
-    n = math.floor(radius / spacing)
+    n = math.floor(radius / spacing + 1e-9)
     r = np.arange(-n, n + 1, dtype=np.float64) * spacing
     dx, dz = np.meshgrid(r, r, indexing="ij")
     keep = np.hypot(dx, dz) <= radius + 1e-9
@@ -238,20 +238,25 @@ def success_points(
     """Navigable floor points (M, 3) within planar ``radius`` of some goal centre.
 
     The disc around each goal centre is sampled on a ``spacing`` grid at the
-    floor height of the goal's nearest navigable point; a simulator with a
-    vectorised ``navigable_mask(points (N, 3)) -> (N,) bool`` is used through
-    it, otherwise ``is_navigable`` is called per point.
+    floor height of the goal's nearest navigable point (a goal with none
+    within the simulator's snapping range adds no points); a simulator with a
+    vectorised ``navigable_points(points (N, 3)) -> (N,) bool`` (as
+    :class:`r2f.sim.navigation.NavGrid`) is used through it, otherwise
+    ``is_navigable`` is called per point.
     """
     pts = goal_positions(goals)
     offsets = _disc_offsets(radius, spacing)
     out = []
     for g in pts:
-        floor_y = float(np.asarray(sim.snap_to_navigable(g), dtype=np.float64).reshape(3)[1])
+        try:
+            floor_y = float(np.asarray(sim.snap_to_navigable(g), dtype=np.float64).reshape(3)[1])
+        except ValueError:
+            continue
         cand = np.empty((len(offsets), 3))
         cand[:, 0] = g[0] + offsets[:, 0]
         cand[:, 1] = floor_y
         cand[:, 2] = g[2] + offsets[:, 1]
-        mask_fn: Callable[[NDArray[np.float64]], Any] | None = getattr(sim, "navigable_mask", None)
+        mask_fn: Callable[[NDArray[np.float64]], Any] | None = getattr(sim, "navigable_points", None)
         if mask_fn is not None:
             mask = np.asarray(mask_fn(cand), dtype=bool).reshape(len(cand))
         else:

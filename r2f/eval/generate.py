@@ -1,0 +1,615 @@
+"""ObjectNav and VLN episode generation on ProcTHOR-schema houses.
+
+The generator needs, per house, a :class:`GenerationWorld`: the object
+instances (category, centre, size, room), room types, a navigation oracle
+(geodesic distances and navigability, see
+:class:`r2f.eval.metrics.NavigationOracle`) and a sampler of start points on
+the largest navigable component. :func:`builtin_world` builds one from the
+built-in simulator; tests pass small fake worlds.
+
+ObjectNav: an episode targets a category; its goals are all instances of the
+category in the house; the start is kept when ``L*`` (geodesic distance to the
+nearest navigable point within the success radius of a goal) lies in
+``[min_geodesic, max_geodesic]``.
+
+VLN: the target is one instance that has at least one *distractor* (an
+instance of the same category elsewhere in the house) and at least one
+*distinctive landmark*: an object type within ``landmark_radius`` of the
+target that no distractor has within the same radius. The instruction names
+the target and up to three distinctive landmarks in one of several phrasings.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import re
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from r2f.eval.episodes import save_episodes
+from r2f.eval.metrics import NavigationOracle, geodesic_distance_to_points, success_points
+from r2f.geometry import yaw_to_quaternion
+from r2f.types import Episode, Goal
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "DEFAULT_CATEGORIES",
+    "INSTRUCTION_TEMPLATES",
+    "EpisodeGenConfig",
+    "GenerationWorld",
+    "ObjectLike",
+    "builtin_world",
+    "humanize",
+    "make_episodes",
+    "make_objectnav_episodes",
+    "make_vln_episodes",
+    "objectnav_episodes_for_world",
+    "vln_episodes_for_world",
+]
+
+DEFAULT_CATEGORIES: Mapping[str, tuple[str, ...]] = {
+    "chair": ("Chair", "ArmChair"),
+    "bed": ("Bed",),
+    "toilet": ("Toilet",),
+    "sofa": ("Sofa",),
+    "plant": ("HousePlant",),
+    "tv": ("Television",),
+}
+"""Episode category -> ProcTHOR object types (the paper's six ObjectNav categories)."""
+
+_NON_LANDMARKS = frozenset(
+    {"floor", "wall", "ceiling", "door", "doorway", "doorframe", "window", "lightswitch", "stairs"}
+)
+
+_NAME_OVERRIDES: Mapping[str, tuple[str, ...]] = {
+    "armchair": ("armchair",),
+    "houseplant": ("plant", "house plant"),
+    "television": ("tv", "television"),
+    "countertop": ("countertop", "counter"),
+    "tvstand": ("tv stand",),
+    "garbagecan": ("trash can", "garbage can"),
+    "sofa": ("sofa", "couch"),
+    "shelvingunit": ("shelving unit", "shelf"),
+}
+
+_ROOM_NAMES: Mapping[str, str] = {"livingroom": "living room", "bedroom": "bedroom", "bathroom": "bathroom"}
+
+
+def humanize(name: str, rng: np.random.Generator | None = None) -> str:
+    """A ProcTHOR type or room name in plain words: ``ArmChair`` -> ``armchair``,
+    ``HousePlant`` -> ``plant``, ``Television`` -> ``tv`` / ``television``,
+    ``DiningTable`` -> ``dining table``. With ``rng``, a seeded choice among synonyms."""
+    key = name.replace(" ", "").replace("_", "").lower()
+    options = _NAME_OVERRIDES.get(key)
+    if options is None:
+        if key in _ROOM_NAMES:
+            return _ROOM_NAMES[key]
+        words = re.sub(r"(?<=[a-z0-9])(?=[A-Z])|(?<=[A-Z])(?=[A-Z][a-z])", " ", name.replace("_", " "))
+        return " ".join(words.lower().split())
+    if rng is None or len(options) == 1:
+        return options[0]
+    return options[int(rng.integers(len(options)))]
+
+
+def _article(word: str) -> str:
+    return "an" if word[:1].lower() in "aeiou" else "a"
+
+
+def _join(items: Sequence[str]) -> str:
+    if len(items) == 1:
+        return items[0]
+    if len(items) == 2:
+        return f"{items[0]} and {items[1]}"
+    return ", ".join(items[:-1]) + f", and {items[-1]}"
+
+
+@dataclass(frozen=True)
+class _Template:
+    name: str
+    text: str
+    n_landmarks: int  # 0 = any number (uses {l_list})
+    needs_room: bool = False
+
+
+INSTRUCTION_TEMPLATES: tuple[_Template, ...] = (
+    _Template("list", "{attrs}{target} near the {l_list}", 0),
+    _Template("located", "{attrs}{target} located near the {l_list}", 0),
+    _Template("next_to", "the {target} next to the {l1}", 1),
+    _Template("beside", "find the {target} that is beside {a_l1} {l1}", 1),
+    _Template("room", "go to the {target} in the {room} with {a_l1} {l1} nearby", 1, needs_room=True),
+    _Template("close_two", "navigate to the {attrs}{target} close to the {l1} and the {l2}", 2),
+    _Template("looking", "I am looking for the {target} by the {l1}", 1),
+    _Template("has", "head to the {attrs}{target} that has {a_l1} {l1} next to it", 1),
+    _Template("around", "the {target} with the {l1} and {l2} around it", 2),
+)
+"""VLN instruction phrasings; ``{l_list}`` takes 1-3 landmarks, ``{l1}``/``{l2}`` exactly those."""
+
+
+@dataclass(frozen=True)
+class EpisodeGenConfig:
+    """Episode generation settings.
+
+    Attributes:
+        categories: episode category -> object types counted as that category.
+        min_geodesic: shortest accepted L* (m).
+        max_geodesic: longest accepted L* (m).
+        success_radius: planar success radius (m) used for L* (paper: 1.5).
+        success_point_spacing: grid spacing (m) of the success-region sampling.
+        max_start_tries: start samples tried per episode before giving up on it.
+        landmark_radius: VLN: planar centre distance (m) within which an object is a landmark.
+        min_landmark_size: VLN: smallest largest-box-side (m) of a landmark (drops small items).
+        min_distractor_separation: VLN: a same-category instance closer than this (m)
+            to the target is "the same place", not a distractor.
+        max_instruction_landmarks: VLN: at most this many landmarks are named.
+        size_attribute_ratio: VLN: footprint area ratio to all distractors above which
+            the target is called "large" (below its inverse, "small").
+    """
+
+    categories: Mapping[str, tuple[str, ...]] = field(default_factory=lambda: dict(DEFAULT_CATEGORIES))
+    min_geodesic: float = 2.0
+    max_geodesic: float = 25.0
+    success_radius: float = 1.5
+    success_point_spacing: float = 0.1
+    max_start_tries: int = 200
+    landmark_radius: float = 2.0
+    min_landmark_size: float = 0.3
+    min_distractor_separation: float = 3.0
+    max_instruction_landmarks: int = 3
+    size_attribute_ratio: float = 1.3
+
+    def category_of(self, object_type: str) -> str | None:
+        """Episode category of an object type (case-insensitive), if any."""
+        t = object_type.lower()
+        for cat, types in self.categories.items():
+            if t in (x.lower() for x in types):
+                return cat
+        return None
+
+
+class ObjectLike(Protocol):
+    """What the generator reads of an object instance (:class:`r2f.sim.scene.SceneObject` fits)."""
+
+    object_id: str
+    category: str
+    asset_id: str
+    center: NDArray[np.float64]
+    size: NDArray[np.float64]
+    room_id: str | None
+
+
+@dataclass
+class GenerationWorld:
+    """One house as the generator sees it.
+
+    Attributes:
+        objects: object instances.
+        rooms: room id -> room type (ProcTHOR ``roomType``).
+        nav: navigation oracle (geodesic distance, navigability, snapping).
+        sample_start: draws a navigable start (3,) on the largest navigable
+            component from the generator it is given.
+    """
+
+    objects: Sequence[ObjectLike]
+    rooms: Mapping[str, str]
+    nav: NavigationOracle
+    sample_start: Callable[[np.random.Generator], NDArray[np.float64]]
+
+
+WorldLoader = Callable[[str], GenerationWorld]
+
+
+def builtin_world(scene_ref: str) -> GenerationWorld:
+    """:class:`GenerationWorld` of a house (scene ref) on the built-in navigable grid."""
+    from r2f.sim.navigation import NavGrid
+    from r2f.sim.procthor import load_scene
+
+    scene = load_scene(scene_ref)
+    grid = NavGrid(scene)
+    oracle = GridOracle(grid)
+    return GenerationWorld(
+        objects=[o for o in scene.objects if o.category != "Door"],
+        rooms={r.room_id: r.room_type for r in scene.rooms},
+        nav=oracle,
+        sample_start=oracle.sample_largest_component,
+    )
+
+
+class GridOracle:
+    """:class:`NavigationOracle` over a :class:`r2f.sim.navigation.NavGrid` that answers
+    one-to-many geodesic queries from a single distance field (fast for the
+    hundreds of success points per goal)."""
+
+    def __init__(self, grid: Any) -> None:
+        self.grid = grid
+        self._largest: NDArray[np.int64] | None = None
+
+    def geodesic_distance(self, a: Any, b: Any) -> float:
+        targets = np.asarray(b, dtype=np.float64).reshape(-1, 3)
+        if len(targets) == 0:
+            return math.inf
+        g = self.grid
+        field = g.distance_field(a)
+        nav = g.navigable_points(targets)
+        best = math.inf
+        if nav.any():
+            cells = g.world_to_cell(targets[nav])
+            best = float(field[cells[:, 0], cells[:, 1]].min())
+        if not nav.all():  # off-grid targets: the grid's own snapping semantics
+            best = min(best, float(g.geodesic_distance(a, targets[~nav])))
+        return best
+
+    def snap_to_navigable(self, p: Any) -> NDArray[np.float64]:
+        return np.asarray(self.grid.snap_to_navigable(p), dtype=np.float64)
+
+    def is_navigable(self, p: Any) -> bool:
+        return bool(self.grid.is_navigable(p))
+
+    def navigable_points(self, points: Any) -> NDArray[np.bool_]:
+        return np.asarray(self.grid.navigable_points(points), dtype=bool)
+
+    def sample_largest_component(self, rng: np.random.Generator) -> NDArray[np.float64]:
+        """A navigable cell centre (3,) of the largest connected component, uniformly."""
+        g = self.grid
+        if self._largest is None:
+            self._largest = np.argwhere(g.components == g.largest_component)
+            if len(self._largest) == 0:
+                raise ValueError("the scene has no navigable floor")
+        cell = self._largest[int(rng.integers(len(self._largest)))]
+        return np.asarray(g.cell_to_world(cell[None])[0], dtype=np.float64)
+
+
+# --------------------------------------------------------------------------- shared helpers
+
+
+def _planar(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
+    return float(math.hypot(a[0] - b[0], a[2] - b[2]))
+
+
+def _goal(o: ObjectLike, category: str) -> Goal:
+    return Goal(str(o.object_id), str(o.asset_id), category, np.asarray(o.center, dtype=np.float64).copy())
+
+
+@dataclass
+class _Target:
+    goals: list[Goal]
+    per_goal_points: list[NDArray[np.float64]]
+    points: NDArray[np.float64]
+
+
+def _target(world: GenerationWorld, goals: list[Goal], cfg: EpisodeGenConfig) -> _Target | None:
+    per = [
+        success_points(world.nav, g.position[None], cfg.success_radius, cfg.success_point_spacing)
+        for g in goals
+    ]
+    pts = np.concatenate(per) if per else np.zeros((0, 3))
+    if len(pts) == 0:
+        return None
+    return _Target(goals, per, pts)
+
+
+def _sample_start(
+    world: GenerationWorld, target: _Target, rng: np.random.Generator, cfg: EpisodeGenConfig
+) -> tuple[NDArray[np.float64], dict[str, Any]] | None:
+    """A start with L* in range and the episode's info, or ``None`` after ``max_start_tries``."""
+    for _ in range(cfg.max_start_tries):
+        start = np.asarray(world.sample_start(rng), dtype=np.float64).reshape(3)
+        if min(_planar(start, g.position) for g in target.goals) <= cfg.success_radius:
+            continue
+        d = geodesic_distance_to_points(world.nav, start, target.points)
+        if not (cfg.min_geodesic <= d <= cfg.max_geodesic):
+            continue
+        per = [geodesic_distance_to_points(world.nav, start, p) for p in target.per_goal_points]
+        closest = target.goals[int(np.argmin(per))]
+        info = {
+            "geodesic_distance": float(d),
+            "euclidean_distance": float(min(np.linalg.norm(g.position - start) for g in target.goals)),
+            "closest_goal_object_id": closest.object_id,
+        }
+        return start, info
+    return None
+
+
+def _scene_id_for(houses_file: Path, index: int, out_file: Path) -> str:
+    rel = os.path.relpath(houses_file.resolve(), out_file.resolve().parent)
+    return f"{Path(rel).as_posix()}#{index}"
+
+
+def _count_houses(houses_file: Path) -> int:
+    from r2f.sim.procthor import count_houses
+
+    return count_houses(houses_file)
+
+
+# --------------------------------------------------------------------------- objectnav
+
+
+def objectnav_episodes_for_world(
+    world: GenerationWorld,
+    scene_id: str,
+    n: int,
+    rng: np.random.Generator,
+    config: EpisodeGenConfig | None = None,
+    id_prefix: str = "",
+) -> list[Episode]:
+    """Up to ``n`` ObjectNav episodes in one house, categories taken in a seeded round robin."""
+    cfg = config or EpisodeGenConfig()
+    targets: dict[str, _Target] = {}
+    for cat in cfg.categories:
+        goals = [_goal(o, cat) for o in world.objects if cfg.category_of(o.category) == cat]
+        if not goals:
+            continue
+        t = _target(world, goals, cfg)
+        if t is None:
+            log.info("%s: no navigable point within %.2f m of any %s", scene_id, cfg.success_radius, cat)
+            continue
+        targets[cat] = t
+    order = [str(c) for c in rng.permutation(sorted(targets))] if targets else []
+    episodes: list[Episode] = []
+    k = 0
+    while len(episodes) < n and order:
+        cat = order[k % len(order)]
+        got = _sample_start(world, targets[cat], rng, cfg)
+        if got is None:
+            lo, hi = cfg.min_geodesic, cfg.max_geodesic
+            log.info("%s: no start with L* in [%g, %g] m for %s", scene_id, lo, hi, cat)
+            order.remove(cat)
+            continue
+        start, info = got
+        episodes.append(
+            Episode(
+                episode_id=f"{id_prefix}{len(episodes)}",
+                scene_id=scene_id,
+                start_position=start,
+                start_rotation=yaw_to_quaternion(float(rng.uniform(-math.pi, math.pi))),
+                object_category=cat,
+                goals=targets[cat].goals,
+                info=info,
+            )
+        )
+        k += 1
+    return episodes
+
+
+# --------------------------------------------------------------------------- vln
+
+
+def _landmarks(
+    o: ObjectLike, objects: Sequence[ObjectLike], cfg: EpisodeGenConfig, category: str
+) -> set[str]:
+    """Landmark types within ``landmark_radius`` of ``o`` (not of ``category``, large enough)."""
+    c = np.asarray(o.center, dtype=np.float64)
+    out = set()
+    for p in objects:
+        if p is o or p.category.lower() in _NON_LANDMARKS or cfg.category_of(p.category) == category:
+            continue
+        size = np.asarray(p.size, dtype=np.float64)
+        if size.size and float(size.max()) < cfg.min_landmark_size:
+            continue
+        if _planar(c, np.asarray(p.center, dtype=np.float64)) <= cfg.landmark_radius:
+            out.add(p.category)
+    return out
+
+
+def _footprint_area(o: ObjectLike) -> float:
+    s = np.asarray(o.size, dtype=np.float64).reshape(-1)
+    return float(s[0] * s[2]) if s.size >= 3 else 0.0
+
+
+def _instruction(
+    target: ObjectLike,
+    distractors: Sequence[ObjectLike],
+    landmarks: list[str],
+    room: str | None,
+    rng: np.random.Generator,
+    cfg: EpisodeGenConfig,
+) -> tuple[str, str, list[str]]:
+    """(instruction, template name, landmark words used)."""
+    n_lm = int(rng.integers(1, min(cfg.max_instruction_landmarks, len(landmarks)) + 1))
+    chosen = [landmarks[i] for i in sorted(rng.choice(len(landmarks), size=n_lm, replace=False))]
+    words = [humanize(t, rng) for t in chosen]
+    usable = [
+        t
+        for t in INSTRUCTION_TEMPLATES
+        if (t.n_landmarks == 0 or t.n_landmarks == len(words)) and (room is not None or not t.needs_room)
+    ]
+    tpl = usable[int(rng.integers(len(usable)))]
+    attrs = ""
+    area = _footprint_area(target)
+    others = [_footprint_area(d) for d in distractors]
+    if area > 0 and others and all(a > 0 for a in others):
+        if area >= cfg.size_attribute_ratio * max(others):
+            attrs = "large "
+        elif area * cfg.size_attribute_ratio <= min(others):
+            attrs = "small "
+    target_word = humanize(target.category, rng)
+    text = tpl.text.format(
+        attrs=attrs,
+        target=target_word,
+        l_list=_join(words),
+        l1=words[0],
+        l2=words[1] if len(words) > 1 else "",
+        a_l1=_article(words[0]),
+        room=room or "",
+    )
+    return text, tpl.name, chosen
+
+
+def vln_episodes_for_world(
+    world: GenerationWorld,
+    scene_id: str,
+    n: int,
+    rng: np.random.Generator,
+    config: EpisodeGenConfig | None = None,
+    id_prefix: str = "",
+) -> list[Episode]:
+    """Up to ``n`` VLN episodes in one house (see the module docstring for target rules)."""
+    cfg = config or EpisodeGenConfig()
+    objs = list(world.objects)
+    candidates: list[tuple[ObjectLike, str, list[ObjectLike], list[str]]] = []
+    for o in objs:
+        cat = cfg.category_of(o.category)
+        if cat is None:
+            continue
+        c = np.asarray(o.center, dtype=np.float64)
+        distractors = [
+            d
+            for d in objs
+            if d is not o
+            and cfg.category_of(d.category) == cat
+            and _planar(c, np.asarray(d.center, dtype=np.float64)) >= cfg.min_distractor_separation
+        ]
+        if not distractors:
+            continue
+        own = _landmarks(o, objs, cfg, cat)
+        theirs: set[str] = set()
+        for d in distractors:
+            theirs |= _landmarks(d, objs, cfg, cat)
+        distinctive = sorted(own - theirs)
+        if distinctive:
+            candidates.append((o, cat, distractors, distinctive))
+    if not candidates:
+        log.info("%s: no VLN target (needs a distractor and a distinctive landmark)", scene_id)
+        return []
+    order = list(rng.permutation(len(candidates)))
+    episodes: list[Episode] = []
+    k = 0
+    while len(episodes) < n and order:
+        ci = int(order[k % len(order)])
+        o, cat, distractors, distinctive = candidates[ci]
+        goal = _goal(o, cat)
+        t = _target(world, [goal], cfg)
+        got = _sample_start(world, t, rng, cfg) if t is not None else None
+        if got is None:
+            order.remove(ci)
+            continue
+        start, info = got
+        room_type = world.rooms.get(o.room_id) if o.room_id is not None else None
+        room = humanize(room_type) if room_type else None
+        text, tpl, used = _instruction(o, distractors, distinctive, room, rng, cfg)
+        info.update(
+            {
+                "target_object_id": goal.object_id,
+                "landmarks": used,
+                "template": tpl,
+                "distractors": [
+                    {"object_id": str(d.object_id), "position": [float(x) for x in d.center]}
+                    for d in distractors
+                ],
+            }
+        )
+        episodes.append(
+            Episode(
+                episode_id=f"{id_prefix}{len(episodes)}",
+                scene_id=scene_id,
+                start_position=start,
+                start_rotation=yaw_to_quaternion(float(rng.uniform(-math.pi, math.pi))),
+                object_category=cat,
+                goals=[goal],
+                instruction_text=text,
+                info=info,
+            )
+        )
+        k += 1
+    return episodes
+
+
+# --------------------------------------------------------------------------- files
+
+
+def _make(
+    task: Literal["objectnav", "vln"],
+    houses_file: str | os.PathLike[str],
+    out_file: str | os.PathLike[str],
+    n_per_house: int,
+    seed: int,
+    config: EpisodeGenConfig,
+    world_loader: WorldLoader | None,
+    houses: Sequence[int] | None,
+) -> list[Episode]:
+    if n_per_house < 1:
+        raise ValueError(f"n_per_house must be >= 1, got {n_per_house}")
+    hf, of = Path(houses_file), Path(out_file)
+    if not hf.is_file():
+        raise FileNotFoundError(f"houses file {hf} does not exist")
+    loader = world_loader or builtin_world
+    indices = list(houses) if houses is not None else list(range(_count_houses(hf)))
+    per_world = objectnav_episodes_for_world if task == "objectnav" else vln_episodes_for_world
+    episodes: list[Episode] = []
+    for i in indices:
+        world = loader(f"{hf}#{i}")
+        rng = np.random.default_rng([seed, i])
+        eps = per_world(world, _scene_id_for(hf, i, of), n_per_house, rng, config, id_prefix=f"{i}-")
+        if len(eps) < n_per_house:
+            log.warning("house %d: %d of %d %s episodes", i, len(eps), n_per_house, task)
+        episodes.extend(eps)
+    if not episodes:
+        raise RuntimeError(f"no {task} episode could be generated from {hf}")
+    save_episodes(episodes, of, task=task)
+    return episodes
+
+
+def make_objectnav_episodes(
+    houses_file: str | os.PathLike[str],
+    out_file: str | os.PathLike[str],
+    n_per_house: int = 6,
+    seed: int = 0,
+    categories: Mapping[str, tuple[str, ...]] | None = None,
+    *,
+    config: EpisodeGenConfig | None = None,
+    world_loader: WorldLoader | None = None,
+    houses: Sequence[int] | None = None,
+) -> list[Episode]:
+    """Generate ObjectNav episodes for every house of ``houses_file`` and write ``out_file``.
+
+    Episode ids are ``<house index>-<k>``; ``scene_id`` is the houses file's
+    path relative to ``out_file``'s folder plus ``#<index>``. Each house uses
+    its own generator seeded by ``(seed, index)``.
+    """
+    cfg = config or EpisodeGenConfig()
+    if categories is not None:
+        cfg = EpisodeGenConfig(**{**cfg.__dict__, "categories": dict(categories)})
+    return _make("objectnav", houses_file, out_file, n_per_house, seed, cfg, world_loader, houses)
+
+
+def make_vln_episodes(
+    houses_file: str | os.PathLike[str],
+    out_file: str | os.PathLike[str],
+    n_per_house: int = 5,
+    seed: int = 0,
+    categories: Mapping[str, tuple[str, ...]] | None = None,
+    *,
+    config: EpisodeGenConfig | None = None,
+    world_loader: WorldLoader | None = None,
+    houses: Sequence[int] | None = None,
+) -> list[Episode]:
+    """Generate VLN episodes (VLN-Game schema) for every house and write ``out_file``."""
+    cfg = config or EpisodeGenConfig()
+    if categories is not None:
+        cfg = EpisodeGenConfig(**{**cfg.__dict__, "categories": dict(categories)})
+    return _make("vln", houses_file, out_file, n_per_house, seed, cfg, world_loader, houses)
+
+
+def make_episodes(
+    houses_file: str | os.PathLike[str],
+    out_file: str | os.PathLike[str],
+    task: Literal["objectnav", "vln"] = "objectnav",
+    per_house: int | None = None,
+    seed: int = 0,
+) -> list[Episode]:
+    """Entry point of ``r2f episodes make HOUSES --out FILE [--task] [--per-house] [--seed]``.
+
+    ``per_house`` defaults to the paper's 6 (ObjectNav) / 5 (VLN) per scene.
+    """
+    if task == "objectnav":
+        return make_objectnav_episodes(houses_file, out_file, per_house or 6, seed)
+    if task == "vln":
+        return make_vln_episodes(houses_file, out_file, per_house or 5, seed)
+    raise ValueError(f"task must be 'objectnav' or 'vln', got {task!r}")
