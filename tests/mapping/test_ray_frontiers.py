@@ -327,3 +327,26 @@ def test_empty_inputs() -> None:
         srf.scores(np.ones(4))
     srf.reset()
     assert not srf.has_evidence(1)
+
+
+def test_two_vanished_regions_fold_into_a_new_id() -> None:
+    rng = np.random.default_rng(21)
+    dim = 6
+    obs_list, fm_list, ids, cents = _random_scene(rng, dim, n_regions=10)
+    srf = SemanticRayFrontiers(RayFrontierConfig(max_rays=200, tau_perp=2.0), rng=4)
+    for o, f in zip(obs_list, fm_list, strict=True):
+        srf.accumulate(o, f, ids, cents)
+    a, b = [int(i) for i in ids if srf.has_evidence(int(i))][:2]
+    exp: dict[int, tuple[np.ndarray, float]] = {}
+    for rid in (a, b):
+        for bb, mu, w in zip(*srf.bin_means(rid), strict=True):
+            s, ww = exp.get(int(bb), (np.zeros(dim), 0.0))
+            exp[int(bb)] = (s + mu * w, ww + w)
+    srf.sync(np.array([5000]), np.zeros((1, 3)), merged_into={a: 5000, b: 5000})
+    bins, means, wts = srf.bin_means(5000)
+    assert bins.tolist() == sorted(exp)
+    for bb, mu, w in zip(bins, means, wts, strict=True):
+        s, ww = exp[int(bb)]
+        assert w == pytest.approx(ww)
+        np.testing.assert_allclose(mu, s / ww, atol=1e-9)
+    assert not srf.has_evidence(a) and not srf.has_evidence(b)
