@@ -49,7 +49,7 @@ class GridWorld:
 
     def _cell(self, p: ArrayLike) -> tuple[int, int]:
         q = np.asarray(p, dtype=np.float64).reshape(3)
-        return int(round(q[0] / self.res)), int(round(q[2] / self.res))
+        return math.floor(q[0] / self.res + 0.5), math.floor(q[2] / self.res + 0.5)
 
     def _in(self, i: int, j: int) -> bool:
         return 0 <= i < self.free.shape[0] and 0 <= j < self.free.shape[1]
@@ -81,7 +81,7 @@ class GridWorld:
 
 def open_room(x_m: float, z_m: float, res: float = 0.1, vectorised: bool = False) -> GridWorld:
     """An obstacle-free rectangle [0, x_m] x [0, z_m]."""
-    nx, nz = int(round(x_m / res)) + 1, int(round(z_m / res)) + 1
+    nx, nz = math.floor(x_m / res + 0.5) + 1, math.floor(z_m / res + 0.5) + 1
     return GridWorld(np.ones((nx, nz), dtype=bool), res, vectorised)
 
 
@@ -104,8 +104,10 @@ class FakeSim(GridWorld):
         )
 
     def reset(self, episode: Episode) -> Observation:
-        self.state = AgentState(np.asarray(episode.start_position, dtype=np.float64).copy(),
-                                quaternion_to_yaw(episode.start_rotation))
+        self.state = AgentState(
+            np.asarray(episode.start_position, dtype=np.float64).copy(),
+            quaternion_to_yaw(episode.start_rotation),
+        )
         return self._obs()
 
     def step(self, action: Action) -> Observation:
