@@ -96,19 +96,33 @@ class ControllerConfig:
     """Angle (deg) of one TURN_LEFT / TURN_RIGHT (must match the simulator)."""
 
     heading_tolerance_deg: float | None = None
-    """Turn toward the next waypoint while the heading error exceeds this (deg);
-    None means half a turn step, so the residual error is the smallest the
-    discrete turns allow."""
+    """Turn toward the next waypoint while the heading error exceeds this (deg).
+    None means two thirds of a turn step (10 deg at 15 deg turns): with exactly
+    half a step the quantised heading flips sides at every bit of drift (on an
+    U-shaped 9.5 m test path from 40 start headings, 34 turns per run at 7.5 deg
+    against 21 at 10 deg, the same path deviation)."""
+
+    lateral_tolerance: float = 0.15
+    """Also move forward (instead of turning) while the waypoint lies ahead and
+    within this lateral distance (m) of the heading line; this stops the
+    left/right chatter that a pure angle tolerance causes near a waypoint
+    that the agent's quantised headings cannot point at exactly. 0 disables."""
 
     reach_radius: float = 0.2
     """An intermediate waypoint counts as passed within this planar distance (m)."""
+
+    pass_radius: float = 0.35
+    """An intermediate waypoint this close (m) that the agent has already passed
+    (it lies behind the agent along the next segment) is dropped too, so the
+    agent never turns back for a waypoint it just missed by a little."""
 
     goal_radius: float = 0.25
     """``arrived`` is set within this planar distance (m) of the final waypoint."""
 
     overshoot_guard: bool = True
-    """Do not move forward if the step would end farther from the final waypoint
-    than now while already within ``forward_step`` of it (stop short instead)."""
+    """Declare arrival (instead of moving forward) when, facing the final
+    waypoint, one more step would end no closer to it: the closest the action
+    space allows (matters only when ``goal_radius`` < ``forward_step`` / 2)."""
 
     stall_window: int = 15
     """Number of steps over which stall progress is measured (authors' code: 15)."""
@@ -130,7 +144,10 @@ class ControllerConfig:
     @property
     def tolerance_rad(self) -> float:
         """Heading tolerance in radians (see ``heading_tolerance_deg``)."""
-        deg = self.turn_angle_deg / 2.0 if self.heading_tolerance_deg is None else self.heading_tolerance_deg
+        if self.heading_tolerance_deg is None:
+            deg = self.turn_angle_deg * 2.0 / 3.0
+        else:
+            deg = self.heading_tolerance_deg
         return math.radians(deg)
 
 
