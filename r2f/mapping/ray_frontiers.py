@@ -19,8 +19,9 @@ Association (per ray with unit world direction ``d`` from camera position
   one are worth one of the other; ties go to the lowest region index).
 
 Storage is sparse over (region, bin) pairs: one row per occupied pair holding
-the weighted feature sum (float64, so the mean is exact up to float64
-rounding), the weight sum and the weighted sum of ray directions. A row is
+the weighted feature sum (float64 running sum; each frame's contribution of
+at most ``max_rays`` unit vectors is summed in float32 first, relative error
+~1e-6), the weight sum (float64) and the weighted sum of ray directions. A row is
 looked up through a dense ``(slots, n_bins)`` table, where a slot is an
 internal index given to a region id the first time it is seen. Region ids are
 the mapping module's stable ids; :meth:`SemanticRayFrontiers.sync` keeps the
