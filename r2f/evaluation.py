@@ -33,8 +33,9 @@ def agent_config_for(sim_config: SimConfig, policy: str, planning: str = "navmes
     r_max = sim_config.render.r_max
     cfg.world.ray_frontiers = dataclasses.replace(cfg.world.ray_frontiers, r_max=r_max, seed=seed)
     cfg.world.detector = dataclasses.replace(cfg.world.detector, r_max=r_max)
-    cfg.world.mapping = dataclasses.replace(cfg.world.mapping, r_max=r_max)
-    cfg.world.seed = seed
+    cfg.world.mapping = dataclasses.replace(
+        cfg.world.mapping, occupancy=dataclasses.replace(cfg.world.mapping.occupancy, r_max=r_max)
+    )
     return cfg
 
 

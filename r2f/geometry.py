@@ -80,7 +80,7 @@ def unproject_depth(
     pts_cam = rays * depth[..., None]
     r = pose[:3, :3].astype(np.float32)
     t = pose[:3, 3].astype(np.float32)
-    return pts_cam @ r.T + t
+    return (pts_cam @ r.T + t).astype(np.float32)
 
 
 def world_directions(

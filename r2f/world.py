@@ -47,8 +47,6 @@ class WorldConfig:
     """Detection threshold; None takes the encoder's calibrated ``tau_g`` (0.14 is a SigLIP value)."""
     value_map: ValueMapConfig = field(default_factory=ValueMapConfig)
     """Value-map settings (only used by the ``value-map`` baseline)."""
-    seed: int = 0
-    """Seed of the ray subsampling."""
 
 
 @dataclass
@@ -87,7 +85,7 @@ class WorldModel:
         self.occupancy = OccupancyMap(cfg.mapping)
         self.frontier_extractor = FrontierExtractor(cfg.mapping)
         self.regions = FrontierRegions(cfg.mapping)
-        self.ray_frontiers = SemanticRayFrontiers(cfg.ray_frontiers, rng=np.random.default_rng(cfg.seed))
+        self.ray_frontiers = SemanticRayFrontiers(cfg.ray_frontiers)
         tau_g = cfg.detector_tau_g if cfg.detector_tau_g is not None else self.encoder.thresholds.tau_g
         self.detector = GoalDetector(dataclasses.replace(cfg.detector, tau_g=tau_g))
         self.value_map = ValueMap(cfg.value_map) if self.use_value_map else None
@@ -153,4 +151,4 @@ class WorldModel:
     def navigability_grid(self) -> tuple[NDArray[np.uint8], NDArray[np.float64], float, float]:
         """2D grid of the own map for the ``map`` planner: (classes, origin_xz, resolution, floor_y)."""
         grid = self.occupancy.navigability_2d(self.floor_y)
-        return grid.classes, grid.origin_xz, grid.resolution, self.floor_y
+        return grid.grid.astype(np.uint8), grid.origin, grid.resolution, self.floor_y
