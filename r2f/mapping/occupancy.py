@@ -1,0 +1,385 @@
+"""Log-odds occupancy voxel map over an unbounded world (block-hashed, grown on demand).
+
+The map is a pool of ``B**3`` voxel blocks (``B = OccupancyConfig.block_size``)
+allocated the first time a measurement touches them, plus a small dense index
+of block coordinates over the bounding box of the observed blocks (4 bytes per
+block). Memory is therefore bounded by observed space at block granularity.
+
+Voxel ``(ix, iy, iz)`` spans ``[i * s, (i + 1) * s)`` on each world axis
+(``s = voxel_size``); its centre is ``(i + 0.5) * s``. World frame Y up.
+
+Inverse sensor model (one posed depth image, :meth:`OccupancyMap.integrate`):
+
+* a pixel with finite depth ``d > 0`` marks the voxel holding its surface point
+  occupied (``+log_odds_hit``) and the voxels in front of it along its ray free
+  (``+log_odds_miss``);
+* an ``inf`` pixel (no return within range) marks its ray free up to the
+  Euclidean range ``r_max`` and nothing occupied;
+* ``nan`` (and ``0``) pixels carry no evidence;
+* within one frame each voxel is updated at most once and occupied evidence wins
+  (as OctoMap does); log-odds are clamped to ``[log_odds_min, log_odds_max]``.
+
+Two algorithms give this model (``OccupancyConfig.method``): ``projective``
+(default, measured fastest: every voxel of the camera frustum is projected into
+the image and is free when it lies in front of the pixel it lands on; every pixel
+casts its hit) and ``raycast`` (3D-DDA traversal of every ``ray_stride``-th pixel).
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from r2f.mapping import _kernels as K
+from r2f.mapping.config import OccupancyConfig
+from r2f.types import CameraIntrinsics
+
+log = logging.getLogger(__name__)
+
+
+class VoxelClass(enum.IntEnum):
+    """Classes of :meth:`OccupancyMap.classify` and cells of :class:`NavGrid`."""
+
+    UNKNOWN = 0
+    FREE = 1
+    OCCUPIED = 2
+
+
+@dataclass
+class NavGrid:
+    """A 2D floor-plane navigability grid.
+
+    Attributes:
+        grid: (nx, nz) int8 of :class:`VoxelClass` values; ``grid[i, j]`` is the cell
+            spanning x in ``[origin[0] + i * resolution, ... + resolution)`` and z in
+            ``[origin[1] + j * resolution, ... + resolution)``. FREE: observed free in the
+            band and nothing occupied; OCCUPIED: an obstacle in the band; UNKNOWN: neither.
+        origin: (2,) float64 world (x, z) of the corner of cell (0, 0).
+        resolution: cell size (m), the voxel size.
+        floor_y: the floor height (m) the band was measured from.
+    """
+
+    grid: NDArray[np.int8]
+    origin: NDArray[np.float64]
+    resolution: float
+    floor_y: float
+
+    def world_to_cell(self, points: ArrayLike) -> NDArray[np.int64]:
+        """Cell indices (N, 2) of world points (N, 3) (x, z used); may lie outside the grid."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        return np.floor((p[:, [0, 2]] - self.origin) / self.resolution).astype(np.int64)
+
+    def cell_to_world(self, cells: ArrayLike) -> NDArray[np.float64]:
+        """World points (N, 3) at the centres of cells (N, 2), at ``floor_y``."""
+        c = np.asarray(cells, dtype=np.float64).reshape(-1, 2)
+        xz = self.origin + (c + 0.5) * self.resolution
+        return np.stack([xz[:, 0], np.full(len(c), self.floor_y), xz[:, 1]], axis=-1)
+
+
+class OccupancyMap:
+    """Clamped log-odds voxel map (see the module docstring for the sensor model)."""
+
+    _GRID_MARGIN = 4  # blocks of slack on each side when the block index grows
+
+    def __init__(self, config: OccupancyConfig | None = None) -> None:
+        self.config = config if config is not None else OccupancyConfig()
+        self._shift = int(self.config.block_size).bit_length() - 1
+        self._b3 = self.config.block_size**3
+        self.clear()
+
+    # ----------------------------------------------------------------- state
+    def clear(self) -> None:
+        """Forget everything (all voxels unknown)."""
+        self._grid: NDArray[np.int32] = np.full((1, 1, 1), -1, dtype=np.int32)
+        self._origin = np.zeros(3, dtype=np.int64)
+        self._logodds = np.zeros((0, self._b3), dtype=np.float32)
+        self._coords = np.zeros((0, 3), dtype=np.int64)
+        self._stamp = np.zeros(0, dtype=np.int64)
+        self._n_used = np.zeros(1, dtype=np.int64)
+        self.update_count = 0
+        """Number of :meth:`integrate` calls that changed the map (the block stamps count it)."""
+        self.epoch = getattr(self, "epoch", -1) + 1
+        """Incremented by :meth:`clear`; consumers of :meth:`changed_blocks` re-read everything."""
+
+    @property
+    def voxel_size(self) -> float:
+        return self.config.voxel_size
+
+    @property
+    def block_size(self) -> int:
+        return self.config.block_size
+
+    @property
+    def n_blocks(self) -> int:
+        """Number of allocated blocks."""
+        return int(self._n_used[0])
+
+    def block_coords(self) -> NDArray[np.int64]:
+        """(n_blocks, 3) block coordinates of the allocated blocks, in slot order."""
+        return self._coords[: self.n_blocks]
+
+    def block_log_odds(self) -> NDArray[np.float32]:
+        """(n_blocks, B, B, B) log-odds of the allocated blocks (a view; do not modify)."""
+        b = self.block_size
+        return self._logodds[: self.n_blocks].reshape(-1, b, b, b)
+
+    def changed_blocks(self, since: int) -> NDArray[np.int64]:
+        """Slots of the blocks changed by the updates numbered above ``since`` (see ``update_count``)."""
+        return np.flatnonzero(self._stamp[: self.n_blocks] > since)
+
+    def block_slots(self, bcoords: ArrayLike) -> NDArray[np.int64]:
+        """Pool slots (N,) of block coordinates (N, 3); -1 for blocks not allocated."""
+        bc = np.asarray(bcoords, dtype=np.int64).reshape(-1, 3) - self._origin
+        shape = np.array(self._grid.shape)
+        ok = np.all((bc >= 0) & (bc < shape), axis=1)
+        out = np.full(len(bc), -1, dtype=np.int64)
+        if np.any(ok):
+            g = bc[ok]
+            out[ok] = self._grid[g[:, 0], g[:, 1], g[:, 2]]
+        return out
+
+    def observed_voxel_count(self) -> int:
+        """Number of voxels with any evidence (log-odds not exactly 0)."""
+        return int(np.count_nonzero(self._logodds[: self.n_blocks]))
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the map's arrays (allocated capacity included)."""
+        return int(
+            self._grid.nbytes
+            + self._logodds.nbytes
+            + self._coords.nbytes
+            + self._stamp.nbytes
+            + self._n_used.nbytes
+        )
+
+    # ------------------------------------------------------------ indexing
+    def world_to_index(self, points: ArrayLike) -> NDArray[np.int64]:
+        """Voxel indices (N, 3) int64 of world points (N, 3) (or (3,) -> (1, 3))."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        if not np.all(np.isfinite(p)):
+            raise ValueError("world_to_index: points must be finite")
+        return np.floor(p / self.voxel_size).astype(np.int64)
+
+    def index_to_world(self, idx: ArrayLike) -> NDArray[np.float64]:
+        """World points (N, 3) float64 at the centres of voxels ``idx`` (N, 3)."""
+        i = np.asarray(idx, dtype=np.int64).reshape(-1, 3)
+        return (i.astype(np.float64) + 0.5) * self.voxel_size
+
+    def log_odds_at_index(self, idx: ArrayLike) -> NDArray[np.float32]:
+        """Log-odds (N,) of voxel indices (N, 3); 0 for never-observed voxels."""
+        i = np.ascontiguousarray(np.asarray(idx, dtype=np.int64).reshape(-1, 3))
+        return K.lookup(self._grid, self._origin, self._logodds, self._shift, i)
+
+    def log_odds(self, points: ArrayLike) -> NDArray[np.float32]:
+        """Log-odds (N,) at world points (N, 3)."""
+        return self.log_odds_at_index(self.world_to_index(points))
+
+    def classify_log_odds(self, values: NDArray[np.floating[Any]]) -> NDArray[np.int8]:
+        """:class:`VoxelClass` (int8) of log-odds values (any shape)."""
+        c = self.config
+        out = np.zeros(np.shape(values), dtype=np.int8)
+        out[values < c.tau_free] = VoxelClass.FREE
+        out[values > c.tau_occ] = VoxelClass.OCCUPIED
+        return out
+
+    def classify(self, points: ArrayLike) -> NDArray[np.int8]:
+        """:class:`VoxelClass` (N,) int8 of the voxels holding world points (N, 3)."""
+        return self.classify_log_odds(self.log_odds(points))
+
+    def classify_index(self, idx: ArrayLike) -> NDArray[np.int8]:
+        """:class:`VoxelClass` (N,) int8 of voxel indices (N, 3)."""
+        return self.classify_log_odds(self.log_odds_at_index(idx))
+
+    def observed_voxels(self) -> tuple[NDArray[np.int64], NDArray[np.float32]]:
+        """All voxels with evidence: indices (N, 3) int64 and their log-odds (N,)."""
+        n = self.n_blocks
+        b = self.block_size
+        lo = self._logodds[:n]
+        slot, loc = np.nonzero(lo)
+        lx, rem = np.divmod(loc, b * b)
+        ly, lz = np.divmod(rem, b)
+        idx = self._coords[slot] * b + np.stack([lx, ly, lz], axis=-1)
+        return idx.astype(np.int64), lo[slot, loc]
+
+    # --------------------------------------------------------- integration
+    def integrate(self, depth: ArrayLike, intrinsics: CameraIntrinsics, pose: ArrayLike) -> int:
+        """Fuse one posed depth image into the map.
+
+        Args:
+            depth: (H, W) z-depth in metres; ``inf`` = no return within range (free up
+                to ``r_max``), ``nan`` or 0 = invalid (ignored).
+            intrinsics: pinhole intrinsics of the H x W image.
+            pose: (4, 4) camera-to-world transform, OpenCV camera axes.
+
+        Returns:
+            The number of voxel updates applied.
+
+        Raises:
+            ValueError: naming the problem (wrong shapes, zero-size image, non-finite or
+                non-rigid pose, negative or ``-inf`` depth). The map is left untouched.
+        """
+        d, rot, t = self._validate(depth, intrinsics, pose)
+        neg, dmax = K.scan_depth(d)
+        if neg:
+            raise ValueError(f"depth has {neg} negative (or -inf) pixels; depth must be >= 0, inf or nan")
+        c = self.config
+        max_range = math.inf if c.max_integration_range is None else float(c.max_integration_range)
+        free_range = min(c.r_max, max_range)
+        # Deepest z any evidence can reach: finite returns (bounded by max_range) and
+        # out-of-range rays (Euclidean range free_range, so z <= free_range).
+        zmax = max(free_range, min(float(dmax), max_range))
+        lo, hi = self._frustum_voxel_bounds(intrinsics, rot, t, zmax)
+        self._reserve(lo >> self._shift, hi >> self._shift)
+        vol = np.zeros(tuple(int(v) for v in hi - lo + 1), dtype=np.uint8)
+        stamp_value = self.update_count + 1
+        args = (
+            d, float(intrinsics.fx), float(intrinsics.fy), float(intrinsics.cx), float(intrinsics.cy),
+            rot, t, float(c.voxel_size), float(free_range), float(max_range),
+        )
+        store = (
+            self._grid, self._origin, self._logodds, self._coords, self._stamp,
+            self._n_used, stamp_value, self._shift, lo, vol,
+            np.float32(c.log_odds_hit), np.float32(c.log_odds_miss),
+            np.float32(c.log_odds_min), np.float32(c.log_odds_max),
+        )
+        if c.method == "projective":
+            n = K.integrate_projective(*args, int(c.hit_stride), *store)
+        else:
+            n = K.integrate_raycast(*args, int(c.ray_stride), *store)
+        if n < 0:
+            raise RuntimeError("occupancy map: block pool reservation was too small (bug)")
+        if n:
+            self.update_count = stamp_value
+        return int(n)
+
+    def _validate(
+        self, depth: ArrayLike, intr: CameraIntrinsics, pose: ArrayLike
+    ) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.float64]]:
+        if not isinstance(intr, CameraIntrinsics):
+            raise ValueError(f"intrinsics must be a CameraIntrinsics, got {type(intr).__name__}")
+        d = np.asarray(depth)
+        if d.ndim != 2:
+            raise ValueError(f"depth must be an (H, W) image, got shape {d.shape}")
+        if d.size == 0:
+            raise ValueError(f"depth image is empty (shape {d.shape})")
+        if d.shape != (intr.height, intr.width):
+            raise ValueError(
+                f"depth shape {d.shape} does not match intrinsics (H, W) = {(intr.height, intr.width)}"
+            )
+        if not np.issubdtype(d.dtype, np.floating):
+            raise ValueError(f"depth must be floating point metres, got dtype {d.dtype}")
+        focal = (intr.fx, intr.fy, intr.cx, intr.cy)
+        if not all(math.isfinite(v) for v in focal) or intr.fx <= 0 or intr.fy <= 0:
+            raise ValueError(f"intrinsics must be finite with positive focal lengths, got {intr}")
+        p = np.asarray(pose, dtype=np.float64)
+        if p.shape != (4, 4):
+            raise ValueError(f"pose must be a 4x4 camera-to-world matrix, got shape {p.shape}")
+        if not np.all(np.isfinite(p)):
+            raise ValueError("pose contains non-finite values")
+        rot = np.ascontiguousarray(p[:3, :3])
+        if not np.allclose(rot.T @ rot, np.eye(3), atol=1e-4) or not np.allclose(p[3], [0, 0, 0, 1]):
+            raise ValueError("pose is not a rigid transform (rotation not orthonormal or bad last row)")
+        return np.ascontiguousarray(d, dtype=np.float32), rot, np.ascontiguousarray(p[:3, 3])
+
+    def _frustum_voxel_bounds(
+        self, intr: CameraIntrinsics, rot: NDArray[np.float64], t: NDArray[np.float64], zmax: float
+    ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """Inclusive voxel-index AABB of the view frustum truncated at depth ``zmax``."""
+        us = np.array([-0.5, intr.width - 0.5])
+        vs = np.array([-0.5, intr.height - 0.5])
+        uu, vv = np.meshgrid(us, vs)
+        x = (uu.ravel() - intr.cx) / intr.fx * zmax
+        y = (vv.ravel() - intr.cy) / intr.fy * zmax
+        corners = np.stack([x, y, np.full(4, zmax)], axis=-1) @ rot.T + t
+        pts = np.vstack([corners, t[None]])
+        s = self.voxel_size
+        lo = np.floor(pts.min(axis=0) / s).astype(np.int64) - 1
+        hi = np.floor(pts.max(axis=0) / s).astype(np.int64) + 1
+        return lo, hi
+
+    def _reserve(self, blo: NDArray[np.int64], bhi: NDArray[np.int64]) -> None:
+        """Make the block index cover blocks [blo, bhi] and the pool hold all of them."""
+        glo = self._origin
+        ghi = self._origin + np.array(self._grid.shape) - 1
+        if self.n_blocks == 0 and self._grid.shape == (1, 1, 1) and self._grid[0, 0, 0] < 0:
+            glo, ghi = blo.copy(), blo.copy()  # empty map: forget the placeholder
+            need_new = True
+        else:
+            need_new = bool(np.any(blo < glo) or np.any(bhi > ghi))
+        if need_new:
+            m = self._GRID_MARGIN
+            nlo = np.minimum(glo, blo - m)
+            nhi = np.maximum(ghi, bhi + m)
+            grid = np.full(tuple(int(v) for v in nhi - nlo + 1), -1, dtype=np.int32)
+            if self.n_blocks:
+                off = self._origin - nlo
+                sx, sy, sz = self._grid.shape
+                grid[off[0] : off[0] + sx, off[1] : off[1] + sy, off[2] : off[2] + sz] = self._grid
+            self._grid = grid
+            self._origin = nlo.astype(np.int64)
+            log.debug("block index grown to %s blocks at origin %s", grid.shape, self._origin)
+        need = self.n_blocks + int(np.prod(bhi - blo + 1))
+        cap = self._logodds.shape[0]
+        if need > cap:
+            new_cap = max(need, int(cap * 1.5) + 64)
+            self._grow_pool(new_cap)
+
+    def _grow_pool(self, cap: int) -> None:
+        n = self.n_blocks
+        lo = np.zeros((cap, self._b3), dtype=np.float32)
+        co = np.zeros((cap, 3), dtype=np.int64)
+        st = np.zeros(cap, dtype=np.int64)
+        lo[:n] = self._logodds[:n]
+        co[:n] = self._coords[:n]
+        st[:n] = self._stamp[:n]
+        self._logodds, self._coords, self._stamp = lo, co, st
+
+    def compact(self) -> None:
+        """Trim the block pool's spare capacity to the allocated blocks (frees memory)."""
+        self._grow_pool(self.n_blocks)
+
+    # ----------------------------------------------------------- 2D views
+    def band_index_range(self, floor_y: float, band: tuple[float, float]) -> tuple[int, int]:
+        """Inclusive voxel y-index range whose centres lie in ``floor_y + [band[0], band[1]]``."""
+        if not (math.isfinite(floor_y) and math.isfinite(band[0]) and math.isfinite(band[1])):
+            raise ValueError("floor_y and band must be finite")
+        if band[0] > band[1]:
+            raise ValueError(f"band must be (low, high) with low <= high, got {band}")
+        s = self.voxel_size
+        eps = 1e-6
+        lo = math.ceil((floor_y + band[0]) / s - 0.5 - eps)
+        hi = math.floor((floor_y + band[1]) / s - 0.5 + eps)
+        return lo, hi
+
+    def navigability_2d(self, floor_y: float, band: tuple[float, float] = (0.1, 1.5)) -> NavGrid:
+        """Floor-plane grid (free / obstacle / unknown) for robots without a navmesh.
+
+        A column of voxels (one XZ cell of ``voxel_size``) is OCCUPIED when any voxel
+        whose centre lies in ``floor_y + [band[0], band[1]]`` is occupied, FREE when
+        none is occupied and at least one is free, UNKNOWN otherwise. The grid covers
+        the XZ extent of the allocated blocks.
+        """
+        iy_lo, iy_hi = self.band_index_range(floor_y, band)
+        n = self.n_blocks
+        b = self.block_size
+        if n == 0:
+            return NavGrid(np.zeros((0, 0), dtype=np.int8), np.zeros(2), self.voxel_size, floor_y)
+        co = self._coords[:n]
+        cmin = co.min(axis=0) * b
+        cmax = (co.max(axis=0) + 1) * b
+        nx = int(cmax[0] - cmin[0])
+        nz = int(cmax[2] - cmin[2])
+        c = self.config
+        grid = K.navigability(
+            n, self._coords, self._logodds, self._shift, iy_lo, iy_hi,
+            np.float32(c.tau_free), np.float32(c.tau_occ), int(cmin[0]), int(cmin[2]), nx, nz,
+        )
+        origin = np.array([cmin[0], cmin[2]], dtype=np.float64) * self.voxel_size
+        return NavGrid(grid, origin, self.voxel_size, float(floor_y))
