@@ -124,6 +124,10 @@ class ParserConfig:
         spatial_prepositions: single-word spatial relations.
         spatial_phrases: multi-word spatial relations (matched on the words
             before a landmark, determiners removed).
+        room_words: places (rooms, areas) that are a target only when no object
+            candidate exists ("head to the bathroom; the towel is on the rack" -> towel).
+        relation_prefixes: words joined to the following preposition to form one
+            relation ("next" + "to").
         merge_of_phrases: join "X of Y" into one phrase when "X_of_Y" is a WordNet
             noun ("chest of drawers") or X is in ``of_merge_heads`` ("picture of a
             dog"); otherwise Y is a landmark related to X by "of" ("drawer of the
@@ -163,7 +167,7 @@ class ParserConfig:
         "stand", "wait", "park", "turn", "enter", "explore", "check",
     })  # fmt: skip
     goal_prepositions: frozenset[str] = frozenset({
-        "to", "towards", "toward", "at", "for", "into", "up", "over", "until", "till",
+        "to", "towards", "toward", "at", "for", "into", "up", "over", "until", "till", "by",
     })  # fmt: skip
     spatial_prepositions: frozenset[str] = frozenset({
         "near", "beside", "besides", "by", "under", "underneath", "beneath", "below",
@@ -180,6 +184,16 @@ class ParserConfig:
         "at the back of", "in the back of", "next to", "close to", "near to", "adjacent to",
         "across from", "opposite to", "opposite of", "right next to", "left of", "right of",
     )  # fmt: skip
+    relation_prefixes: frozenset[str] = frozenset({
+        "next", "close", "adjacent", "near", "across", "opposite", "away", "right", "left",
+    })  # fmt: skip
+    room_words: frozenset[str] = frozenset({
+        "room", "kitchen", "bathroom", "bedroom", "living room", "dining room", "hallway", "hall",
+        "corridor", "office", "garage", "laundry", "laundry room", "basement", "attic", "lobby",
+        "foyer", "entryway", "entrance", "balcony", "porch", "patio", "studio", "house", "home",
+        "apartment", "floor", "area", "space", "restroom", "washroom", "lounge", "den", "nursery",
+        "pantry", "staircase", "stairs", "stairway", "landing", "yard", "gym", "library",
+    })  # fmt: skip
     merge_of_phrases: bool = True
     of_merge_heads: frozenset[str] = frozenset({
         "picture", "painting", "photo", "photograph", "poster", "image", "drawing", "portrait",
@@ -337,13 +351,25 @@ class InstructionParser:
         return ensure_wordnet()
 
     def _is_nominal_root(self, tok: Any) -> bool:
-        """A sentence-initial root mis-tagged as a verb ("microwave on top of the counter")."""
-        if tok.dep_ != "ROOT" or tok.pos_ != "VERB" or tok.i != tok.sent.start:
+        """A root noun mis-tagged as a verb ("microwave on top of ...", "tv stand located near ...")."""
+        if tok.dep_ != "ROOT" or tok.pos_ != "VERB":
             return False
-        if tok.lemma_.lower() in self.config.navigation_verbs or tok.lower_ in self.config.navigation_verbs:
+        if any(
+            c.dep_ in ("nsubj", "nsubjpass", "dobj", "aux", "ccomp", "xcomp", "expl") for c in tok.children
+        ):
             return False
-        if any(c.dep_ in ("nsubj", "nsubjpass", "dobj", "aux", "ccomp", "xcomp") for c in tok.children):
-            return False
+        left = [c for c in tok.children if c.i < tok.i]
+        nominal_left = bool(left) and all(
+            c.dep_ in ("det", "amod", "compound", "nummod", "poss") for c in left
+        )
+        if not nominal_left:
+            if tok.i != tok.sent.start:
+                return False
+            if (
+                tok.lemma_.lower() in self.config.navigation_verbs
+                or tok.lower_ in self.config.navigation_verbs
+            ):
+                return False
         return bool(self._wordnet().synsets(tok.lower_, pos="n"))
 
     def _merge_of(self, head: Any, obj: Any) -> bool:
@@ -422,13 +448,11 @@ class InstructionParser:
         words = [prep]
         attach = prep.head
         # "next to", "close to", "across from"
-        if (
-            attach.dep_ in ("advmod", "amod", "prep")
-            and attach.i == prep.i - 1
-            and attach.pos_ in ("ADV", "ADJ", "ADP")
-        ):
-            words.insert(0, attach)
-            attach = attach.head
+        before = doc[prep.i - 1] if prep.i > 0 else None
+        if before is not None and before.lower_ in self.config.relation_prefixes:
+            words.insert(0, before)
+            if attach.i == before.i:
+                attach = attach.head
         # "in front of", "to the left of", "on top of", "at the end of"
         if prep.lower_ == "of" and attach.lower_ in self.config.direction_words and attach.dep_ == "pobj":
             outer = attach.head
@@ -443,10 +467,8 @@ class InstructionParser:
             return False
         if relation in self.config.spatial_phrases:
             return True
-        return (
-            (words[0] in self.config.spatial_prepositions
-            and words[-1] != "of")
-            or (words[-1] in self.config.spatial_prepositions)
+        return (words[0] in self.config.spatial_prepositions and words[-1] != "of") or (
+            words[-1] in self.config.spatial_prepositions
         )
 
     # ------------------------------------------------------------------- parse
@@ -524,15 +546,15 @@ class InstructionParser:
         target_i, rule = self._choose_target(doc, phrases, rel_info)
         target = phrases[target_i]
         relations: list[Relation] = []
+        nav_verbs = {v.i for v in self._top_level_verbs(doc) if self._is_navigation_verb(v)}
         for i, (words, attach) in rel_info.items():
-            if i == target_i:
-                # the target's own preposition is a goal ("go to the bed"), not a relation
-                if words in cfg.goal_prepositions or attach.lemma_.lower() in cfg.navigation_verbs:
-                    continue
-            o = owner(attach)
-            subject = phrases[o] if o is not None and o != i else target
-            if words in cfg.goal_prepositions and attach.lemma_.lower() in cfg.navigation_verbs:
+            # "go to the kitchen", "look for the bed": the goal of a navigation verb, not a relation
+            if attach.i in nav_verbs and (i == target_i or words in cfg.goal_prepositions):
                 continue
+            o = owner(attach)
+            if i == target_i and (o is None or o == i):
+                continue  # "make your way to the bench": no second phrase to relate to
+            subject = phrases[o] if o is not None and o != i else target
             relations.append(Relation(words, phrases[i], subject, self._is_spatial(words)))
         landmarks: list[NounPhrase] = []
         seen_text = {target.text}
@@ -543,6 +565,10 @@ class InstructionParser:
             seen_text.add(p.text)
             landmarks.append(p)
         return ParsedInstruction(target, landmarks, relations, text, False, rule)
+
+    def _is_navigation_verb(self, tok: Any) -> bool:
+        nav = self.config.navigation_verbs
+        return tok.lemma_.lower() in nav or tok.lower_ in nav
 
     def _top_level_verbs(self, doc: Any) -> list[Any]:
         """Verbs of the main clause: the root, its conjuncts and x/ccomp chains."""
@@ -560,15 +586,17 @@ class InstructionParser:
                 )
         return sorted(out, key=lambda t: t.i)
 
-    def _choose_target(
+    def _target_candidates(
         self, doc: Any, phrases: dict[int, NounPhrase], rel_info: dict[int, tuple[str, Any]]
-    ) -> tuple[int, str]:
+    ) -> list[tuple[int, str]]:
+        """Target candidates in rule order (see the module docstring); may repeat."""
         cfg = self.config
+        out: list[tuple[int, str]] = []
         verbs = self._top_level_verbs(doc)
         # 1. object of the last navigation verb
         best: int | None = None
         for v in verbs:
-            if v.lemma_.lower() not in cfg.navigation_verbs and v.lower_ not in cfg.navigation_verbs:
+            if not self._is_navigation_verb(v):
                 continue
             cand: int | None = None
             for c in v.children:
@@ -591,19 +619,19 @@ class InstructionParser:
             if cand is not None:
                 best = cand
         if best is not None:
-            return best, "verb-object"
+            out.append((best, "verb-object"))
         # 2. subject of the main clause (or attr of "there is" / copula)
         for v in verbs:
             for c in v.children:
                 if c.dep_ in ("nsubj", "nsubjpass") and c.i in phrases:
-                    return c.i, "subject"
+                    out.append((c.i, "subject"))
             for c in v.children:
                 if c.dep_ == "attr" and c.i in phrases:
-                    return c.i, "subject"
+                    out.append((c.i, "subject"))
         # 3. root noun of a fragment
         for sent in doc.sents:
             if sent.root.i in phrases:
-                return sent.root.i, "root-noun"
+                out.append((sent.root.i, "root-noun"))
         # 4. first noun phrase before a spatial relation
         order = sorted(phrases)
         rel_starts = sorted(
@@ -615,8 +643,23 @@ class InstructionParser:
             if i in rel_info and self._is_spatial(rel_info[i][0]):
                 continue
             if any(s > i for s in rel_starts):
-                return i, "before-relation"
-        return order[0], "first"
+                out.append((i, "before-relation"))
+                break
+        out.append((order[0], "first"))
+        return out
+
+    def _choose_target(
+        self, doc: Any, phrases: dict[int, NounPhrase], rel_info: dict[int, tuple[str, Any]]
+    ) -> tuple[int, str]:
+        """The first candidate that is not a room ("go to the kitchen, the fridge is ..."),
+        else the first candidate."""
+        cands = self._target_candidates(doc, phrases, rel_info)
+        rooms = self.config.room_words
+        for i, rule in cands:
+            p = phrases[i]
+            if p.head_lemma not in rooms and p.text not in rooms:
+                return i, rule
+        return cands[0]
 
     def parse_or_fallback(self, text: str) -> ParsedInstruction:
         """Like :meth:`parse` but never raises; see the module docstring for the fallback."""
