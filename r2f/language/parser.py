@@ -449,15 +449,16 @@ class InstructionParser:
         attach = prep.head
         # "next to", "close to", "across from"
         before = doc[prep.i - 1] if prep.i > 0 else None
-        if before is not None and before.lower_ in self.config.relation_prefixes:
-            words.insert(0, before)
-            if attach.i == before.i:
-                attach = attach.head
-        # "in front of", "to the left of", "on top of", "at the end of"
         if prep.lower_ == "of" and attach.lower_ in self.config.direction_words and attach.dep_ == "pobj":
+            # "in front of", "to the left of", "on top of", "at the end of"
             outer = attach.head
             words = [t for t in doc[outer.i : prep.i + 1]]
             attach = outer.head
+        elif before is not None and before.lower_ in self.config.relation_prefixes:
+            # "next to", "close to", "across from"
+            words.insert(0, before)
+            if attach.i == before.i:
+                attach = attach.head
         text = " ".join(t.lower_ for t in words)
         return text, attach
 

@@ -1,0 +1,119 @@
+"""Instruction parser with the real spaCy English pipeline."""
+
+from __future__ import annotations
+
+import pytest
+
+from r2f.language.parser import (
+    InstructionParseError,
+    InstructionParser,
+    ParserConfig,
+    load_spacy,
+    parse_instruction,
+    parse_instruction_or_fallback,
+)
+from tests.language.instructions import INSTRUCTION_TABLE, UNPARSABLE
+
+
+def test_table_is_large_and_varied() -> None:
+    assert len(INSTRUCTION_TABLE) >= 30
+    assert len({row[0] for row in INSTRUCTION_TABLE}) == len(INSTRUCTION_TABLE)
+
+
+@pytest.mark.parametrize(("text", "target", "landmarks"), INSTRUCTION_TABLE)
+def test_instruction_table(text: str, target: str, landmarks: list[str]) -> None:
+    parsed = parse_instruction(text)
+    assert parsed.target.text == target
+    assert parsed.landmark_texts == landmarks
+    assert parsed.raw == text
+    assert not parsed.fallback
+
+
+def test_paper_example_details() -> None:
+    p = parse_instruction("king size bed located near the chest drawer, painting, curtain, and pillow")
+    assert p.target.head == "bed"
+    assert p.target.attributes == ("king", "size")
+    assert p.rule == "root-noun"
+    assert [(r.relation, r.anchor.text, r.subject.text if r.subject else None) for r in p.relations] == [
+        ("near", "chest drawer", "king size bed"),
+        ("near", "painting", "king size bed"),
+        ("near", "curtain", "king size bed"),
+        ("near", "pillow", "king size bed"),
+    ]
+    assert all(r.spatial for r in p.relations)
+
+
+@pytest.mark.parametrize(
+    ("text", "relation", "anchor"),
+    [
+        ("Find the chest of drawers to the left of the bed", "to the left of", "bed"),
+        ("There is a wooden chair in front of the desk", "in front of", "desk"),
+        ("microwave on top of the counter", "on top of", "counter"),
+        ("find the brown leather sofa next to the lamp", "next to", "lamp"),
+        ("Stop at the refrigerator in the kitchen", "in", "kitchen"),
+        ("Navigate to the fireplace between the two bookshelves", "between", "two bookshelves"),
+        ("Find the gray armchair in the corner of the living room", "in the corner of", "living room"),
+    ],
+)
+def test_relations_kept(text: str, relation: str, anchor: str) -> None:
+    p = parse_instruction(text)
+    rels = [(r.relation, r.anchor.text) for r in p.relations]
+    assert (relation, anchor) in rels
+    rel = next(r for r in p.relations if r.anchor.text == anchor)
+    assert rel.subject is not None and rel.subject.text == p.target.text
+    assert rel.spatial
+
+
+def test_imperative_is_not_you_or_go() -> None:
+    for text in ("Go to the bed near the window", "find the bed near the window", "Can you go to the bed?"):
+        p = parse_instruction(text)
+        assert p.target.text == "bed", text
+        assert p.rule == "verb-object"
+
+
+def test_plural_landmark_keeps_lemma() -> None:
+    p = parse_instruction("the queen-sized bed with white sheets and a headboard")
+    sheets = p.landmarks[0]
+    assert (sheets.head, sheets.head_lemma, sheets.attributes) == ("sheets", "sheet", ("white",))
+
+
+@pytest.mark.parametrize("text", UNPARSABLE)
+def test_unparsable_raise_clear_error(text: str) -> None:
+    with pytest.raises(InstructionParseError) as err:
+        parse_instruction(text)
+    msg = str(err.value)
+    assert any(k in msg for k in ("empty", "no words", "names no object", "English")), msg
+
+
+@pytest.mark.parametrize("text", UNPARSABLE)
+def test_fallback_never_raises(text: str) -> None:
+    p = parse_instruction_or_fallback(text)
+    assert p.fallback and p.rule == "fallback"
+    assert p.landmarks == [] and p.relations == []
+    stripped = " ".join(text.split()).lower()
+    assert p.target.text == (stripped or ParserConfig().empty_fallback_target)
+
+
+def test_fallback_on_non_string() -> None:
+    p = parse_instruction_or_fallback(None)  # type: ignore[arg-type]
+    assert p.fallback and p.target.text == "object"
+
+
+def test_fallback_passes_good_parses_through() -> None:
+    p = parse_instruction_or_fallback("find the pillow on the sofa")
+    assert not p.fallback and p.target.text == "pillow" and p.landmark_texts == ["sofa"]
+
+
+def test_pipeline_loaded_once() -> None:
+    assert load_spacy() is load_spacy()
+    assert "parser" in load_spacy().pipe_names
+    assert InstructionParser().nlp is load_spacy()
+
+
+def test_config_word_lists_are_respected() -> None:
+    cfg = ParserConfig(direction_words=ParserConfig().direction_words - {"front"})
+    p = InstructionParser(cfg).parse("Please go to the shoe rack near the front door")
+    assert p.landmark_texts == ["front door"]
+    assert parse_instruction("Please go to the shoe rack near the front door").landmark_texts == ["door"]
+    p = InstructionParser(ParserConfig(merge_of_phrases=False)).parse("Find the chest of drawers")
+    assert p.target.text == "chest" and p.landmark_texts == ["drawers"]
