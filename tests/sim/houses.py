@@ -5,7 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-SHARED_HOUSES = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "procthor" / "procthor_tiny_train.jsonl.gz"
+SHARED_HOUSES = (
+    Path(__file__).resolve().parents[2]
+    / ".."
+    / "shared"
+    / "data"
+    / "procthor"
+    / "procthor_tiny_train.jsonl.gz"
+)
 """The shared example houses (absent on machines without the shared data)."""
 
 WALL_H = 2.5
@@ -15,7 +22,9 @@ def _pt(x: float, y: float, z: float) -> dict[str, float]:
     return {"x": x, "y": y, "z": z}
 
 
-def _wall(wid: str, room: str, a: tuple[float, float], b: tuple[float, float], **extra: Any) -> dict[str, Any]:
+def _wall(
+    wid: str, room: str, a: tuple[float, float], b: tuple[float, float], **extra: Any
+) -> dict[str, Any]:
     return {
         "id": wid,
         "roomId": room,
@@ -29,7 +38,9 @@ def _room_walls(room: str, poly: list[tuple[float, float]], tag: str = "") -> li
     out = []
     for i in range(len(poly)):
         a, b = poly[i], poly[(i + 1) % len(poly)]
-        out.append(_wall(f"wall|{room}{tag}|{a[0]:.2f}|{a[1]:.2f}|{b[0]:.2f}|{b[1]:.2f}", f"room|{room}", a, b))
+        out.append(
+            _wall(f"wall|{room}{tag}|{a[0]:.2f}|{a[1]:.2f}|{b[0]:.2f}|{b[1]:.2f}", f"room|{room}", a, b)
+        )
     return out
 
 
@@ -38,7 +49,12 @@ def box_room(w: float = 4.0, d: float = 4.0, objects: list[dict[str, Any]] | Non
     poly = [(0.0, 0.0), (w, 0.0), (w, d), (0.0, d)]
     return {
         "rooms": [
-            {"id": "room|1", "roomType": "LivingRoom", "floorPolygon": [_pt(x, 0, z) for x, z in poly], "children": []}
+            {
+                "id": "room|1",
+                "roomType": "LivingRoom",
+                "floorPolygon": [_pt(x, 0, z) for x, z in poly],
+                "children": [],
+            }
         ],
         "walls": _room_walls("1", poly),
         "doors": [],
@@ -98,7 +114,9 @@ def two_rooms(door_u: tuple[float, float] = (1.0, 2.0), wall0_reversed: bool = F
     }
 
 
-def obj(oid: str, asset: str, x: float, y: float, z: float, yaw_deg: float = 0.0, children: Any = None) -> dict[str, Any]:
+def obj(
+    oid: str, asset: str, x: float, y: float, z: float, yaw_deg: float = 0.0, children: Any = None
+) -> dict[str, Any]:
     """An object record (``position`` = box centre)."""
     o: dict[str, Any] = {
         "id": oid,

@@ -13,7 +13,7 @@ import pytest
 
 from r2f.sim.assets import AssetDatabase, load_asset_database
 from r2f.sim.procthor import count_houses, load_scene, read_house, split_scene_ref, unity_yaw_to_agent_yaw
-from r2f.sim.scene import Scene, points_in_polygon, subtract_holes, triangulate_polygon, polygon_signed_area
+from r2f.sim.scene import Scene, points_in_polygon, polygon_signed_area, subtract_holes, triangulate_polygon
 from tests.sim.houses import SHARED_HOUSES, box_room, obj, two_rooms
 
 
@@ -54,13 +54,13 @@ def test_corrupt_json_names_file_line_and_problem(tmp_path: Path) -> None:
     load_scene(f"{p}#0")
     with pytest.raises(ValueError, match=r"houses\.jsonl\.gz, line 2 \(index 1\): invalid JSON"):
         load_scene(f"{p}#1")
-    with pytest.raises(ValueError, match="index 7 out of range .*3 houses"):
+    with pytest.raises(ValueError, match=r"index 7 out of range .*3 houses"):
         load_scene(f"{p}#7")
     with pytest.raises(ValueError, match="does not exist"):
         load_scene(tmp_path / "missing.json")
     bad = tmp_path / "bad.json"
     bad.write_text("[1, 2")
-    with pytest.raises(ValueError, match="bad.json: invalid JSON"):
+    with pytest.raises(ValueError, match=r"bad\.json: invalid JSON"):
         load_scene(bad)
 
 
@@ -108,7 +108,15 @@ def test_objects_boxes_yaw_children_and_semantics() -> None:
     size = np.asarray(db["Bed_16"].size)
     h = box_room(
         objects=[
-            obj("bed", "Bed_16", 2.0, size[1] / 2, 2.0, yaw_deg=90.0, children=[obj("p", "pillow_3", 2.0, 0.9, 2.0)]),
+            obj(
+                "bed",
+                "Bed_16",
+                2.0,
+                size[1] / 2,
+                2.0,
+                yaw_deg=90.0,
+                children=[obj("p", "pillow_3", 2.0, 0.9, 2.0)],
+            ),
             obj("tv", "Television_1", 0.1, 1.4, 2.0),
         ]
     )
@@ -209,7 +217,7 @@ def test_every_shared_house_loads_renders_and_has_a_navigable_start() -> None:
         # Below the windows the house is closed: every level ray at 0.3 m hits something.
         ang = np.linspace(0.0, 2.0 * math.pi, 72, endpoint=False)
         dirs = np.stack([np.cos(ang), np.zeros_like(ang), np.sin(ang)], axis=1)
-        t, sem = r.cast(np.tile(start + [0.0, 0.3, 0.0], (72, 1)), dirs)
+        t, sem = r.cast(np.tile([*start, 0.0, 0.3, 0.0], (72, 1)), dirs)
         assert np.isfinite(t).all() and (sem >= 0).all(), f"house {i}: a floor-level ray escapes"
         assert np.mean([np.isfinite(fr.depth).mean() for fr in frames]) > 0.2
     # Observed on the 20 shared houses: 19 starts are navigable as given, one (house 13) is 3.5 cm off.

@@ -118,10 +118,25 @@ def test_bad_inputs() -> None:
 def test_presets() -> None:
     assert set(PRESETS) == {"paper", "authors_code", "habitat"}
     p = SimConfig.preset("paper")
-    assert (p.render.width, p.render.height, p.render.hfov_deg, p.agent.camera_height) == (640, 480, 79.0, 1.25)
+    assert (p.render.width, p.render.height, p.render.hfov_deg, p.agent.camera_height) == (
+        640,
+        480,
+        79.0,
+        1.25,
+    )
     a = SimConfig.preset("authors_code")
-    assert (a.render.hfov_deg, a.nav.agent_radius, a.agent.turn_deg, a.agent.allow_sliding) == (90.0, 0.1, 10.0, True)
+    assert (a.render.hfov_deg, a.nav.agent_radius, a.agent.turn_deg, a.agent.allow_sliding) == (
+        90.0,
+        0.1,
+        10.0,
+        True,
+    )
     h = SimConfig.preset("habitat")
-    assert (h.agent.camera_height, h.nav.agent_radius, h.agent.turn_deg, h.render.r_max) == (0.88, 0.18, 30.0, 5.0)
+    assert (h.agent.camera_height, h.nav.agent_radius, h.agent.turn_deg, h.render.r_max) == (
+        0.88,
+        0.18,
+        30.0,
+        5.0,
+    )
     with pytest.raises(ValueError, match="unknown simulator preset"):
         SimConfig.preset("nope")
