@@ -217,7 +217,7 @@ def test_every_shared_house_loads_renders_and_has_a_navigable_start() -> None:
         # Below the windows the house is closed: every level ray at 0.3 m hits something.
         ang = np.linspace(0.0, 2.0 * math.pi, 72, endpoint=False)
         dirs = np.stack([np.cos(ang), np.zeros_like(ang), np.sin(ang)], axis=1)
-        t, sem = r.cast(np.tile([*start, 0.0, 0.3, 0.0], (72, 1)), dirs)
+        t, sem = r.cast(np.tile(start + np.array([0.0, 0.3, 0.0]), (72, 1)), dirs)
         assert np.isfinite(t).all() and (sem >= 0).all(), f"house {i}: a floor-level ray escapes"
         assert np.mean([np.isfinite(fr.depth).mean() for fr in frames]) > 0.2
     # Observed on the 20 shared houses: 19 starts are navigable as given, one (house 13) is 3.5 cm off.
