@@ -57,8 +57,8 @@ __all__ = [
 EPISODES_FILE = "episodes.jsonl"
 SUMMARY_FILE = "summary.json"
 RUN_FILE = "run.json"
-MAX_WORKER_CRASHES = 2
-"""An episode whose worker process dies this many times is recorded as an error."""
+MAX_CRASHES_IN_A_ROW = 3
+"""Isolated reruns that kill their worker this many times in a row abort the run."""
 
 EpisodeRecord = dict[str, Any]
 RunEpisode = Callable[[Episode], Mapping[str, Any]]
@@ -249,6 +249,15 @@ def _write_json_atomic(path: Path, data: Any) -> None:
 # --------------------------------------------------------------------------- pool
 
 
+def _pool(workers: int, run_episode: RunEpisode) -> cf.ProcessPoolExecutor:
+    return cf.ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=mp.get_context("spawn"),
+        initializer=_init_worker,
+        initargs=(run_episode,),
+    )
+
+
 def _run_pool(
     todo: list[Episode],
     run_episode: RunEpisode,
@@ -257,43 +266,60 @@ def _run_pool(
 ) -> None:
     """Run ``todo`` on a spawn process pool, emitting each record as it finishes.
 
-    A worker process that dies takes its in-flight episodes with it; they are
-    retried in a fresh pool, and recorded as errors after
-    :data:`MAX_WORKER_CRASHES` deaths.
+    Each worker holds at most one episode. A worker process that dies breaks
+    the pool and takes the in-flight episodes with it; those suspects are then
+    rerun one at a time in a fresh single-worker pool: one that kills its
+    worker again is recorded as a ``WorkerCrash`` error, the others finish
+    normally. Then the pool restarts for the rest.
     """
     queue: deque[Episode] = deque(todo)
-    crashes: dict[tuple[str, str], int] = {}
-    ctx = mp.get_context("spawn")
+    crashes_in_a_row = 0
     while queue:
-        pool = cf.ProcessPoolExecutor(
-            max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(run_episode,)
-        )
-        in_flight: dict[cf.Future[EpisodeRecord], Episode] = {}
+        suspects: list[Episode] = []
         broken = False
+        pool = _pool(workers, run_episode)
+        in_flight: dict[cf.Future[EpisodeRecord], Episode] = {}
         try:
             while queue or in_flight:
-                while queue and len(in_flight) < 2 * workers and not broken:
+                while queue and len(in_flight) < workers and not broken:
                     ep = queue.popleft()
-                    in_flight[pool.submit(_worker_run, ep)] = ep
+                    try:
+                        in_flight[pool.submit(_worker_run, ep)] = ep
+                    except BrokenProcessPool:
+                        queue.appendleft(ep)
+                        broken = True
+                if not in_flight:
+                    break
                 done, _ = cf.wait(in_flight, return_when=cf.FIRST_COMPLETED)
                 for fut in done:
                     ep = in_flight.pop(fut)
                     try:
                         emit(fut.result())
                     except BrokenProcessPool:
+                        suspects.append(ep)
                         broken = True
-                        key = record_key(ep.scene_id, ep.episode_id)
-                        crashes[key] = crashes.get(key, 0) + 1
-                        if crashes[key] >= MAX_WORKER_CRASHES:
-                            msg = "WorkerCrash: the worker process died on this episode"
-                            emit(_clean(_error_record(ep, msg)))
-                        else:
-                            queue.appendleft(ep)
                 if broken and not in_flight:
-                    log.warning("a worker process died; restarting the pool (%d episodes left)", len(queue))
                     break
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
+        if suspects:
+            log.warning("a worker process died; rerunning %d episode(s) one by one", len(suspects))
+        for ep in suspects:
+            alone = _pool(1, run_episode)
+            try:
+                emit(alone.submit(_worker_run, ep).result())
+                crashes_in_a_row = 0
+            except BrokenProcessPool:
+                log.error("episode %s (%s) kills its worker process", ep.episode_id, ep.scene_id)
+                emit(_clean(_error_record(ep, "WorkerCrash: the worker process died on this episode")))
+                crashes_in_a_row += 1
+                if crashes_in_a_row >= MAX_CRASHES_IN_A_ROW:
+                    raise RuntimeError(
+                        f"{crashes_in_a_row} episodes in a row killed their worker process; the runner "
+                        "itself is probably broken (run with workers=1 to see its error)"
+                    ) from None
+            finally:
+                alone.shutdown(wait=True, cancel_futures=True)
 
 
 # --------------------------------------------------------------------------- public

@@ -33,19 +33,24 @@ class GridWorld:
         ids[cells[:, 0], cells[:, 1]] = np.arange(len(cells))
         self._ids, self._cells = ids, cells
         rows, cols, w = [], [], []
+        free = self.free
         for di, dj in ((1, 0), (0, 1), (1, 1), (1, -1)):
-            for i, j in cells:
-                i2, j2 = i + di, j + dj
-                if not (0 <= i2 < nx and 0 <= j2 < nz) or not self.free[i2, j2]:
-                    continue
-                if di and dj and not (self.free[i2, j] and self.free[i, j2]):
-                    continue
-                d = res * (math.sqrt(2.0) if di and dj else 1.0)
-                rows += [ids[i, j], ids[i2, j2]]
-                cols += [ids[i2, j2], ids[i, j]]
-                w += [d, d]
+            i, j = cells[:, 0], cells[:, 1]
+            i2, j2 = i + di, j + dj
+            ok = (i2 >= 0) & (i2 < nx) & (j2 >= 0) & (j2 < nz)
+            i, j, i2, j2 = i[ok], j[ok], i2[ok], j2[ok]
+            ok = free[i2, j2]
+            if di and dj:
+                ok &= free[i2, j] & free[i, j2]  # no corner cutting
+            i, j, i2, j2 = i[ok], j[ok], i2[ok], j2[ok]
+            d = res * (math.sqrt(2.0) if di and dj else 1.0)
+            rows += [ids[i, j], ids[i2, j2]]
+            cols += [ids[i2, j2], ids[i, j]]
+            w += [np.full(len(i), d)] * 2
         n = len(cells)
-        self._graph = csr_matrix((w, (rows, cols)), shape=(n, n))
+        self._graph = csr_matrix(
+            (np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
+        )
 
     def _cell(self, p: ArrayLike) -> tuple[int, int]:
         q = np.asarray(p, dtype=np.float64).reshape(3)

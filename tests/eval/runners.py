@@ -56,3 +56,8 @@ def build_fake_runner() -> FakeRunner:
     """Factory for :class:`r2f.eval.runner.PerProcess`: records each build in ``BUILT``."""
     BUILT.append(os.getpid())
     return FakeRunner()
+
+
+def dying_factory() -> FakeRunner:
+    """A factory whose worker process dies while building the runner."""
+    os._exit(4)

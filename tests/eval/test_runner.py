@@ -162,17 +162,14 @@ def test_per_process_factory_builds_once() -> None:
 
 
 @pytest.mark.slow
-def test_workers_match_serial_and_survive_a_dead_worker(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_workers_match_serial_and_survive_a_dead_worker(tmp_path: Path) -> None:
     eps = _episodes(8)
     serial = _run(eps, FakeRunner(fail_ids=("2",)), tmp_path / "serial")
     par = _run(eps, PerProcess(_fail_two_factory), tmp_path / "par", workers=2)
     assert par == serial
     pids = {r["pid"] for r in _lines(tmp_path / "par") if r["error"] is None}
     assert os.getpid() not in pids  # the episodes ran in worker processes
-    # A worker that dies on episode 5 is retried, then recorded; the rest finishes.
-    monkeypatch.setattr(runner_mod, "MAX_WORKER_CRASHES", 2)
+    # A worker that dies on episode 5: the suspects are rerun alone, 5 is recorded, the rest finishes.
     s = _run(eps, FakeRunner(die_ids=("5",)), tmp_path / "crash", workers=2)
     recs = {r["episode_id"]: r for r in _lines(tmp_path / "crash")}
     assert sorted(recs) == sorted(e.episode_id for e in eps)
@@ -200,3 +197,11 @@ def test_simulate_episode_on_fake_sim() -> None:
     assert rec["path_length"] == pytest.approx(3.5) and rec["spl"] == pytest.approx(1.0)
     rec = simulate_episode(sim, ep, lambda obs: Action.TURN_LEFT, runner_mod.MetricsConfig(max_steps=20))
     assert not rec["success"] and rec["steps"] == 20 and rec["stopped"] is False
+
+
+@pytest.mark.slow
+def test_workers_that_always_die_abort_the_run(tmp_path: Path) -> None:
+    with pytest.raises(RuntimeError, match="in a row"):
+        _run(_episodes(6), PerProcess(runners.dying_factory), tmp_path, workers=2)
+    recs = _lines(tmp_path)
+    assert len(recs) == 3 and all(r["error"].startswith("WorkerCrash") for r in recs)
