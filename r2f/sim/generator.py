@@ -151,7 +151,8 @@ def _start_pose(
         gx = np.round(xs / g) * g
         gz = np.round(zs / g) * g
         # Grid points whose nearest cell is a start cell (within half a grid cell of it).
-        close = np.hypot(gx - xs, gz - zs) <= 0.5 * cfg.grid_resolution + 1e-9
+        half = 0.5 * cfg.grid_resolution + 1e-9
+        close = (np.abs(gx - xs) <= half) & (np.abs(gz - zs) <= half)
         if close.any():
             pts = np.unique(np.stack([gx[close], gz[close]], axis=1), axis=0)
         else:

@@ -308,8 +308,9 @@ class FurnitureConfig:
     agent_radius: float = 0.18
     """Radius of the agent body the walkable space is kept for (the paper's 0.18 m)."""
 
-    clearance_margin: float = 0.07
-    """Extra clearance added to ``agent_radius`` when checking walkable space."""
+    clearance_margin: float = 0.1
+    """Extra clearance added to ``agent_radius`` when checking walkable space (covers
+    the simulator's wall thickness and its one-cell navigation margin)."""
 
     grid_resolution: float = 0.05
     """Cell size of the per-room free-space grid used for the walkability checks."""

@@ -537,7 +537,8 @@ class RoomFurnisher:
         main = self.walkable()
         if main is None:
             return np.zeros(0), np.zeros(0)
-        clear = ndimage.distance_transform_edt(main) * self.cfg.grid_resolution
+        # Pad with blocked cells: the room edge counts as an obstacle even along open walls.
+        clear = ndimage.distance_transform_edt(np.pad(main, 1))[1:-1, 1:-1] * self.cfg.grid_resolution
         ok = main & (clear >= self.cfg.start_clearance)
         if not ok.any():
             ok = main
