@@ -332,8 +332,8 @@ class GridPlanner:
             resolution: cell size (m).
         """
         cls = np.asarray(classes)
-        if cls.ndim != 2 or cls.size == 0:
-            raise ValueError(f"classes must be a non-empty (nx, nz) grid, got shape {cls.shape}")
+        if cls.ndim != 2:
+            raise ValueError(f"classes must be an (nx, nz) grid, got shape {cls.shape}")
         if resolution <= 0:
             raise ValueError(f"resolution must be > 0, got {resolution}")
         cfg = self.config
@@ -345,11 +345,11 @@ class GridPlanner:
         obstacle = ~(free | unknown)
         source = obstacle | unknown if cfg.inflate_unknown else obstacle
         hard = cfg.agent_radius + cfg.inflation_margin + 0.5 * resolution
-        if source.any():
+        if source.any() and source.size:
             # Distance (m) from each cell centre to the nearest source cell centre.
             d = ndimage.distance_transform_edt(~source) * resolution
         else:
-            d = np.full(cls.shape, np.inf)
+            d = np.full(cls.shape, np.inf)  # no obstacle at all (or an empty map)
         blocked = source | (d < hard - 1e-9)
         if not cfg.unknown_traversable:
             blocked |= unknown

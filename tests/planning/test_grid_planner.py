@@ -230,7 +230,13 @@ def test_accepts_xyz_points_and_validates() -> None:
     with pytest.raises(RuntimeError):
         p.plan((0, 0), (1, 1))
     with pytest.raises(ValueError):
-        p.update(np.zeros((0, 3), np.uint8), (0, 0), 0.1)
+        p.update(np.zeros((4, 3, 2), np.uint8), (0, 0), 0.1)
+    # An empty map (nothing observed yet): nothing is reachable, nothing crashes.
+    p.update(np.zeros((0, 0), np.int8), (0, 0), 0.1)
+    assert p.plan((0, 0), (1, 1)) is None
+    assert p.distances_from((0, 0)).shape == (0, 0)
+    assert p.nearest_traversable((0, 0)) is None
+    assert np.isinf(p.path_lengths((0, 0), np.ones((2, 2)))).all()
     p.update(np.full((20, 20), F, np.uint8), (0.0, 0.0), 0.1)
     wp = p.plan((0.5, 0.0, 0.5), (1.5, 0.0, 1.5))
     assert wp is not None and wp.shape[1] == 2
