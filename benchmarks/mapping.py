@@ -27,6 +27,7 @@ Run: ``python -m benchmarks.mapping [--frames N] [--json]`` (or ``r2f bench mapp
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import logging
 import math
@@ -58,7 +59,9 @@ def _polygon_area_centroid(poly: NDArray[np.float64]) -> tuple[float, NDArray[np
     return abs(a), np.array([cx, cz])
 
 
-def house_trajectory(sim: Any, step: float = 0.25, spin_deg: float = 45.0) -> list[tuple[NDArray[np.float64], float]]:
+def house_trajectory(
+    sim: Any, step: float = 0.25, spin_deg: float = 45.0
+) -> list[tuple[NDArray[np.float64], float]]:
     """(position, yaw) poses: start, then each room centre nearest-first, spinning in each room."""
     pos = sim.agent_state().position.copy()
     yaw = float(sim.agent_state().yaw)
@@ -83,7 +86,7 @@ def house_trajectory(sim: Any, step: float = 0.25, spin_deg: float = 45.0) -> li
             break
         tgt = targets[remaining.pop(k)]
         path = sim.shortest_path(pos, tgt)
-        for a, b in zip(path[:-1], path[1:], strict=False):
+        for a, b in itertools.pairwise(path):
             seg = b - a
             length = float(math.hypot(seg[0], seg[2]))
             if length < 1e-6:

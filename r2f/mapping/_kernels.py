@@ -1,20 +1,20 @@
 """Numba kernels of the block-hashed log-odds voxel map (private to :mod:`r2f.mapping`).
 
-Storage layout shared by every kernel:
+Storage layout shared by the kernels:
 
-* ``grid``: (gx, gy, gz) int32 dense index of blocks, ``-1`` = not allocated; entry
-  ``grid[i, j, k]`` is the pool slot of block ``origin + (i, j, k)`` (block coords).
+* ``codes`` / ``cslots``: (n,) int64 sorted block codes (:func:`block_code`) and the
+  pool slot of each: the block hash table (binary search; it grows only when a
+  frame observes new blocks, so its size is the number of observed blocks).
 * ``logodds``: (capacity, B**3) float32 pool; voxel ``(ix, iy, iz)`` lives in block
   ``(ix >> s, iy >> s, iz >> s)`` (``B = 2**s``) at local index
   ``((ix & m) * B + (iy & m)) * B + (iz & m)`` with ``m = B - 1``.
 * ``coords``: (capacity, 3) int64 block coordinates of each slot.
 * ``stamp``: (capacity,) int64 map update counter of each slot's last change.
-* ``n_used``: (1,) int64 number of allocated slots (the kernels allocate on demand;
-  the caller guarantees capacity and grid coverage beforehand).
 
 Integration first writes one frame's evidence into a dense uint8 scratch volume
-over the frustum's bounding box (1 = hit, 2 = passed; hit wins) and then applies
-it block by block, so the hot loops never touch the hash index.
+over the frustum's bounding box (1 = hit, 2 = passed; hit wins), the caller then
+allocates the blocks that received evidence, and :func:`apply_frame` adds it
+block by block, so the hot loops never touch the hash table.
 """
 
 from __future__ import annotations
@@ -27,35 +27,23 @@ import numpy as np
 _jit = nb.njit(cache=True, nogil=True)
 _jit_inline = nb.njit(cache=True, nogil=True, inline="always")
 
-
-@_jit_inline
-def _slot_of(grid, origin, bx, by, bz):
-    gx = bx - origin[0]
-    gy = by - origin[1]
-    gz = bz - origin[2]
-    if gx < 0 or gy < 0 or gz < 0 or gx >= grid.shape[0] or gy >= grid.shape[1] or gz >= grid.shape[2]:
-        return -1
-    return grid[gx, gy, gz]
+CODE_BITS = 21
+CODE_OFFSET = 1 << (CODE_BITS - 1)
+"""Block coordinates must lie in [-2**20, 2**20) (with 0.8 m blocks: +-838 km)."""
 
 
 @_jit_inline
-def _slot_alloc(grid, origin, coords, n_used, bx, by, bz):
-    gx = bx - origin[0]
-    gy = by - origin[1]
-    gz = bz - origin[2]
-    if gx < 0 or gy < 0 or gz < 0 or gx >= grid.shape[0] or gy >= grid.shape[1] or gz >= grid.shape[2]:
-        return -1
-    s = grid[gx, gy, gz]
-    if s < 0:
-        s = n_used[0]
-        if s >= coords.shape[0]:
-            return -1
-        n_used[0] = s + 1
-        grid[gx, gy, gz] = s
-        coords[s, 0] = bx
-        coords[s, 1] = by
-        coords[s, 2] = bz
-    return s
+def block_code(bx, by, bz):
+    return ((bx + CODE_OFFSET) << (2 * CODE_BITS)) | ((by + CODE_OFFSET) << CODE_BITS) | (bz + CODE_OFFSET)
+
+
+@_jit_inline
+def _find_slot(codes, cslots, bx, by, bz):
+    c = block_code(bx, by, bz)
+    i = np.searchsorted(codes, c)
+    if i < codes.shape[0] and codes[i] == c:
+        return cslots[i]
+    return -1
 
 
 @_jit_inline
@@ -64,8 +52,8 @@ def _local(ix, iy, iz, shift, mask):
 
 
 @_jit_inline
-def _value(grid, origin, logodds, shift, mask, ix, iy, iz):
-    s = _slot_of(grid, origin, ix >> shift, iy >> shift, iz >> shift)
+def _value(codes, cslots, logodds, shift, mask, ix, iy, iz):
+    s = _find_slot(codes, cslots, ix >> shift, iy >> shift, iz >> shift)
     if s < 0:
         return np.float32(0.0)
     return logodds[s, _local(ix, iy, iz, shift, mask)]
@@ -227,95 +215,98 @@ def _traverse(ox, oy, oz, ex, ey, ez, vol, lo):
 
 
 @_jit
-def _apply(vol, lo, grid, origin, logodds, coords, stamp, n_used, stamp_value, shift,
-           l_hit, l_miss, lmin, lmax):
-    """Apply the frame volume (1 = hit, 2 = miss) to the block pool, allocating blocks
-    that receive evidence. Returns the number of voxels updated."""
-    b = 1 << shift
-    mask = b - 1
+def evidence_blocks(vol, lo, shift):
+    """(nbx, nby, nbz) uint8: 1 for the blocks of the frame volume holding any evidence.
+    Block (i, j, k) is block ``(lo >> shift) + (i, j, k)``."""
+    b0x = lo[0] >> shift
+    b0y = lo[1] >> shift
+    b0z = lo[2] >> shift
+    nx, ny, nz = vol.shape
+    out = np.zeros(
+        (((lo[0] + nx - 1) >> shift) - b0x + 1, ((lo[1] + ny - 1) >> shift) - b0y + 1,
+         ((lo[2] + nz - 1) >> shift) - b0z + 1),
+        dtype=np.uint8,
+    )
+    for i in range(nx):
+        bi = ((lo[0] + i) >> shift) - b0x
+        for j in range(ny):
+            bj = ((lo[1] + j) >> shift) - b0y
+            for k in range(nz):
+                if vol[i, j, k] != 0:
+                    out[bi, bj, ((lo[2] + k) >> shift) - b0z] = 1
+    return out
+
+
+@_jit
+def apply_frame(vol, lo, fslots, logodds, stamp, stamp_value, shift, l_hit, l_miss, lmin, lmax):
+    """Add the frame volume's evidence (1 = hit, 2 = miss) to the pool; ``fslots`` holds the
+    slot of every block of the volume (-1 only for blocks without evidence).
+    Returns the number of voxels updated (-1 if a block with evidence had no slot)."""
+    mask = (1 << shift) - 1
     nx, ny, nz = vol.shape
     b0x = lo[0] >> shift
     b0y = lo[1] >> shift
     b0z = lo[2] >> shift
-    b1x = (lo[0] + nx - 1) >> shift
-    b1y = (lo[1] + ny - 1) >> shift
-    b1z = (lo[2] + nz - 1) >> shift
     n = 0
-    for bx in range(b0x, b1x + 1):
-        i0 = max(bx * b - lo[0], 0)
-        i1 = min((bx + 1) * b - lo[0], nx)
-        for by in range(b0y, b1y + 1):
-            j0 = max(by * b - lo[1], 0)
-            j1 = min((by + 1) * b - lo[1], ny)
-            for bz in range(b0z, b1z + 1):
-                k0 = max(bz * b - lo[2], 0)
-                k1 = min((bz + 1) * b - lo[2], nz)
-                s = -1
-                for i in range(i0, i1):
-                    for j in range(j0, j1):
-                        for k in range(k0, k1):
-                            f = vol[i, j, k]
-                            if f == 0:
-                                continue
-                            if s < 0:
-                                s = _slot_alloc(grid, origin, coords, n_used, bx, by, bz)
-                                if s < 0:
-                                    return -1  # caller did not reserve enough (a bug)
-                                stamp[s] = stamp_value
-                            loc = ((((lo[0] + i) & mask) << shift) + ((lo[1] + j) & mask) << shift) + (
-                                (lo[2] + k) & mask
-                            )
-                            lv = logodds[s, loc] + (l_hit if f == 1 else l_miss)
-                            logodds[s, loc] = min(max(lv, lmin), lmax)
-                            n += 1
+    for i in range(nx):
+        ix = lo[0] + i
+        bi = (ix >> shift) - b0x
+        for j in range(ny):
+            iy = lo[1] + j
+            bj = (iy >> shift) - b0y
+            for k in range(nz):
+                f = vol[i, j, k]
+                if f == 0:
+                    continue
+                iz = lo[2] + k
+                s = fslots[bi, bj, (iz >> shift) - b0z]
+                if s < 0:
+                    return -1
+                loc = _local(ix, iy, iz, shift, mask)
+                lv = logodds[s, loc] + (l_hit if f == 1 else l_miss)
+                logodds[s, loc] = min(max(lv, lmin), lmax)
+                stamp[s] = stamp_value
+                n += 1
     return n
 
 
 @_jit
-def integrate_projective(depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, hit_stride,
-                         grid, origin, logodds, coords, stamp, n_used, stamp_value,
-                         shift, lo, vol, l_hit, l_miss, lmin, lmax):
-    """Projective inverse sensor model; returns the number of voxels updated."""
+def frame_projective(depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, hit_stride, vol, lo):
+    """Projective inverse sensor model of one frame into the frame volume."""
     _hits(depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, max_range, hit_stride, vol, lo)
     _projective_free(depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, vol, lo)
-    return _apply(vol, lo, grid, origin, logodds, coords, stamp, n_used, stamp_value, shift,
-                  l_hit, l_miss, lmin, lmax)
 
 
 @_jit
-def integrate_raycast(depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, stride,
-                      grid, origin, logodds, coords, stamp, n_used, stamp_value,
-                      shift, lo, vol, l_hit, l_miss, lmin, lmax):
-    """3D-DDA ray traversal of every ``stride``-th pixel; returns the number of voxels updated."""
+def frame_raycast(depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, stride, vol, lo):
+    """3D-DDA ray traversal of every ``stride``-th pixel of one frame into the frame volume."""
     _hits(depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, max_range, stride, vol, lo)
     _raycast_free(depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, r_max, max_range, stride, vol, lo)
-    return _apply(vol, lo, grid, origin, logodds, coords, stamp, n_used, stamp_value, shift,
-                  l_hit, l_miss, lmin, lmax)
 
 
 @_jit
-def lookup(grid, origin, logodds, shift, idx):
+def lookup(codes, cslots, logodds, shift, idx):
     """Log-odds (N,) float32 of voxel indices ``idx`` (N, 3); 0 where not allocated."""
     mask = (1 << shift) - 1
     n = idx.shape[0]
     out = np.zeros(n, dtype=np.float32)
     for k in range(n):
-        out[k] = _value(grid, origin, logodds, shift, mask, idx[k, 0], idx[k, 1], idx[k, 2])
+        out[k] = _value(codes, cslots, logodds, shift, mask, idx[k, 0], idx[k, 1], idx[k, 2])
     return out
 
 
 @_jit
-def frontier_mask(slots, grid, origin, logodds, coords, shift, iy_lo, iy_hi, tau_free, tau_occ,
-                  k_unknown, k_free):
-    """(len(slots), B**3) uint8: 1 where the voxel is a frontier voxel (see frontiers.py)."""
+def frontier_mask(slots, nbr, logodds, coords, shift, iy_lo, iy_hi, tau_free, tau_occ, k_unknown, k_free):
+    """(len(slots), B**3) uint8: 1 where the voxel is a frontier voxel (see frontiers.py).
+
+    ``nbr`` (len(slots), 6) holds the slots of each block's face neighbours in the order
+    -x, +x, -y, +y, -z, +z (-1: not allocated, all unknown)."""
     b = 1 << shift
     mask = b - 1
     out = np.zeros((slots.shape[0], b * b * b), dtype=np.uint8)
     for k in range(slots.shape[0]):
         s = slots[k]
-        bx0 = coords[s, 0] << shift
         by0 = coords[s, 1] << shift
-        bz0 = coords[s, 2] << shift
         ly0 = max(iy_lo - by0, 0)
         ly1 = min(iy_hi - by0, b - 1)
         if ly0 > ly1:
@@ -323,44 +314,50 @@ def frontier_mask(slots, grid, origin, logodds, coords, shift, iy_lo, iy_hi, tau
         for lx in range(b):
             for ly in range(ly0, ly1 + 1):
                 for lz in range(b):
-                    loc = ((lx << shift) + ly << shift) + lz
-                    lv = logodds[s, loc]
+                    lv = logodds[s, ((lx << shift) + ly << shift) + lz]
                     if not lv < tau_free:
                         continue
-                    ix = bx0 + lx
-                    iy = by0 + ly
-                    iz = bz0 + lz
                     nu = 0
                     nf = 0
                     for a in range(6):
-                        jx = ix
-                        jy = iy
-                        jz = iz
+                        jx = lx
+                        jy = ly
+                        jz = lz
+                        ns = s
                         if a == 0:
                             jx -= 1
+                            if jx < 0:
+                                ns = nbr[k, 0]
                         elif a == 1:
                             jx += 1
+                            if jx > mask:
+                                ns = nbr[k, 1]
                         elif a == 2:
                             jy -= 1
+                            if jy < 0:
+                                ns = nbr[k, 2]
                         elif a == 3:
                             jy += 1
+                            if jy > mask:
+                                ns = nbr[k, 3]
                         elif a == 4:
                             jz -= 1
+                            if jz < 0:
+                                ns = nbr[k, 4]
                         else:
                             jz += 1
-                        # Fast path inside the block.
-                        if (jx >> shift) == coords[s, 0] and (jy >> shift) == coords[s, 1] and (
-                            jz >> shift
-                        ) == coords[s, 2]:
-                            nv = logodds[s, _local(jx, jy, jz, shift, mask)]
-                        else:
-                            nv = _value(grid, origin, logodds, shift, mask, jx, jy, jz)
+                            if jz > mask:
+                                ns = nbr[k, 5]
+                        if ns < 0:
+                            nu += 1
+                            continue
+                        nv = logodds[ns, (((jx & mask) << shift) + (jy & mask) << shift) + (jz & mask)]
                         if nv < tau_free:
                             nf += 1
                         elif not nv > tau_occ:
                             nu += 1
                     if nu >= k_unknown and nf >= k_free:
-                        out[k, loc] = 1
+                        out[k, ((lx << shift) + ly << shift) + lz] = 1
     return out
 
 

@@ -28,7 +28,7 @@ from r2f.mapping.occupancy import OccupancyMap
 log = logging.getLogger(__name__)
 
 _FACE = np.array(
-    [[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.int64
+    [[0, 0, 0], [-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1]], dtype=np.int64
 )
 
 
@@ -56,8 +56,10 @@ def _extract(
     if len(slots) == 0:
         return np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64)
     oc = omap.config
+    bc = omap.block_coords()[slots]
+    nbr = omap.block_slots((bc[:, None, :] + _FACE[None, 1:]).reshape(-1, 3)).reshape(-1, 6)
     mask = K.frontier_mask(
-        slots, omap._grid, omap._origin, omap._logodds, omap._coords, omap._shift, iy_lo, iy_hi,
+        slots, nbr, omap._logodds, omap._coords, omap._shift, iy_lo, iy_hi,
         np.float32(oc.tau_free), np.float32(oc.tau_occ), int(cfg.k_unknown), int(cfg.k_free),
     )
     row, loc = np.nonzero(mask)

@@ -1,9 +1,9 @@
 """Log-odds occupancy voxel map over an unbounded world (block-hashed, grown on demand).
 
 The map is a pool of ``B**3`` voxel blocks (``B = OccupancyConfig.block_size``)
-allocated the first time a measurement touches them, plus a small dense index
-of block coordinates over the bounding box of the observed blocks (4 bytes per
-block). Memory is therefore bounded by observed space at block granularity.
+allocated the first time a measurement touches them, plus a sorted table of
+block codes (16 bytes per block, binary-searched). Memory is therefore bounded by
+observed space at block granularity, wherever in the world it lies.
 
 Voxel ``(ix, iy, iz)`` spans ``[i * s, (i + 1) * s)`` on each world axis
 (``s = voxel_size``); its centre is ``(i + 0.5) * s``. World frame Y up.
@@ -41,6 +41,14 @@ from r2f.mapping.config import OccupancyConfig
 from r2f.types import CameraIntrinsics
 
 log = logging.getLogger(__name__)
+
+
+def _codes(bcoords: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Block codes (N,) of block coordinates (N, 3); ValueError outside the supported range."""
+    if len(bcoords) and (bcoords.min() < -K.CODE_OFFSET or bcoords.max() >= K.CODE_OFFSET):
+        raise ValueError("position too far from the origin for the block index (beyond +-2**20 blocks)")
+    q = bcoords.astype(np.int64) + K.CODE_OFFSET
+    return (q[:, 0] << (2 * K.CODE_BITS)) | (q[:, 1] << K.CODE_BITS) | q[:, 2]
 
 
 class VoxelClass(enum.IntEnum):
@@ -96,12 +104,12 @@ class OccupancyMap:
     # ----------------------------------------------------------------- state
     def clear(self) -> None:
         """Forget everything (all voxels unknown)."""
-        self._grid: NDArray[np.int32] = np.full((1, 1, 1), -1, dtype=np.int32)
-        self._origin = np.zeros(3, dtype=np.int64)
+        self._codes = np.zeros(0, dtype=np.int64)  # sorted block codes (the hash table)
+        self._cslots = np.zeros(0, dtype=np.int64)  # slot of each code
         self._logodds = np.zeros((0, self._b3), dtype=np.float32)
         self._coords = np.zeros((0, 3), dtype=np.int64)
         self._stamp = np.zeros(0, dtype=np.int64)
-        self._n_used = np.zeros(1, dtype=np.int64)
+        self._n = 0
         self.update_count = 0
         """Number of :meth:`integrate` calls that changed the map (the block stamps count it)."""
         self.epoch = getattr(self, "epoch", -1) + 1
@@ -118,7 +126,7 @@ class OccupancyMap:
     @property
     def n_blocks(self) -> int:
         """Number of allocated blocks."""
-        return int(self._n_used[0])
+        return self._n
 
     def block_coords(self) -> NDArray[np.int64]:
         """(n_blocks, 3) block coordinates of the allocated blocks, in slot order."""
@@ -135,14 +143,32 @@ class OccupancyMap:
 
     def block_slots(self, bcoords: ArrayLike) -> NDArray[np.int64]:
         """Pool slots (N,) of block coordinates (N, 3); -1 for blocks not allocated."""
-        bc = np.asarray(bcoords, dtype=np.int64).reshape(-1, 3) - self._origin
-        shape = np.array(self._grid.shape)
-        ok = np.all((bc >= 0) & (bc < shape), axis=1)
-        out = np.full(len(bc), -1, dtype=np.int64)
-        if np.any(ok):
-            g = bc[ok]
-            out[ok] = self._grid[g[:, 0], g[:, 1], g[:, 2]]
+        codes = _codes(np.asarray(bcoords, dtype=np.int64).reshape(-1, 3))
+        out = np.full(len(codes), -1, dtype=np.int64)
+        if len(self._codes) and len(codes):
+            pos = np.minimum(np.searchsorted(self._codes, codes), len(self._codes) - 1)
+            hit = self._codes[pos] == codes
+            out[hit] = self._cslots[pos[hit]]
         return out
+
+    def _allocate(self, bcoords: NDArray[np.int64]) -> NDArray[np.int64]:
+        """Slots (N,) of blocks (N, 3), allocating the missing ones (N unique blocks)."""
+        slots = self.block_slots(bcoords)
+        miss = slots < 0
+        n_new = int(miss.sum())
+        if n_new:
+            cap = self._logodds.shape[0]
+            if self._n + n_new > cap:
+                self._grow_pool(max(self._n + n_new, int(cap * 1.5) + 64))
+            new = np.arange(self._n, self._n + n_new, dtype=np.int64)
+            self._coords[new] = bcoords[miss]
+            slots[miss] = new
+            self._n += n_new
+            codes = np.concatenate([self._codes, _codes(bcoords[miss])])
+            cs = np.concatenate([self._cslots, new])
+            order = np.argsort(codes, kind="stable")
+            self._codes, self._cslots = codes[order], cs[order]
+        return slots
 
     def observed_voxel_count(self) -> int:
         """Number of voxels with any evidence (log-odds not exactly 0)."""
@@ -152,11 +178,11 @@ class OccupancyMap:
     def nbytes(self) -> int:
         """Bytes held by the map's arrays (allocated capacity included)."""
         return int(
-            self._grid.nbytes
+            self._codes.nbytes
+            + self._cslots.nbytes
             + self._logodds.nbytes
             + self._coords.nbytes
             + self._stamp.nbytes
-            + self._n_used.nbytes
         )
 
     # ------------------------------------------------------------ indexing
@@ -175,7 +201,7 @@ class OccupancyMap:
     def log_odds_at_index(self, idx: ArrayLike) -> NDArray[np.float32]:
         """Log-odds (N,) of voxel indices (N, 3); 0 for never-observed voxels."""
         i = np.ascontiguousarray(np.asarray(idx, dtype=np.int64).reshape(-1, 3))
-        return K.lookup(self._grid, self._origin, self._logodds, self._shift, i)
+        return K.lookup(self._codes, self._cslots, self._logodds, self._shift, i)
 
     def log_odds(self, points: ArrayLike) -> NDArray[np.float32]:
         """Log-odds (N,) at world points (N, 3)."""
@@ -208,6 +234,31 @@ class OccupancyMap:
         idx = self._coords[slot] * b + np.stack([lx, ly, lz], axis=-1)
         return idx.astype(np.int64), lo[slot, loc]
 
+    def set_log_odds(self, idx: ArrayLike, values: ArrayLike) -> None:
+        """Overwrite the log-odds of voxels ``idx`` (N, 3) with ``values`` (N,) (clamped).
+
+        For tests, map loading and external edits; allocates blocks as needed and marks
+        them changed (:meth:`changed_blocks`).
+        """
+        i = np.ascontiguousarray(np.asarray(idx, dtype=np.int64).reshape(-1, 3))
+        v = np.asarray(values, dtype=np.float32).reshape(-1)
+        if len(v) != len(i):
+            raise ValueError(f"set_log_odds: {len(i)} indices but {len(v)} values")
+        if not np.all(np.isfinite(v)):
+            raise ValueError("set_log_odds: values must be finite")
+        if len(i) == 0:
+            return
+        c = self.config
+        _codes(i >> self._shift)  # range check before any change
+        blocks, inv = np.unique(i >> self._shift, axis=0, return_inverse=True)
+        slots = self._allocate(blocks)[inv.reshape(-1)]
+        b = self.block_size
+        loc = ((i[:, 0] & (b - 1)) * b + (i[:, 1] & (b - 1))) * b + (i[:, 2] & (b - 1))
+        stamp_value = self.update_count + 1
+        self._logodds[slots, loc] = np.clip(v, c.log_odds_min, c.log_odds_max).astype(np.float32)
+        self._stamp[slots] = stamp_value
+        self.update_count = stamp_value
+
     # --------------------------------------------------------- integration
     def integrate(self, depth: ArrayLike, intrinsics: CameraIntrinsics, pose: ArrayLike) -> int:
         """Fuse one posed depth image into the map.
@@ -236,27 +287,31 @@ class OccupancyMap:
         # out-of-range rays (Euclidean range free_range, so z <= free_range).
         zmax = max(free_range, min(float(dmax), max_range))
         lo, hi = self._frustum_voxel_bounds(intrinsics, rot, t, zmax)
-        self._reserve(lo >> self._shift, hi >> self._shift)
+        _codes(np.stack([lo, hi]) >> self._shift)  # range check before any change
         vol = np.zeros(tuple(int(v) for v in hi - lo + 1), dtype=np.uint8)
-        stamp_value = self.update_count + 1
-        args = (
+        geo = (
             d, float(intrinsics.fx), float(intrinsics.fy), float(intrinsics.cx), float(intrinsics.cy),
             rot, t, float(c.voxel_size), float(free_range), float(max_range),
         )
-        store = (
-            self._grid, self._origin, self._logodds, self._coords, self._stamp,
-            self._n_used, stamp_value, self._shift, lo, vol,
+        if c.method == "projective":
+            K.frame_projective(*geo, int(c.hit_stride), vol, lo)
+        else:
+            K.frame_raycast(*geo, int(c.ray_stride), vol, lo)
+        ev = K.evidence_blocks(vol, lo, self._shift)
+        nz = np.argwhere(ev)
+        if len(nz) == 0:
+            return 0
+        fslots = np.full(ev.shape, -1, dtype=np.int64)
+        fslots[nz[:, 0], nz[:, 1], nz[:, 2]] = self._allocate(nz + (lo >> self._shift))
+        stamp_value = self.update_count + 1
+        n = K.apply_frame(
+            vol, lo, fslots, self._logodds, self._stamp, stamp_value, self._shift,
             np.float32(c.log_odds_hit), np.float32(c.log_odds_miss),
             np.float32(c.log_odds_min), np.float32(c.log_odds_max),
         )
-        if c.method == "projective":
-            n = K.integrate_projective(*args, int(c.hit_stride), *store)
-        else:
-            n = K.integrate_raycast(*args, int(c.ray_stride), *store)
         if n < 0:
-            raise RuntimeError("occupancy map: block pool reservation was too small (bug)")
-        if n:
-            self.update_count = stamp_value
+            raise RuntimeError("occupancy map: a block with evidence had no slot (bug)")
+        self.update_count = stamp_value
         return int(n)
 
     def _validate(
@@ -304,33 +359,6 @@ class OccupancyMap:
         hi = np.floor(pts.max(axis=0) / s).astype(np.int64) + 1
         return lo, hi
 
-    def _reserve(self, blo: NDArray[np.int64], bhi: NDArray[np.int64]) -> None:
-        """Make the block index cover blocks [blo, bhi] and the pool hold all of them."""
-        glo = self._origin
-        ghi = self._origin + np.array(self._grid.shape) - 1
-        if self.n_blocks == 0 and self._grid.shape == (1, 1, 1) and self._grid[0, 0, 0] < 0:
-            glo, ghi = blo.copy(), blo.copy()  # empty map: forget the placeholder
-            need_new = True
-        else:
-            need_new = bool(np.any(blo < glo) or np.any(bhi > ghi))
-        if need_new:
-            m = self._GRID_MARGIN
-            nlo = np.minimum(glo, blo - m)
-            nhi = np.maximum(ghi, bhi + m)
-            grid = np.full(tuple(int(v) for v in nhi - nlo + 1), -1, dtype=np.int32)
-            if self.n_blocks:
-                off = self._origin - nlo
-                sx, sy, sz = self._grid.shape
-                grid[off[0] : off[0] + sx, off[1] : off[1] + sy, off[2] : off[2] + sz] = self._grid
-            self._grid = grid
-            self._origin = nlo.astype(np.int64)
-            log.debug("block index grown to %s blocks at origin %s", grid.shape, self._origin)
-        need = self.n_blocks + int(np.prod(bhi - blo + 1))
-        cap = self._logodds.shape[0]
-        if need > cap:
-            new_cap = max(need, int(cap * 1.5) + 64)
-            self._grow_pool(new_cap)
-
     def _grow_pool(self, cap: int) -> None:
         n = self.n_blocks
         lo = np.zeros((cap, self._b3), dtype=np.float32)
@@ -340,6 +368,7 @@ class OccupancyMap:
         co[:n] = self._coords[:n]
         st[:n] = self._stamp[:n]
         self._logodds, self._coords, self._stamp = lo, co, st
+        log.debug("occupancy block pool capacity %d blocks", cap)
 
     def compact(self) -> None:
         """Trim the block pool's spare capacity to the allocated blocks (frees memory)."""
