@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from r2f.eval.episodes import save_episodes
-from r2f.eval.metrics import NavigationOracle, geodesic_distance_to_points, success_points
+from r2f.eval.metrics import GridOracle, NavigationOracle, geodesic_distance_to_points, success_points
 from r2f.geometry import yaw_to_quaternion
 from r2f.types import Episode, Goal
 
@@ -220,50 +220,6 @@ def builtin_world(scene_ref: str) -> GenerationWorld:
         nav=oracle,
         sample_start=oracle.sample_largest_component,
     )
-
-
-class GridOracle:
-    """:class:`NavigationOracle` over a :class:`r2f.sim.navigation.NavGrid` that answers
-    one-to-many geodesic queries from a single distance field (fast for the
-    hundreds of success points per goal)."""
-
-    def __init__(self, grid: Any) -> None:
-        self.grid = grid
-        self._largest: NDArray[np.int64] | None = None
-
-    def geodesic_distance(self, a: Any, b: Any) -> float:
-        targets = np.asarray(b, dtype=np.float64).reshape(-1, 3)
-        if len(targets) == 0:
-            return math.inf
-        g = self.grid
-        field = g.distance_field(a)
-        nav = g.navigable_points(targets)
-        best = math.inf
-        if nav.any():
-            cells = g.world_to_cell(targets[nav])
-            best = float(field[cells[:, 0], cells[:, 1]].min())
-        if not nav.all():  # off-grid targets: the grid's own snapping semantics
-            best = min(best, float(g.geodesic_distance(a, targets[~nav])))
-        return best
-
-    def snap_to_navigable(self, p: Any) -> NDArray[np.float64]:
-        return np.asarray(self.grid.snap_to_navigable(p), dtype=np.float64)
-
-    def is_navigable(self, p: Any) -> bool:
-        return bool(self.grid.is_navigable(p))
-
-    def navigable_points(self, points: Any) -> NDArray[np.bool_]:
-        return np.asarray(self.grid.navigable_points(points), dtype=bool)
-
-    def sample_largest_component(self, rng: np.random.Generator) -> NDArray[np.float64]:
-        """A navigable cell centre (3,) of the largest connected component, uniformly."""
-        g = self.grid
-        if self._largest is None:
-            self._largest = np.argwhere(g.components == g.largest_component)
-            if len(self._largest) == 0:
-                raise ValueError("the scene has no navigable floor")
-        cell = self._largest[int(rng.integers(len(self._largest)))]
-        return np.asarray(g.cell_to_world(cell[None])[0], dtype=np.float64)
 
 
 # --------------------------------------------------------------------------- shared helpers

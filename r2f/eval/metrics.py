@@ -33,12 +33,14 @@ __all__ = [
     "PAPER_METRICS",
     "EpisodeMetrics",
     "EpisodeMetricsResult",
+    "GridOracle",
     "MetricsConfig",
     "NavigationOracle",
     "false_positive_stop",
     "geodesic_distance_to_points",
     "goal_positions",
     "is_success",
+    "navigation_oracle",
     "optimal_path_length",
     "path_length",
     "planar_distance",
@@ -110,6 +112,65 @@ class NavigationOracle(Protocol):
     def is_navigable(self, p: ArrayLike) -> bool:
         """Whether the agent's body fits at floor point ``p`` (3,)."""
         ...
+
+
+class GridOracle:
+    """:class:`NavigationOracle` over a :class:`r2f.sim.navigation.NavGrid` that answers
+    one-to-many geodesic queries from a single distance field (fast for the
+    hundreds of success points per goal)."""
+
+    def __init__(self, grid: Any) -> None:
+        self.grid = grid
+        self._largest: NDArray[np.int64] | None = None
+
+    def geodesic_distance(self, a: ArrayLike, b: ArrayLike) -> float:
+        targets = np.asarray(b, dtype=np.float64).reshape(-1, 3)
+        if len(targets) == 0:
+            return math.inf
+        g = self.grid
+        field = g.distance_field(a)
+        nav = g.navigable_points(targets)
+        best = math.inf
+        if nav.any():
+            cells = g.world_to_cell(targets[nav])
+            best = float(field[cells[:, 0], cells[:, 1]].min())
+        if not nav.all():  # off-grid targets: the grid's own snapping semantics
+            best = min(best, float(g.geodesic_distance(a, targets[~nav])))
+        return best
+
+    def snap_to_navigable(self, p: ArrayLike) -> NDArray[np.float64]:
+        return np.asarray(self.grid.snap_to_navigable(p), dtype=np.float64)
+
+    def is_navigable(self, p: ArrayLike) -> bool:
+        return bool(self.grid.is_navigable(p))
+
+    def navigable_points(self, points: ArrayLike) -> NDArray[np.bool_]:
+        return np.asarray(self.grid.navigable_points(points), dtype=bool)
+
+    def sample_largest_component(self, rng: np.random.Generator) -> NDArray[np.float64]:
+        """A navigable cell centre (3,) of the largest connected component, uniformly."""
+        g = self.grid
+        if self._largest is None:
+            self._largest = np.argwhere(g.components == g.largest_component)
+            if len(self._largest) == 0:
+                raise ValueError("the scene has no navigable floor")
+        cell = self._largest[int(rng.integers(len(self._largest)))]
+        return np.asarray(g.cell_to_world(cell[None])[0], dtype=np.float64)
+
+
+def navigation_oracle(sim: NavigationOracle) -> NavigationOracle:
+    """The fastest oracle for ``sim``: a :class:`GridOracle` over its current ``navgrid``
+    (the built-in simulator) when it has one, else ``sim`` itself."""
+    if isinstance(sim, GridOracle):
+        return sim
+    try:
+        grid = getattr(sim, "navgrid", None)
+    except Exception:  # no scene loaded yet
+        grid = None
+    needed = ("distance_field", "world_to_cell", "navigable_points")
+    if grid is not None and all(hasattr(grid, a) for a in needed):
+        return GridOracle(grid)
+    return sim
 
 
 # --------------------------------------------------------------------------- small units
@@ -371,6 +432,7 @@ class EpisodeMetrics:
             raise ValueError("success_mode='view_points' needs goals with view points")
         self._distractors = None if distractors is None else goal_positions(distractors)
         self._success_pts: NDArray[np.float64] | None = None
+        self._oracle: NavigationOracle | None = None
         self._positions: list[NDArray[np.float64]] = []
         self._steps = 0
         self._stop_step: int | None = None
@@ -392,11 +454,16 @@ class EpisodeMetrics:
             distractors = np.asarray([d["position"] for d in dis], dtype=np.float64).reshape(-1, 3)
         return cls(episode.goals, config, sim, distractors, clock)
 
+    def _nav(self) -> NavigationOracle:
+        if self._oracle is None:
+            assert self.sim is not None
+            self._oracle = navigation_oracle(self.sim)
+        return self._oracle
+
     def _points(self) -> NDArray[np.float64]:
         if self._success_pts is None:
-            assert self.sim is not None
             self._success_pts = success_points(
-                self.sim, self._centres, self.config.success_radius, self.config.success_point_spacing
+                self._nav(), self._centres, self.config.success_radius, self.config.success_point_spacing
             )
         return self._success_pts
 
@@ -411,6 +478,8 @@ class EpisodeMetrics:
         self._steps = 0
         self._stop_step = None
         self._t0 = self.clock()
+        self._oracle = None  # the simulator may have loaded another scene
+        self._success_pts = None
         if optimal_path_length is not None:
             self._optimal = float(optimal_path_length)
         elif self.sim is not None:
@@ -418,7 +487,7 @@ class EpisodeMetrics:
             if planar_distance_to_goals(p, self._centres) <= r:
                 self._optimal = 0.0
             else:
-                self._optimal = geodesic_distance_to_points(self.sim, p, self._points())
+                self._optimal = geodesic_distance_to_points(self._nav(), p, self._points())
         else:
             self._optimal = math.nan
 
@@ -467,12 +536,12 @@ class EpisodeMetrics:
         geo: float | None = None
         if self.sim is not None:
             geo = 0.0 if d_planar <= cfg.success_radius else geodesic_distance_to_points(
-                self.sim, final, self._points()
+                self._nav(), final, self._points()
             )
         vp_success: bool | None = None
         if len(self._view_points):
             if self.sim is not None:
-                d_vp = geodesic_distance_to_points(self.sim, final, self._view_points)
+                d_vp = geodesic_distance_to_points(self._nav(), final, self._view_points)
             else:
                 d_vp = planar_distance_to_goals(final, self._view_points)
             vp_success = is_success(stopped, stop_step, d_vp, cfg, strict=True)

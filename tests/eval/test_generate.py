@@ -5,6 +5,7 @@ from __future__ import annotations
 import gzip
 import math
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -37,7 +38,7 @@ class Obj:
     asset_id: str = "asset"
 
 
-def _sampler(sim: GridWorld):  # type: ignore[no-untyped-def]
+def _sampler(sim: GridWorld) -> Callable[[np.random.Generator], np.ndarray]:
     cells = np.argwhere(sim.free)
 
     def sample(rng: np.random.Generator) -> np.ndarray:

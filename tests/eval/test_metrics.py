@@ -40,7 +40,7 @@ def test_planar_distance_ignores_height() -> None:
 
 
 def test_path_length_sums_planar_steps() -> None:
-    pts = [[0, 0, 0], [0.25, 0, 0], [0.25, 0, 0], [0.25, 1.0, 0.25], [0.55, 0, 0.65]]
+    pts = np.array([[0, 0, 0], [0.25, 0, 0], [0.25, 0, 0], [0.25, 1.0, 0.25], [0.55, 0, 0.65]])
     assert path_length(pts) == pytest.approx(0.25 + 0 + 0.25 + 0.5)
     assert path_length([[1, 2, 3]]) == 0.0
 
