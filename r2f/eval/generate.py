@@ -507,7 +507,7 @@ def _make(
             log.warning("house %d: %d of %d %s episodes", i, len(eps), n_per_house, task)
         episodes.extend(eps)
     if not episodes:
-        raise RuntimeError(f"no {task} episode could be generated from {hf}")
+        raise ValueError(f"no {task} episode could be generated from {hf}")
     save_episodes(episodes, of, task=task)
     return episodes
 
@@ -528,6 +528,11 @@ def make_objectnav_episodes(
     Episode ids are ``<house index>-<k>``; ``scene_id`` is the houses file's
     path relative to ``out_file``'s folder plus ``#<index>``. Each house uses
     its own generator seeded by ``(seed, index)``.
+
+    Raises:
+        FileNotFoundError: when ``houses_file`` does not exist.
+        ValueError: for ``n_per_house < 1``, a malformed house, or when no
+            house yields a single episode.
     """
     cfg = config or EpisodeGenConfig()
     if categories is not None:

@@ -243,7 +243,7 @@ def test_make_refuses_bad_input(tmp_path: Path) -> None:
     houses = _houses(tmp_path / "h.jsonl.gz", 1)
     with pytest.raises(ValueError, match="n_per_house"):
         make_objectnav_episodes(houses, tmp_path / "o.json", 0)
-    with pytest.raises(RuntimeError, match="no vln episode"):
+    with pytest.raises(ValueError, match="no vln episode"):
         make_vln_episodes(
             houses, tmp_path / "o.json", 1, world_loader=lambda ref: _world(_objnav_objects()[:1])
         )
