@@ -96,17 +96,25 @@ class ControllerConfig:
     """Angle (deg) of one TURN_LEFT / TURN_RIGHT (must match the simulator)."""
 
     heading_tolerance_deg: float | None = None
-    """Turn toward the next waypoint while the heading error exceeds this (deg).
-    None means two thirds of a turn step (10 deg at 15 deg turns): with exactly
-    half a step the quantised heading flips sides at every bit of drift (on an
-    U-shaped 9.5 m test path from 40 start headings, 34 turns per run at 7.5 deg
-    against 21 at 10 deg, the same path deviation)."""
+    """Turn toward the steering point while the heading error exceeds this (deg).
+    None means 0.8 of a turn step (12 deg at 15 deg turns). With exactly half a
+    step the quantised heading flips sides at every bit of drift: following
+    planned paths between 120 random pairs of points in a 4-room house
+    (tests/planning/test_follow_plan.py's set-up), 7.5 / 10 / 12.5 deg took
+    4065 / 3645 / 3488 actions with the same or smaller path deviation."""
 
-    lateral_tolerance: float = 0.15
+    lateral_tolerance: float = 0.05
     """Also move forward (instead of turning) while the waypoint lies ahead and
     within this lateral distance (m) of the heading line; this stops the
     left/right chatter that a pure angle tolerance causes near a waypoint
     that the agent's quantised headings cannot point at exactly. 0 disables."""
+
+    lookahead: float = 0.5
+    """Pure-pursuit look-ahead (m): steer to the point this far ahead of the
+    agent's projection onto the current path segment (never past its end), so
+    the agent returns to the planned, collision-free line instead of heading
+    straight for the next waypoint from wherever it drifted. 0 steers to the
+    waypoint itself."""
 
     reach_radius: float = 0.2
     """An intermediate waypoint counts as passed within this planar distance (m)."""
@@ -145,7 +153,7 @@ class ControllerConfig:
     def tolerance_rad(self) -> float:
         """Heading tolerance in radians (see ``heading_tolerance_deg``)."""
         if self.heading_tolerance_deg is None:
-            deg = self.turn_angle_deg * 2.0 / 3.0
+            deg = self.turn_angle_deg * 0.8
         else:
             deg = self.heading_tolerance_deg
         return math.radians(deg)

@@ -76,22 +76,26 @@ def turn_actions_towards(yaw: float, direction: ArrayLike, config: ControllerCon
 class WaypointController:
     """Turns a waypoint list into MOVE_FORWARD / TURN_LEFT / TURN_RIGHT actions.
 
-    Each :meth:`act`: drop the waypoints already reached (within
+    Steering is pure pursuit: the agent aims at a point ``lookahead`` metres
+    ahead along the current segment (see :meth:`carrot`). Each :meth:`act`:
+    drop the waypoints already reached (within
     ``reach_radius``, or passed within ``pass_radius``), set :attr:`arrived`
     within ``goal_radius`` of the final one (then STOP is returned), turn
-    toward the next waypoint while the heading error exceeds the tolerance
-    (and the waypoint lies off the heading line by more than
+    toward the steering point while the heading error exceeds the tolerance
+    (and the point lies off the heading line by more than
     ``lateral_tolerance``), else move forward.
     """
 
     def __init__(self, config: ControllerConfig | None = None) -> None:
         self.config = config or ControllerConfig()
         self._wps = np.zeros((0, 2))
+        self._prev: NDArray[np.float64] | None = None
         self._arrived = False
 
     def reset(self) -> None:
         """Forget the path (``arrived`` is False, :meth:`act` returns STOP)."""
         self._wps = np.zeros((0, 2))
+        self._prev = None
         self._arrived = False
 
     def set_path(self, waypoints: ArrayLike) -> None:
@@ -100,6 +104,7 @@ class WaypointController:
         if len(wps) == 0:
             raise ValueError("set_path needs at least one waypoint")
         self._wps = wps
+        self._prev = wps[0].copy()
         self._arrived = False
 
     @property
@@ -132,7 +137,25 @@ class WaypointController:
                     first += 1
                 else:
                     break
+            if first > 0:
+                self._prev = wps[first - 1].copy()
             self._wps = wps[first:]
+
+    def carrot(self, pos: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The point (2,) steered to: ``lookahead`` metres ahead of the agent's
+        projection onto the current segment, not past the segment's end."""
+        b = self._wps[0]
+        a = self._prev
+        la = self.config.lookahead
+        if a is None or la <= 0:
+            return b
+        d = b - a
+        n = float(np.hypot(d[0], d[1]))
+        if n < 1e-9:
+            return b
+        u = d / n
+        t = float(np.clip(np.dot(pos - a, u), 0.0, n))
+        return b if t + la >= n else a + (t + la) * u
 
     def act(self, position: ArrayLike, yaw: float) -> Action:
         """Next action from the agent's ``position`` (3,) or (2,) and ``yaw`` (radians).
@@ -149,7 +172,7 @@ class WaypointController:
         if dgoal <= cfg.goal_radius:
             self._arrived = True
             return Action.STOP
-        target = self._wps[0]
+        target = self.carrot(pos)
         final = len(self._wps) == 1
         delta = target - pos
         err = heading_error(yaw, delta)
