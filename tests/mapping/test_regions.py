@@ -79,7 +79,7 @@ def test_growing_region_keeps_id_and_new_region_gets_fresh_id():
     fr = FrontierRegions()
     a = blob([0, 1, 0], seed=1)
     fr.update(a)
-    grown = np.concatenate([a, a[:10] + [0.0, 0.0, 0.3]])
+    grown = np.concatenate([a, a[:10] + np.array([0.0, 0.0, 0.3])])
     u = fr.update(np.concatenate([grown, blob([6, 1, 0], seed=4)]))
     assert sorted(u.ids().tolist()) == [0, 1] and u.created == [1]
     assert u.id_map == {0: 0}
@@ -102,7 +102,7 @@ def test_merge_keeps_the_larger_overlap_and_maps_the_other_id():
 def test_split_largest_overlap_inherits_and_ties_go_to_older_id():
     fr = FrontierRegions()
     left = np.array([[x, 1.05, 0.05] for x in np.arange(0.05, 1.0, 0.1)])  # 10 voxels
-    right = left + [3.0, 0.0, 0.0]
+    right = left + np.array([3.0, 0.0, 0.0])
     bridge = np.array([[x, 1.05, 0.05] for x in np.arange(1.05, 3.0, 0.1)])
     fr.update(np.concatenate([left, bridge, right[:4]]))  # one region, id 0
     u = fr.update(np.concatenate([left, right[:4]]))  # split: left has the larger overlap
@@ -111,7 +111,7 @@ def test_split_largest_overlap_inherits_and_ties_go_to_older_id():
     # Tie: a new region overlapping ids 0 and 1 equally inherits the older id 0.
     fr2 = FrontierRegions()
     a = np.array([[x, 1.05, 0.05] for x in np.arange(0.05, 0.5, 0.1)])
-    b = a + [2.0, 0.0, 0.0]
+    b = a + np.array([2.0, 0.0, 0.0])
     fr2.update(np.concatenate([a, b]))
     joined = np.concatenate([a, b, np.array([[x, 1.05, 0.05] for x in np.arange(0.55, 2.0, 0.1)])])
     u2 = fr2.update(joined)
@@ -123,11 +123,11 @@ def test_an_old_id_goes_to_one_new_region_only():
     line = np.array([[x, 1.05, 0.05] for x in np.arange(0.05, 7.0, 0.1)])
     assert len(line) == 70
     fr.update(line)
-    # Cut into three pieces of 20, 25 and 10 voxels: the 25-voxel piece keeps id 0,
+    # Cut into three pieces of 20, 25 and 7 voxels (gaps of 1.0 m): the 25-voxel piece keeps id 0,
     # the others get fresh ids in the order of their smallest voxel.
-    u = fr.update(np.concatenate([line[:20], line[29:54], line[60:]]))
+    u = fr.update(np.concatenate([line[:20], line[29:54], line[63:]]))
     sizes = {g.id: g.size for g in u.regions}
-    assert sizes == {0: 25, 1: 20, 2: 10}
+    assert sizes == {0: 25, 1: 20, 2: 7}
     assert u.created == [1, 2] and u.id_map == {0: 0}
 
 
