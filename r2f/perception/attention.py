@@ -272,12 +272,13 @@ def replace_last_attention_open_clip(
 ) -> NeighbourhoodMultiheadAttention:
     """Replace ``visual.transformer.resblocks[-1]`` of an open_clip ViT by an NA block.
 
+    ``config`` defaults to NACLIP's own choice: sigma 5, residual and MLP dropped.
     ``num_prefix_tokens`` is 1 (the class token) for open_clip ViTs.
 
     Returns:
         The new attention module: set its ``grid_shape = (rows, cols)`` before a forward pass.
     """
-    cfg = config or NeighbourhoodAttentionConfig(keep_residual=False, keep_mlp=False)
+    cfg = config or NeighbourhoodAttentionConfig(sigma=5.0, keep_residual=False, keep_mlp=False)
     transformer: Any = visual.transformer
     blocks = transformer.resblocks
     if not isinstance(blocks, nn.ModuleList | nn.Sequential) or len(blocks) == 0:
