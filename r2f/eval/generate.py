@@ -160,7 +160,7 @@ class EpisodeGenConfig:
     success_point_spacing: float = 0.1
     max_start_tries: int = 200
     landmark_radius: float = 2.0
-    min_landmark_size: float = 0.3
+    min_landmark_size: float = 0.4
     min_distractor_separation: float = 3.0
     max_instruction_landmarks: int = 3
     size_attribute_ratio: float = 1.3
@@ -368,15 +368,14 @@ def _instruction(
     cfg: EpisodeGenConfig,
 ) -> tuple[str, str, list[str]]:
     """(instruction, template name, landmark words used)."""
-    n_lm = int(rng.integers(1, min(cfg.max_instruction_landmarks, len(landmarks)) + 1))
+    most = min(cfg.max_instruction_landmarks, len(landmarks))
+    usable = [
+        t for t in INSTRUCTION_TEMPLATES if t.n_landmarks <= most and (room is not None or not t.needs_room)
+    ]
+    tpl = usable[int(rng.integers(len(usable)))]  # phrasing first, so every style is equally likely
+    n_lm = tpl.n_landmarks or int(rng.integers(1, most + 1))
     chosen = [landmarks[i] for i in sorted(rng.choice(len(landmarks), size=n_lm, replace=False))]
     words = [humanize(t, rng) for t in chosen]
-    usable = [
-        t
-        for t in INSTRUCTION_TEMPLATES
-        if (t.n_landmarks == 0 or t.n_landmarks == len(words)) and (room is not None or not t.needs_room)
-    ]
-    tpl = usable[int(rng.integers(len(usable)))]
     attrs = ""
     area = _footprint_area(target)
     others = [_footprint_area(d) for d in distractors]
