@@ -281,7 +281,7 @@ def _kitchen() -> tuple[FurnitureRule, ...]:
     return (
         FurnitureRule("Fridge", "corner", required=True),
         FurnitureRule("CounterTop", "wall", 1.0, (1, 2), asset_prefixes=("Countertop_I_",), required=True),
-        FurnitureRule("DiningTable", "middle", 0.75, dining_group=True),
+        FurnitureRule("DiningTable", "middle", 0.75, dining_group=True, min_room_area=11.0),
         FurnitureRule("Chair", "around", 1.0, (2, 4), anchor="DiningTable", dining_group=True),
         FurnitureRule("GarbageCan", "corner", 0.7),
         FurnitureRule("ShelvingUnit", "wall", 0.3),
@@ -349,6 +349,10 @@ class FurnitureConfig:
     )
     """Types whose centre must stay within ``goal_reach`` of the walkable area (ObjectNav
     goals, and the stands carrying televisions)."""
+
+    min_free_fraction: float = 0.3
+    """Least share of a room's floor that must stay in its connected walkable area
+    (keeps rooms from being crammed full)."""
 
     goal_reach: float = 1.3
     """Largest planar distance from a goal object's centre to walkable floor (below the

@@ -21,6 +21,7 @@ other.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from dataclasses import dataclass, field
@@ -248,6 +249,9 @@ class RoomFurnisher:
         extra = self._mask(foot)
         main = self.walkable(extra)
         if main is None:
+            return False
+        cell_area = self.room.area / main.size
+        if main.sum() * cell_area < self.cfg.min_free_fraction * self.room.area:
             return False
         is_goal = asset.object_type in self.cfg.goal_types
         if not self._reach_ok(main, foot if is_goal else None):
@@ -478,6 +482,9 @@ class RoomFurnisher:
                     if rule.placement == "around":
                         self._rule_assets[key] = a
                     return True
+        if rule.required and rule.placement == "wall":
+            # A required wall piece that found no free wall may still fit into a corner.
+            return self._place_instance(dataclasses.replace(rule, placement="corner"), index, count)
         return False
 
     def furnish(self, recipe: tuple[FurnitureRule, ...]) -> list[str]:

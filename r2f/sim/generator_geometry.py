@@ -61,8 +61,10 @@ class Footprint:
 
     def aabb(self) -> tuple[float, float, float, float]:
         """(xmin, zmin, xmax, zmax) of the corners."""
-        c = self.corners()
-        return float(c[:, 0].min()), float(c[:, 1].min()), float(c[:, 0].max()), float(c[:, 1].max())
+        c = _corner_tuples(self)
+        xs = [p[0] for p in c]
+        zs = [p[1] for p in c]
+        return min(xs), min(zs), max(xs), max(zs)
 
     def contains(
         self, px: NDArray[np.float64], pz: NDArray[np.float64], margin: float = 0.0
@@ -85,18 +87,42 @@ class Footprint:
         return np.hypot(np.maximum(lx, 0.0), np.maximum(lz, 0.0))
 
 
+def _corner_tuples(f: Footprint) -> tuple[tuple[float, float], ...]:
+    t = math.radians(f.yaw)
+    c, s = math.cos(t), math.sin(t)
+    rx, rz = c * f.hx, -s * f.hx
+    fx, fz = s * f.hz, c * f.hz
+    return (
+        (f.cx - rx - fx, f.cz - rz - fz),
+        (f.cx + rx - fx, f.cz + rz - fz),
+        (f.cx + rx + fx, f.cz + rz + fz),
+        (f.cx - rx + fx, f.cz - rz + fz),
+    )
+
+
 def footprints_overlap(a: Footprint, b: Footprint, tol: float = 1e-6) -> bool:
     """Separating-axis test: whether two oriented rectangles overlap by more than ``tol`` (m).
 
     Touching rectangles (overlap depth at most ``tol`` along some axis) do not count.
+    Plain-Python arithmetic: this runs thousands of times per house on 4-point sets.
     """
-    ca, cb = a.corners(), b.corners()
-    ra, fa = a.axes()
-    rb, fb = b.axes()
-    for axis in (ra, fa, rb, fb):
-        pa = ca @ axis
-        pb = cb @ axis
-        if min(pa.max(), pb.max()) - max(pa.min(), pb.min()) <= tol:
+    ca, cb = _corner_tuples(a), _corner_tuples(b)
+    # Bounding-box rejection first (world axes).
+    for k in (0, 1):
+        lo_a, hi_a = min(p[k] for p in ca), max(p[k] for p in ca)
+        lo_b, hi_b = min(p[k] for p in cb), max(p[k] for p in cb)
+        if min(hi_a, hi_b) - max(lo_a, lo_b) <= tol:
+            return False
+    axes = []
+    for f in (a, b):
+        t = math.radians(f.yaw)
+        c, s = math.cos(t), math.sin(t)
+        axes.append((c, -s))
+        axes.append((s, c))
+    for ax, az in axes:
+        pa = [p[0] * ax + p[1] * az for p in ca]
+        pb = [p[0] * ax + p[1] * az for p in cb]
+        if min(max(pa), max(pb)) - max(min(pa), min(pb)) <= tol:
             return False
     return True
 

@@ -187,6 +187,13 @@ def _split(
     if len(items) == 1:
         return {items[0][0]: rect} if _leaf_ok(items[0][2], rect, cfg) else None
     x0, z0, x1, z1 = rect
+    # Every room inside is at most as narrow as the rectangle: prune hopeless rectangles.
+    need = max(
+        cfg.void_min_side if k == "void" else cfg.min_room_side.get(k, cfg.min_room_side_default)
+        for _, _, k in items
+    )
+    if min(x1 - x0, z1 - z0) < need - 1e-6:
+        return None
     areas = np.array([a for _, a, _ in items], dtype=np.float64)
     cum = np.cumsum(areas) / areas.sum()
     longer = 0 if (x1 - x0) >= (z1 - z0) else 1
