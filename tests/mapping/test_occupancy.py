@@ -96,11 +96,13 @@ def reference_raycast(depth, intr, pose, cfg: OccupancyConfig, step: float = 2e-
             else:
                 dw = rot @ (dc / np.linalg.norm(dc))
                 rays.append((t, t + dw * cfg.r_max))
-    for a, b in rays:
+    for a, b in rays:  # one ray at a time, densely sampled
         end = _vox(b)
         n = int(np.linalg.norm(b - a) / step) + 1
-        for lam in np.linspace(0.0, 1.0, n):
-            k = _vox(a + (b - a) * lam)
+        samples = np.floor((a + (b - a) * np.linspace(0.0, 1.0, n)[:, None]) / S).astype(int)
+        change = np.ones(len(samples), dtype=bool)
+        change[1:] = np.any(samples[1:] != samples[:-1], axis=1)
+        for k in map(tuple, samples[change].tolist()):
             if k != end:
                 ev.setdefault(k, -1)
     return ev
