@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,6 +16,7 @@ from r2f.agent import POLICIES, Agent, AgentConfig, StepCallback, run_episode
 from r2f.eval.metrics import MetricsConfig
 from r2f.perception.base import ENCODER_NAMES, make_encoder
 from r2f.planning.config import ControllerConfig
+from r2f.sim.builtin import BuiltinSimulator
 from r2f.sim.config import SimConfig
 from r2f.types import Episode
 
@@ -64,10 +64,8 @@ class EpisodeRunnerFactory:
             raise ValueError("max_steps must be >= 1")
         SimConfig.preset(self.sim_preset)
 
-    def __call__(self) -> Callable[[Episode], dict[str, Any]]:
+    def __call__(self) -> EpisodeFunction:
         """Build the per-process episode function (called once in each worker)."""
-        from r2f.sim.builtin import BuiltinSimulator
-
         self.check()
         sim_config = SimConfig.preset(self.sim_preset)
         scenes_dir = self.scenes_dir
@@ -77,8 +75,17 @@ class EpisodeRunnerFactory:
         encoder = make_encoder(self.encoder)
         agent = Agent(agent_config_for(sim_config, self.policy, self.planning, self.seed), encoder, sim)
         metrics = dataclasses.replace(MetricsConfig(), max_steps=self.max_steps)
+        return EpisodeFunction(sim, agent, self.max_steps, metrics)
 
-        def run(episode: Episode, on_step: StepCallback | None = None) -> dict[str, Any]:
-            return run_episode(sim, agent, episode, self.max_steps, metrics, on_step=on_step)
 
-        return run
+@dataclass
+class EpisodeFunction:
+    """``Episode -> record`` on one simulator and agent (built by :class:`EpisodeRunnerFactory`)."""
+
+    sim: BuiltinSimulator
+    agent: Agent
+    max_steps: int
+    metrics: MetricsConfig
+
+    def __call__(self, episode: Episode, on_step: StepCallback | None = None) -> dict[str, Any]:
+        return run_episode(self.sim, self.agent, episode, self.max_steps, self.metrics, on_step=on_step)

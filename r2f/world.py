@@ -82,9 +82,9 @@ class WorldModel:
 
     def _reset_state(self) -> None:
         cfg = self.config
-        self.occupancy = OccupancyMap(cfg.mapping)
-        self.frontier_extractor = FrontierExtractor(cfg.mapping)
-        self.regions = FrontierRegions(cfg.mapping)
+        self.occupancy = OccupancyMap(cfg.mapping.occupancy)
+        self.frontier_extractor = FrontierExtractor(cfg.mapping.frontier)
+        self.regions = FrontierRegions(cfg.mapping.region, voxel_size=cfg.mapping.occupancy.voxel_size)
         self.ray_frontiers = SemanticRayFrontiers(cfg.ray_frontiers)
         tau_g = cfg.detector_tau_g if cfg.detector_tau_g is not None else self.encoder.thresholds.tau_g
         self.detector = GoalDetector(dataclasses.replace(cfg.detector, tau_g=tau_g))
@@ -110,7 +110,7 @@ class WorldModel:
         self.features = self.encoder.encode_image(obs)
         t1 = time.perf_counter()
         self.occupancy.integrate(obs.depth, obs.intrinsics, obs.pose)
-        self.regions.mark_visited(obs.agent_position)
+        self.regions.record_position(obs.agent_position)
         t2 = time.perf_counter()
         self.regions_changed = False
         if self.steps % self.config.n_map == 0:
@@ -129,9 +129,11 @@ class WorldModel:
 
     def recompute_frontiers(self) -> None:
         """Extract frontier voxels, re-cluster regions and carry ray-frontier memory across."""
-        self.frontier_points = self.frontier_extractor.extract(self.occupancy, self.floor_y)
+        self.frontier_points = self.frontier_extractor.update(self.occupancy, self.floor_y)
         update = self.regions.update(self.frontier_points)
-        self.ray_frontiers.sync(self.regions.ids(), self.regions.centroids(), merged_into=update.merged_into)
+        # Regions that vanished into another one hand their semantic memory over.
+        merged = {old: new for old, new in update.id_map.items() if new >= 0 and new != old}
+        self.ray_frontiers.sync(self.regions.ids(), self.regions.centroids(), merged_into=merged)
         self.regions_changed = True
 
     # -- queries for policies ---------------------------------------------

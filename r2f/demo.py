@@ -1,0 +1,111 @@
+"""``r2f demo``: one R2F ObjectNav episode in a generated house, with a top-down replay."""
+
+from __future__ import annotations
+
+import logging
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from r2f.agent import Agent
+from r2f.eval.episodes import load_episodes
+from r2f.eval.generate import make_objectnav_episodes
+from r2f.evaluation import EpisodeRunnerFactory
+from r2f.sim.builtin import BuiltinSimulator
+from r2f.sim.generator import write_houses
+from r2f.types import Action, Observation
+from r2f.viz.replay import EpisodeRecorder, ReplayConfig, TopdownMap, save_replay
+
+log = logging.getLogger(__name__)
+
+
+class ReplayHook:
+    """Per-step callback that records what a replay shows (cheap except every ``map_every`` steps)."""
+
+    def __init__(self, recorder: EpisodeRecorder, progress: tqdm | None = None) -> None:
+        self.recorder = recorder
+        self.progress = progress
+
+    def __call__(self, step: int, obs: Observation, action: Action, agent: Agent) -> None:
+        rec, world, policy = self.recorder, agent.world, agent.policy
+        goal = policy.target_point if policy.target_point is not None else (
+            policy.goal.target if policy.goal is not None else None)
+        det = world.detection
+        dets = det.estimated_point()[None] if det is not None and det.hit else None
+        kwargs: dict[str, Any] = {}
+        if rec.wants_map(step):
+            classes, origin, res, _ = world.navigability_grid()
+            ids = world.region_ids()
+            scores = world.ray_frontiers.scores(world.query_embedding)
+            by_id = dict(zip(scores.ids.tolist(), scores.score.tolist(), strict=True))
+            selected = -1
+            if policy.goal is not None and policy.goal.region_id is not None:
+                hits = np.flatnonzero(ids == policy.goal.region_id)
+                selected = int(hits[0]) if len(hits) else -1
+            kwargs = dict(
+                classes=classes, origin_xz=origin, resolution=res,
+                frontier_centroids=world.region_centroids(),
+                frontier_scores=np.array([by_id.get(i, np.nan) for i in ids.tolist()]),
+                frontier_members=[r.voxels for r in world.regions.regions],
+                selected_region=selected,
+            )
+        rec.record(step, obs.agent_position, obs.agent_yaw, goal=goal, detections=dets, **kwargs)
+        if self.progress is not None:
+            self.progress.update(1)
+            self.progress.set_postfix(mode=policy.mode.value, regions=len(world.region_ids()))
+
+
+def run_demo(
+    seed: int = 0,
+    n_rooms: int | None = 6,
+    policy: str = "r2f",
+    planning: str = "navmesh",
+    max_steps: int = 500,
+    out_dir: Path | None = Path("out/demo"),
+    gif: bool = True,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Generate a house (``seed``), sample one ObjectNav episode, run ``policy``; returns the record.
+
+    With ``out_dir`` set, the house, the episode file, ``record.json``, ``replay.png`` and
+    (``gif``) ``replay.gif`` are written there.
+    """
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(out_dir) if out_dir is not None else Path(tmp)
+        folder.mkdir(parents=True, exist_ok=True)
+        houses = write_houses(folder / "house.jsonl.gz", [seed], n_rooms=n_rooms)
+        episodes_file = folder / "episode.json.gz"
+        make_objectnav_episodes(houses, episodes_file, 1, seed)
+        episode = load_episodes(episodes_file)[0]
+        factory = EpisodeRunnerFactory(
+            episodes_file=str(episodes_file), policy=policy, planning=planning, max_steps=max_steps, seed=seed
+        )
+        run = factory()
+        recorder = EpisodeRecorder(ReplayConfig(), query=episode.query)
+        recorder.set_goal_objects(np.stack([g.position for g in episode.goals]),
+                                  [g.object_category for g in episode.goals])
+        bar = tqdm(total=max_steps, desc=f"{policy}: find {episode.query!r}", unit="step",
+                   disable=not progress, leave=False)
+        try:
+            record = run(episode, on_step=ReplayHook(recorder, bar))
+        finally:
+            bar.close()
+        if out_dir is not None:
+            import json
+
+            recorder.finish(success=bool(record["success"]), spl=float(record["spl"]),
+                            policy=policy)
+            (folder / "record.json").write_text(json.dumps(record, indent=2, default=str))
+            save_replay(recorder, folder / "replay.png", folder / "replay.gif" if gif else None,
+                        scene_topdown=_ground_truth_topdown(run.sim))
+        return record
+
+
+def _ground_truth_topdown(sim: BuiltinSimulator) -> TopdownMap:
+    """The simulator's navigable grid as a reference panel (codes: 1 navigable, 2 not)."""
+    g = sim.navgrid
+    codes = np.where(g.navigable, 1, 2).astype(np.uint8).T  # (nz, nx) -> (nx, nz)
+    return TopdownMap(codes, np.asarray(g.origin, dtype=np.float64), float(g.resolution))
