@@ -158,8 +158,11 @@ def _start_pose(
         else:
             pts = np.stack([xs, zs], axis=1)
         k = int(rng.integers(len(pts)))
-        yaw = 90 * int(rng.integers(4))
-        return float(pts[k, 0]), float(pts[k, 1]), yaw
+        x, z = float(pts[k, 0]), float(pts[k, 1])
+        # Face the longest free view (ProcTHOR yaw: forward = (sin y, cos y)); ties broken at random.
+        yaws = [90 * int(v) for v in rng.permutation(4)]
+        runs = [f.free_run(x, z, float(np.sin(np.radians(y))), float(np.cos(np.radians(y)))) for y in yaws]
+        return x, z, yaws[int(np.argmax(runs))]
     raise ValueError("internal error: no free floor for the agent start in any room")
 
 

@@ -539,6 +539,24 @@ class RoomFurnisher:
                         n_added += 1
                         break
 
+    def free_run(self, x: float, z: float, dx: float, dz: float, max_dist: float = 20.0) -> float:
+        """How far (m) one can look from (x, z) along (dx, dz) over walkable cells of this room."""
+        main = self.walkable()
+        if main is None:
+            return 0.0
+        r = self.room
+        nx, nz = main.shape
+        step = 0.5 * self.cfg.grid_resolution
+        d = 0.0
+        while d < max_dist:
+            px, pz = x + dx * d, z + dz * d
+            i = int((px - r.x0) / r.width * nx)
+            j = int((pz - r.z0) / r.depth * nz)
+            if not (0 <= i < nx and 0 <= j < nz) or not main[i, j]:
+                break
+            d += step
+        return d
+
     def start_cells(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(x, z) of walkable cells (main component) with ``start_clearance`` of free space around."""
         main = self.walkable()
