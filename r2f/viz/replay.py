@@ -401,7 +401,7 @@ def _draw_png(rec: EpisodeRecorder, out_png: Path, scene: TopdownMap | None) -> 
         dets = [d for d in rec.detections if len(d)]
         if dets:
             dd = np.vstack(dets)
-            ax.plot(dd[:, 0], dd[:, 1], "+", ms=8, mew=1.5, color=_mpl(_DET_RGB), zorder=6)
+            ax.plot(dd[:, 0], dd[:, 1], "P", ms=9, mec="k", mew=0.8, color=_mpl(_DET_RGB), zorder=6)
         ax.set_xlim(x0, x1)
         ax.set_ylim(z1, z0)  # +Z down
         ax.set_aspect("equal")
@@ -455,7 +455,7 @@ def _draw_png(rec: EpisodeRecorder, out_png: Path, scene: TopdownMap | None) -> 
         Line2D([], [], marker="X", ls="", ms=11, color=_mpl(_GOAL_OBJ_RGB), label="goal object"),
         Line2D([], [], marker="*", ls="", ms=14, color=_mpl(_SEL_RGB), mec="k", label="selected goal"),
         Line2D([], [], marker="o", ls="", ms=8, color=cmap(0.7), mec="k", label="frontier region"),
-        Line2D([], [], marker="+", ls="", ms=9, mew=1.5, color=_mpl(_DET_RGB), label="detection"),
+        Line2D([], [], marker="P", ls="", ms=9, mec="k", mew=0.8, color=_mpl(_DET_RGB), label="detection"),
     ]
     fig.legend(handles=handles, loc="outside lower center", ncol=5, fontsize=9, frameon=False)
     fig.suptitle(rec.title(), fontsize=12)
