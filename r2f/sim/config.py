@@ -125,6 +125,15 @@ class NavConfig:
     geodesic_cache_size: int = 16
     """How many single-source distance fields ``geodesic_distance`` keeps (LRU)."""
 
+    geodesic_mode: str = "smoothed"
+    """``"grid"``: the 8-connected grid path length (overestimates straight-line
+    stretches by up to 8 %); ``"smoothed"``: the length of that path after
+    line-of-sight shortcuts, close to the Euclidean shortest path a navmesh gives."""
+
+    geodesic_smooth_candidates: int = 4
+    """With ``"smoothed"``, how many of the targets nearest on the grid are smoothed
+    (only those whose grid distance is within the grid's worst-case 8.24 % of the best)."""
+
     @property
     def margin(self) -> float:
         """Effective clearance margin (m)."""

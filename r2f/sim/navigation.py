@@ -376,38 +376,64 @@ class NavGrid:
         return out
 
     def geodesic_distance(self, a: ArrayLike, b: ArrayLike) -> float:
-        """Grid-geodesic length (m) from ``a`` (3,) to the nearest of ``b`` (3,) or (N, 3).
+        """Geodesic length (m) from ``a`` (3,) to the nearest of ``b`` (3,) or (N, 3).
 
-        Both ends are snapped to their nearest navigable cells; ``inf`` when no
-        target is reachable (different components) or ``b`` is empty.
+        Both ends are snapped to navigable cells. ``nav.geodesic_mode`` picks the
+        grid path length or its line-of-sight-smoothed length (the default).
+        ``inf`` when no target is reachable (different components) or ``b`` is empty.
         """
         targets = np.asarray(b, dtype=np.float64).reshape(-1, 3)
         if len(targets) == 0:
             return math.inf
-        dist, _ = self._field(self._node_of(a))
-        best = math.inf
+        mode = self.config.geodesic_mode
+        if mode not in ("grid", "smoothed"):
+            raise ValueError(f"nav.geodesic_mode must be 'grid' or 'smoothed', got {mode!r}")
+        na = self._node_of(a)
+        dist, _ = self._field(na)
+        nodes, grid_d = [], []
         for t in targets:
             try:
                 n = self._node_of(t)
             except ValueError:
                 continue
-            best = min(best, float(dist[n]))
-        return best
+            nodes.append(n)
+            grid_d.append(float(dist[n]))
+        if not grid_d or not math.isfinite(min(grid_d)):
+            return math.inf
+        best = min(grid_d)
+        if mode == "grid":
+            return best
+        order = np.argsort(grid_d)[: max(self.config.geodesic_smooth_candidates, 1)]
+        limit = best * 1.0824 + 2.0 * self.config.resolution
+        pa = self.snap_to_navigable(a)
+        lengths = []
+        for k in order:
+            if grid_d[k] > limit:
+                break
+            path = self._path(na, nodes[k], pa, self.snap_to_navigable(targets[k]))
+            lengths.append(float(np.linalg.norm(np.diff(path[:, [0, 2]], axis=0), axis=1).sum()))
+        return min(lengths)
 
     def shortest_path(self, a: ArrayLike, b: ArrayLike) -> F64:
         """Waypoints (N, 3) from ``a`` to ``b`` (both snapped), ends included; (0, 3) if unreachable."""
         na, nb = self._node_of(a), self._node_of(b)
-        dist, pred = self._field(na)
+        dist, _ = self._field(na)
         if not math.isfinite(dist[nb]):
             return np.zeros((0, 3))
+        return self._path(na, nb, self.snap_to_navigable(a), self.snap_to_navigable(b))
+
+    def _path(self, na: int, nb: int, pa: F64, pb: F64) -> F64:
+        _, pred = self._field(na)
         chain = [nb]
         while chain[-1] != na:
             chain.append(int(pred[chain[-1]]))
         chain.reverse()
+        if len(chain) == 1:
+            return np.stack([pa, pb])
         cells = np.stack(np.unravel_index(self._node_cells[np.asarray(chain)], self.shape), axis=1)
         pts = self.cell_to_world(cells)
-        pts[0] = self.snap_to_navigable(a)
-        pts[-1] = self.snap_to_navigable(b)
+        pts[0] = pa
+        pts[-1] = pb
         if self.config.path_simplify and len(pts) > 2:
             pts = self._simplify(pts)
         return pts

@@ -51,7 +51,7 @@ def _small_scene() -> Scene:
 
 def test_geodesic_equals_brute_force_dijkstra() -> None:
     scene = _small_scene()
-    grid = NavGrid(scene, NavConfig(resolution=0.1, agent_radius=0.18))
+    grid = NavGrid(scene, NavConfig(resolution=0.1, agent_radius=0.18, geodesic_mode="grid"))
     nav = grid.navigable
     assert 50 < nav.sum() < nav.size
     rng = np.random.default_rng(0)
@@ -66,6 +66,24 @@ def test_geodesic_equals_brute_force_dijkstra() -> None:
         pts = grid.cell_to_world(targets)
         g = grid.geodesic_distance(grid.cell_to_world(np.array([s]))[0], pts)
         assert abs(g - brute[targets[:, 0], targets[:, 1]].min()) < 1e-9
+
+
+def test_smoothed_geodesic_is_close_to_euclidean_in_the_open() -> None:
+    scene = load_scene(box_room(8.0, 8.0))
+    smooth = NavGrid(scene)
+    grid = NavGrid(scene, NavConfig(geodesic_mode="grid"))
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        a, b = rng.uniform(0.5, 7.5, size=(2, 3))
+        a[1] = b[1] = 0.0
+        e = math.dist(a, b)
+        g, s = grid.geodesic_distance(a, b), smooth.geodesic_distance(a, b)
+        assert e - 0.08 <= s <= g + 1e-9
+        assert s <= e * 1.01 + 0.08  # the grid alone can be up to 8 % longer
+    p = np.array([2.0, 0.0, 2.0])
+    assert smooth.geodesic_distance(p, p) == 0.0
+    with pytest.raises(ValueError, match="geodesic_mode"):
+        NavGrid(scene, NavConfig(geodesic_mode="nope")).geodesic_distance(p, p)
 
 
 def test_geodesic_through_a_door_and_unreachable() -> None:

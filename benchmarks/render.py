@@ -1,0 +1,207 @@
+"""Benchmark the built-in simulator: 640x480 RGB-D-semantic frames per second and scene build time.
+
+Usage::
+
+    python benchmarks/render.py [--json] [--frames 60] [--houses 20] [--seeds 0 1 2]
+
+Scenes: the shared ProcTHOR example houses (``../shared/data/procthor``, when
+present) and generated 8-room houses (``r2f.sim.generator.generate_house``).
+For each scene: build time (house -> mesh, navigable grid, renderer set-up)
+and frame rate of :meth:`BuiltinSimulator.step`-equivalent rendering (one
+ray cast + shading + semantics) over frames taken while turning on the spot
+at the start pose. ``cast_ms`` is the Open3D ray cast alone, so the rest of
+``frame_ms`` is numpy post-processing. ``cpu_ms_per_frame`` is the process's CPU
+time per frame (all threads), which other load on the machine inflates far less
+than wall time: on an idle machine with ``n`` cores the frame rate is about
+``n * 1000 / cpu_ms_per_frame`` at best. With ``--json`` the last line printed
+is one JSON object with every number.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import open3d as o3d
+
+from r2f.geometry import camera_pose
+from r2f.sim.config import SimConfig
+from r2f.sim.navigation import NavGrid
+from r2f.sim.procthor import count_houses, load_scene
+from r2f.sim.renderer import Renderer
+from r2f.sim.scene import Scene
+
+log = logging.getLogger("benchmarks.render")
+
+SHARED = (
+    Path(__file__).resolve().parents[1]
+    / ".."
+    / "shared"
+    / "data"
+    / "procthor"
+    / "procthor_tiny_train.jsonl.gz"
+)
+
+
+def bench_scene(name: str, build: Any, cfg: SimConfig, n_frames: int) -> dict[str, Any]:
+    """Time ``build() -> Scene`` + navgrid + renderer, then ``n_frames`` renders."""
+    t0 = time.perf_counter()
+    scene: Scene = build()
+    t1 = time.perf_counter()
+    grid = NavGrid(scene, cfg.nav)
+    t2 = time.perf_counter()
+    renderer = Renderer(scene, cfg.render)
+    t3 = time.perf_counter()
+    start = (
+        scene.start_position
+        if scene.start_position is not None
+        else grid.cell_to_world(np.argwhere(grid.components == grid.largest_component)[:1])[0]
+    )
+    start = grid.snap_to_navigable(start)
+    yaw0 = scene.start_yaw or 0.0
+    poses = [
+        camera_pose(start, yaw0 + 2 * math.pi * k / n_frames, cfg.agent.camera_height)
+        for k in range(n_frames)
+    ]
+    renderer.render(poses[0])  # warm-up
+    frame_s = []
+    cpu0 = time.process_time()
+    for p in poses:
+        a = time.perf_counter()
+        f = renderer.render(p)
+        frame_s.append(time.perf_counter() - a)
+    cpu_per_frame = (time.process_time() - cpu0) / len(poses)
+    # Ray cast alone, same rays.
+    rays = np.empty((cfg.render.height * cfg.render.width, 6), np.float32)
+    cam = renderer._rays_cam
+    cast_s = []
+    for p in poses[: max(n_frames // 3, 1)]:
+        rays[:, 3:] = cam @ p[:3, :3].T.astype(np.float32)
+        rays[:, :3] = p[:3, 3]
+        a = time.perf_counter()
+        renderer._raycaster.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=renderer._nthreads)
+        cast_s.append(time.perf_counter() - a)
+    med = statistics.median(frame_s)
+    return {
+        "scene": name,
+        "rooms": len(scene.rooms),
+        "objects": len(scene.objects),
+        "triangles": len(scene.triangles),
+        "grid_cells": int(grid.shape[0] * grid.shape[1]),
+        "load_s": round(t1 - t0, 4),
+        "navgrid_s": round(t2 - t1, 4),
+        "renderer_s": round(t3 - t2, 4),
+        "build_s": round(t3 - t0, 4),
+        "fps_median": round(1.0 / med, 2),
+        "fps_mean": round(len(frame_s) / sum(frame_s), 2),
+        "frame_ms_median": round(1000 * med, 2),
+        "cast_ms_median": round(1000 * statistics.median(cast_s), 2),
+        "cpu_ms_per_frame": round(1000 * cpu_per_frame, 2),
+        "valid_depth_frac": round(float(np.isfinite(f.depth).mean()), 3),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    ap.add_argument("--frames", type=int, default=60, help="frames rendered per scene")
+    ap.add_argument("--houses", type=int, default=20, help="how many shared ProcTHOR houses")
+    ap.add_argument("--seeds", type=int, nargs="*", default=[0, 1, 2], help="generator seeds (8-room houses)")
+    ap.add_argument("--rooms", type=int, default=8, help="rooms per generated house")
+    ap.add_argument("--preset", default="paper", help="simulator preset (paper, authors_code, habitat)")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    cfg = SimConfig.preset(args.preset)
+    results: list[dict[str, Any]] = []
+
+    if SHARED.is_file():
+        n = min(args.houses, count_houses(SHARED))
+        for i in range(n):
+            ref = f"{SHARED}#{i}"
+            results.append(
+                {
+                    "source": "procthor",
+                    **bench_scene(
+                        f"procthor#{i}", lambda r=ref: load_scene(r, config=cfg.scene), cfg, args.frames
+                    ),
+                }
+            )
+            log.info("%s", _line(results[-1]))
+    else:
+        log.info("shared ProcTHOR houses not found at %s: skipped", SHARED)
+
+    try:
+        from r2f.sim.generator import generate_house
+    except ImportError as e:
+        log.info("r2f.sim.generator not available (%s): generated houses skipped", e)
+        generate_house = None
+    if generate_house is not None:
+        for seed in args.seeds:
+            t = time.perf_counter()
+            house = generate_house(seed, n_rooms=args.rooms)
+            gen_s = time.perf_counter() - t
+            r = bench_scene(
+                f"generated(seed={seed}, rooms={args.rooms})",
+                lambda h=house: load_scene(h, config=cfg.scene),
+                cfg,
+                args.frames,
+            )
+            results.append({"source": "generated", "generate_s": round(gen_s, 4), **r})
+            log.info("%s  (generate %.3f s)", _line(results[-1]), gen_s)
+
+    def summary(src: str) -> dict[str, Any]:
+        rs = [r for r in results if r["source"] == src]
+        if not rs:
+            return {}
+        return {
+            "n": len(rs),
+            "fps_median": round(statistics.median(r["fps_median"] for r in rs), 2),
+            "fps_min": round(min(r["fps_median"] for r in rs), 2),
+            "cast_ms_median": round(statistics.median(r["cast_ms_median"] for r in rs), 2),
+            "cpu_ms_per_frame_median": round(statistics.median(r["cpu_ms_per_frame"] for r in rs), 2),
+            "build_s_median": round(statistics.median(r["build_s"] for r in rs), 4),
+            "build_s_max": round(max(r["build_s"] for r in rs), 4),
+        }
+
+    out = {
+        "benchmark": "render",
+        "resolution": [cfg.render.width, cfg.render.height],
+        "hfov_deg": cfg.render.hfov_deg,
+        "preset": args.preset,
+        "frames_per_scene": args.frames,
+        "cpu_count": os.cpu_count(),
+        "load_avg_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
+        "machine": platform.machine(),
+        "python": platform.python_version(),
+        "open3d": o3d.__version__,
+        "summary": {"procthor": summary("procthor"), "generated": summary("generated")},
+        "scenes": results,
+    }
+    log.info("summary: %s", json.dumps(out["summary"]))
+    if args.json:
+        sys.stdout.flush()
+        print(json.dumps(out))
+    return 0
+
+
+def _line(r: dict[str, Any]) -> str:
+    return (
+        f"{r['scene']:<28} rooms {r['rooms']:>2}  tris {r['triangles']:>5}  build {r['build_s']:.3f} s "
+        f"(load {r['load_s']:.3f}, grid {r['navgrid_s']:.3f})  {r['fps_median']:6.1f} fps "
+        f"(frame {r['frame_ms_median']:.1f} ms, cast {r['cast_ms_median']:.1f} ms, "
+        f"cpu {r['cpu_ms_per_frame']:.1f} ms)"
+    )
+
+
+if __name__ == "__main__":
+    sys.exit(main())
