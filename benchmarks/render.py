@@ -140,15 +140,17 @@ def main(argv: list[str] | None = None) -> int:
     else:
         log.info("shared ProcTHOR houses not found at %s: skipped", SHARED)
 
+    gen: Any = None
     try:
         from r2f.sim.generator import generate_house
+
+        gen = generate_house
     except ImportError as e:
         log.info("r2f.sim.generator not available (%s): generated houses skipped", e)
-        generate_house = None
-    if generate_house is not None:
+    if gen is not None:
         for seed in args.seeds:
             t = time.perf_counter()
-            house = generate_house(seed, n_rooms=args.rooms)
+            house = gen(seed, n_rooms=args.rooms)
             gen_s = time.perf_counter() - t
             r = bench_scene(
                 f"generated(seed={seed}, rooms={args.rooms})",
