@@ -8,7 +8,7 @@ kernels): ``update`` (inflation + cost grid), ``plan`` to the far corner
 wall (snapping), ``distances_from`` (full Dijkstra flood) and ``path_lengths``
 to 50 goals.
 
-Run: ``python -m benchmarks.planning [--sizes 100 200 400] [--json]``.
+Run: ``python -m benchmarks.planning [--sizes 100 200 400] [--cpu-time] [--json]``.
 """
 
 from __future__ import annotations
@@ -49,12 +49,18 @@ def house_grid(n: int, seed: int = 0) -> NDArray[np.uint8]:
 
 
 def _median_ms(f: Callable[[], object], repeats: int) -> float:
+    """Median milliseconds per call: wall clock, or this thread's CPU time with
+    ``--cpu-time`` (robust on a shared, loaded machine)."""
+    clock = time.thread_time if _CPU_TIME else time.perf_counter
     ts = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         f()
-        ts.append(time.perf_counter() - t0)
+        ts.append(clock() - t0)
     return float(np.median(ts) * 1e3)
+
+
+_CPU_TIME = False
 
 
 def run(sizes: list[int], repeats: int = 30) -> list[dict[str, Any]]:
@@ -97,7 +103,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", type=int, nargs="+", default=[100, 200, 400])
     ap.add_argument("--repeats", type=int, default=30)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--cpu-time", action="store_true", help="time with thread CPU time, not wall clock")
     args = ap.parse_args(argv)
+    global _CPU_TIME
+    _CPU_TIME = args.cpu_time
     rows = run(args.sizes, args.repeats)
     if args.json:
         json.dump(rows, sys.stdout, indent=2)
