@@ -151,8 +151,7 @@ def run_episode(
         for k, v in (("encode", w.encode), ("integrate", w.integrate), ("frontiers", w.frontiers),
                      ("ray_frontiers", w.ray_frontiers), ("detect", w.detect),
                      ("policy", agent.last_policy_s - planning), ("planning", planning),
-                     ("non_encoder", w.integrate + w.frontiers + w.ray_frontiers + w.detect
-                      + agent.last_policy_s),
+                     ("non_encoder", w.integrate + w.ray_frontiers + w.detect + agent.last_policy_s),
                      ("simulate", t2 - t1), ("total", t2 - t0)):
             phases[k].append(v)
         if on_step is not None:
@@ -170,9 +169,22 @@ def run_episode(
         policy=agent.config.policy,
         encoder=agent.encoder.name,
         stop_reason=agent.policy.trace.stop_reason or ("step budget" if not stopped else ""),
-        step_ms={k: (1000.0 * float(np.median(v)) if v else 0.0) for k, v in phases.items()},
+        step_ms=_step_ms(phases),
         wall_s=time.perf_counter() - t_start,
     )
     if not math.isfinite(record.get("episode_s") or 0.0):
         record["episode_s"] = None
     return record
+
+
+def _step_ms(phases: dict[str, list[float]]) -> dict[str, float]:
+    """Median ms per step of each phase; frontier extraction (every N_map steps) amortised as a mean.
+
+    ``non_encoder`` is the median of the per-step sum integrate + ray frontiers + detect + policy +
+    planning, plus the amortised frontier time.
+    """
+    out = {k: 1000.0 * float(np.median(v)) if v else 0.0 for k, v in phases.items()}
+    frontiers = 1000.0 * float(np.mean(phases["frontiers"])) if phases["frontiers"] else 0.0
+    out["frontiers"] = frontiers
+    out["non_encoder"] += frontiers
+    return out

@@ -53,6 +53,9 @@ class EpisodeRunnerFactory:
     max_steps: int = 500
     seed: int = 0
     sim_preset: str = "paper"
+    """Simulator preset (``paper``, ``authors_code``, ``habitat``)."""
+    sim_config: SimConfig | None = None
+    """A full simulator configuration; overrides ``sim_preset`` when given."""
 
     def check(self) -> None:
         """Validate names before any work starts (clear errors instead of crashed workers)."""
@@ -67,7 +70,7 @@ class EpisodeRunnerFactory:
     def __call__(self) -> EpisodeFunction:
         """Build the per-process episode function (called once in each worker)."""
         self.check()
-        sim_config = SimConfig.preset(self.sim_preset)
+        sim_config = self.sim_config if self.sim_config is not None else SimConfig.preset(self.sim_preset)
         scenes_dir = self.scenes_dir
         if scenes_dir is None and self.episodes_file is not None:
             scenes_dir = str(Path(self.episodes_file).resolve().parent)

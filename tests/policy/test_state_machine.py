@@ -1,0 +1,230 @@
+"""The frontier-navigation state machine on scripted observations (no simulator, no encoder)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pytest
+
+from r2f.geometry import camera_pose, heading_vector, wrap_angle
+from r2f.planning.backends import PlannerBackend
+from r2f.policy.base import Mode
+from r2f.policy.baselines import NearestFrontierPolicy
+from r2f.policy.config import PolicyConfig
+from r2f.policy.r2f_policy import R2FPolicy
+from r2f.types import Action, CameraIntrinsics, Observation
+
+INTR = CameraIntrinsics.from_hfov(64, 48, 79.0)
+
+
+class StraightLinePlanner(PlannerBackend):
+    """Open floor: straight paths, identity projection, Euclidean lengths."""
+
+    def _plan(self, start: Any, goal: Any) -> Any:
+        return np.stack([np.asarray(start, float), np.asarray(goal, float)])
+
+    def _project(self, point: Any) -> Any:
+        return np.asarray(point, float) * np.array([1.0, 0.0, 1.0])
+
+    def _path_lengths(self, start: Any, goals: Any) -> Any:
+        return np.linalg.norm((np.asarray(goals) - start)[:, [0, 2]], axis=1)
+
+
+@dataclass
+class FakeDetection:
+    score: float = 0.0
+    fired: bool = False
+    hit: bool = False
+    depth_valid: bool = True
+    point: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def estimated_point(self) -> np.ndarray:
+        return self.point
+
+
+@dataclass
+class FakeScores:
+    table: dict[int, tuple[float, int, np.ndarray]]
+
+    def as_dict(self) -> dict[int, tuple[float, int, np.ndarray]]:
+        return self.table
+
+
+class FakeRayFrontiers:
+    def __init__(self) -> None:
+        self.table: dict[int, tuple[float, int, np.ndarray]] = {}
+
+    def scores(self, _t: Any) -> FakeScores:
+        return FakeScores(self.table)
+
+
+class FakeWorld:
+    """The parts of :class:`r2f.world.WorldModel` the state machine reads."""
+
+    def __init__(self, regions: dict[int, np.ndarray]) -> None:
+        self.regions = dict(regions)
+        self.detection: FakeDetection | None = FakeDetection()
+        self.regions_changed = False
+        self.invalidated: list[np.ndarray] = []
+        self.ray_frontiers = FakeRayFrontiers()
+        self.query_embedding = np.zeros(4)
+        self.features = None
+
+    def region_ids(self) -> np.ndarray:
+        return np.array(sorted(self.regions), dtype=np.int64)
+
+    def region_centroids(self) -> np.ndarray:
+        return np.array([self.regions[i] for i in sorted(self.regions)]).reshape(-1, 3)
+
+    def invalidate_near(self, point: np.ndarray, radius: float | None = None) -> None:
+        self.invalidated.append(np.asarray(point))
+        r = 1.0 if radius is None else radius
+        self.regions = {i: c for i, c in self.regions.items() if np.linalg.norm((c - point)[[0, 2]]) > r}
+
+
+class Kinematics:
+    """Applies discrete actions like the built-in simulator on an open floor."""
+
+    def __init__(self, position: tuple[float, float, float] = (0.0, 0.0, 0.0), yaw: float = 0.0) -> None:
+        self.position = np.array(position, float)
+        self.yaw = yaw
+
+    def obs(self) -> Observation:
+        return Observation(
+            rgb=np.zeros((48, 64, 3), np.uint8),
+            depth=np.full((48, 64), np.inf, np.float32),
+            pose=camera_pose(self.position, self.yaw, 1.25),
+            intrinsics=INTR,
+            agent_position=self.position.copy(),
+            agent_yaw=self.yaw,
+        )
+
+    def apply(self, a: Action) -> None:
+        if a is Action.MOVE_FORWARD:
+            self.position = self.position + 0.25 * heading_vector(self.yaw)
+        elif a is Action.TURN_LEFT:
+            self.yaw = wrap_angle(self.yaw + math.radians(15))
+        elif a is Action.TURN_RIGHT:
+            self.yaw = wrap_angle(self.yaw - math.radians(15))
+
+
+def run(policy: Any, world: FakeWorld, kin: Kinematics, steps: int) -> list[Action]:
+    actions = []
+    for _ in range(steps):
+        a = policy.act(kin.obs(), world)
+        actions.append(a)
+        if a is Action.STOP:
+            break
+        kin.apply(a)
+    return actions
+
+
+def test_initial_spin_then_terminate_without_frontiers() -> None:
+    policy = NearestFrontierPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=True, no_goal_turns=5))
+    policy.reset("chair")
+    actions = run(policy, FakeWorld({}), Kinematics(), 100)
+    assert actions[:24] == [Action.TURN_LEFT] * 24  # a full circle of 15 deg turns
+    assert actions[24:29] == [Action.TURN_LEFT] * 5  # look around for a frontier
+    assert actions[29] is Action.STOP and len(actions) == 30
+    assert policy.trace.stop_reason == "no frontier left"
+    assert policy.mode is Mode.DONE
+    assert policy.act(Kinematics().obs(), FakeWorld({})) is Action.STOP
+
+
+def test_tracks_nearest_frontier_and_invalidates_it_on_arrival() -> None:
+    far, near = np.array([0.0, 0.0, -6.0]), np.array([3.0, 0.0, 0.0])
+    world = FakeWorld({0: far, 1: near})
+    policy = NearestFrontierPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False, no_goal_turns=0))
+    policy.reset("chair")
+    kin = Kinematics()
+    run(policy, world, kin, 40)
+    # It went to the near region first (x = 3), invalidated it on arrival ...
+    assert np.allclose(world.invalidated[0], near)
+    assert policy.trace.goals[0].region_id == 1 and policy.trace.goals[0].reason == "nearest"
+    # ... then selected the remaining one.
+    assert policy.trace.goals[1].region_id == 0
+    assert "track_goal" in policy.trace.modes
+
+
+def test_r2f_prefers_semantic_evidence_over_distance() -> None:
+    far, near = np.array([0.0, 0.0, -6.0]), np.array([3.0, 0.0, 0.0])
+    world = FakeWorld({0: far, 1: near})
+    world.ray_frontiers.table = {0: (0.8, 5, np.array([0.0, 0.0, -1.0])), 1: (0.2, 3, np.array([1.0, 0, 0]))}
+    policy = R2FPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False))
+    policy.reset("chair")
+    policy.act(Kinematics().obs(), world)
+    goal = policy.trace.goals[0]
+    assert goal.region_id == 0 and goal.reason == "semantic" and goal.score == pytest.approx(0.8)
+    # Without any evidence it falls back to the nearest frontier.
+    world.ray_frontiers.table = {}
+    policy.reset("chair")
+    policy.act(Kinematics().obs(), world)
+    assert policy.trace.goals[0].region_id == 1 and policy.trace.goals[0].reason == "nearest"
+
+
+def test_arrival_turns_towards_preferred_bin() -> None:
+    region = np.array([0.0, 0.0, -2.0])
+    world = FakeWorld({0: region})
+    # Best bin looks to the agent's left (-X at yaw 0 towards -Z).
+    world.ray_frontiers.table = {0: (0.9, 1, np.array([-1.0, 0.0, 0.0]))}
+    policy = R2FPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False, no_goal_turns=0))
+    policy.reset("chair")
+    kin = Kinematics()
+    actions = run(policy, world, kin, 30)
+    i = next(k for k, a in enumerate(actions) if a is Action.TURN_LEFT)
+    # Six left turns of 15 deg face -X, then no frontier is left: STOP.
+    assert actions[i : i + 6] == [Action.TURN_LEFT] * 6
+    assert actions[-1] is Action.STOP
+    assert abs(wrap_angle(kin.yaw - math.pi / 2)) < 1e-6
+
+
+def test_detection_switches_to_approach_and_stops_near_target() -> None:
+    world = FakeWorld({0: np.array([0.0, 0.0, -8.0])})
+    policy = R2FPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False))
+    policy.reset("chair")
+    kin = Kinematics()
+    run(policy, world, kin, 3)
+    assert policy.mode is Mode.TRACK_GOAL
+    target = np.array([2.0, 0.0, -2.0])
+    world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=target)
+    actions = run(policy, world, kin, 60)
+    assert actions[-1] is Action.STOP
+    assert policy.trace.stop_reason.startswith("target reached")
+    assert np.linalg.norm((kin.position - target)[[0, 2]]) <= policy.config.stop_distance + 1e-9
+
+
+def test_unhit_frames_do_not_trigger_and_rejected_targets_do_not_retrigger() -> None:
+    world = FakeWorld({0: np.array([0.0, 0.0, -8.0])})
+    policy = R2FPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False))
+    policy.reset("chair")
+    kin = Kinematics()
+    target = np.array([1.0, 0.0, -3.0])
+    world.detection = FakeDetection(score=0.9, fired=False, hit=True, point=target)
+    run(policy, world, kin, 2)
+    assert policy.mode is Mode.TRACK_GOAL  # hits without N_cons frames are not a detection
+    policy.reject_candidate(target)
+    world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=target + 0.3)
+    run(policy, world, kin, 2)
+    assert policy.mode is not Mode.APPROACH  # within rejected_radius of a rejected candidate
+
+
+def test_stall_triggers_recovery_and_abandons_goal_after_two() -> None:
+    world = FakeWorld({0: np.array([0.0, 0.0, -5.0])})
+    policy = NearestFrontierPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False, no_goal_turns=0))
+    policy.reset("chair")
+    kin = Kinematics()
+    actions: list[Action] = []
+    for _ in range(120):  # a wall in front: forward moves do nothing
+        a = policy.act(kin.obs(), world)
+        actions.append(a)
+        if a is Action.STOP:
+            break
+        if a is not Action.MOVE_FORWARD:
+            kin.apply(a)
+    recovery = policy.controller_config.recovery_actions
+    n = len(recovery)
+    assert any(actions[i : i + n] == recovery for i in range(len(actions) - n))
+    assert world.invalidated, "the goal was abandoned after repeated stalls"
