@@ -29,6 +29,7 @@ import platform
 import sys
 import time
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -150,7 +151,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         model = random_open_clip(spec, embed_dim=512, seed=0)
         enc_c = NAClipEncoder(NAClipConfig(device=args.device, input_height=h, fp16=True), model=model)
         size = enc_c.input_size(H, W)
-        r = _time(lambda e=enc_c: e.encode_image(obs), args.repeats, args.warmup, cuda)
+        r = _time(partial(enc_c.encode_image, obs), args.repeats, args.warmup, cuda)
         r.update(input=f"{size[1]}x{size[0]}", params_m=round(parameter_count(model.visual) / 1e6, 1))
         res[f"naclip-b16@{size[0]}"] = r
         log.info("naclip-b16  %7.1f ms/frame (cpu %.1f)  input %s", r["median_ms"], r["cpu_ms"], r["input"])
