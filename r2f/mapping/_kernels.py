@@ -75,28 +75,66 @@ def scan_depth(depth):
 @_jit
 def _hits(depth, fx, fy, cx, cy, rot, t, inv_voxel, max_range, stride, vol, lo):
     """Mark the voxels holding the surface points of every ``stride``-th pixel with 1 in
-    the frame volume ``vol`` (voxel ``lo + (i, j, k)`` at ``vol[i, j, k]``)."""
+    the frame volume ``vol`` (voxel ``lo + (i, j, k)`` at ``vol[i, j, k]``).
+
+    Returns (number of negative or -inf pixels, number of hits outside the volume)."""
     h, w = depth.shape
     nx, ny, nz = vol.shape
+    flat = vol.reshape(-1)
+    m2 = max_range * max_range
+    check_range = max_range < np.inf
+    xs = np.empty(w)
+    for u in range(w):
+        xs[u] = (u - cx) / fx
+    # Voxel coordinates relative to the volume, plus 1 so that truncation toward zero
+    # is a floor for every coordinate inside (and maps everything below it outside).
+    r0 = rot[0, 0] * inv_voxel
+    r1 = rot[1, 0] * inv_voxel
+    r2 = rot[2, 0] * inv_voxel
+    o0 = t[0] * inv_voxel - lo[0] + 1.0
+    o1 = t[1] * inv_voxel - lo[1] + 1.0
+    o2 = t[2] * inv_voxel - lo[2] + 1.0
+    neg = 0
+    outside = 0
     for v in range(0, h, stride):
         yc = (v - cy) / fy
+        # World direction of pixel (u, v) is rot[:, 0] * xc + b (camera z = 1).
+        b0 = (rot[0, 1] * yc + rot[0, 2]) * inv_voxel
+        b1 = (rot[1, 1] * yc + rot[1, 2]) * inv_voxel
+        b2 = (rot[2, 1] * yc + rot[2, 2]) * inv_voxel
+        last = -1
         for u in range(0, w, stride):
             d = depth[v, u]
             if not (d > 0.0 and d < np.inf):
+                if d < 0.0:
+                    neg += 1
                 continue
-            xc = (u - cx) / fx
-            px = xc * d
-            py = yc * d
-            if px * px + py * py + d * d > max_range * max_range:
+            xc = xs[u]
+            if check_range and (xc * xc + yc * yc + 1.0) * d * d > m2:
                 continue
-            wx = rot[0, 0] * px + rot[0, 1] * py + rot[0, 2] * d + t[0]
-            wy = rot[1, 0] * px + rot[1, 1] * py + rot[1, 2] * d + t[1]
-            wz = rot[2, 0] * px + rot[2, 1] * py + rot[2, 2] * d + t[2]
-            i = math.floor(wx * inv_voxel) - lo[0]
-            j = math.floor(wy * inv_voxel) - lo[1]
-            k = math.floor(wz * inv_voxel) - lo[2]
+            i = int((r0 * xc + b0) * d + o0) - 1
+            j = int((r1 * xc + b1) * d + o1) - 1
+            k = int((r2 * xc + b2) * d + o2) - 1
             if 0 <= i < nx and 0 <= j < ny and 0 <= k < nz:
-                vol[i, j, k] = 1
+                key = (i * ny + j) * nz + k
+                if key != last:  # neighbouring pixels mostly share a voxel
+                    flat[key] = 1
+                    last = key
+            else:
+                outside += 1
+    return neg, outside
+
+
+@_jit_inline
+def _clip(lo_k, hi_k, g0, gk):
+    """Intersect [lo_k, hi_k] with {k : g0 + gk * k >= 0} (conservatively, +-1)."""
+    if gk > 0.0:
+        lo_k = max(lo_k, math.floor(-g0 / gk) - 1)
+    elif gk < 0.0:
+        hi_k = min(hi_k, math.floor(g0 / -gk) + 1)
+    elif g0 < 0.0:
+        hi_k = lo_k - 1
+    return lo_k, hi_k
 
 
 @_jit
@@ -107,24 +145,33 @@ def _projective_free(depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, vol
     nx, ny, nz = vol.shape
     r2max = r_max * r_max
     m2max = max_range * max_range
+    c0 = (lo[2] + 0.5) * voxel - t[2]
+    xk = rot[2, 0] * voxel
+    yk = rot[2, 1] * voxel
+    zk = rot[2, 2] * voxel
     for i in range(nx):
         cxw = (lo[0] + i + 0.5) * voxel - t[0]
         for j in range(ny):
             cyw = (lo[1] + j + 0.5) * voxel - t[1]
-            # World -> camera: pc = rot^T (c - t).
-            ax = rot[0, 0] * cxw + rot[1, 0] * cyw
-            ay = rot[0, 1] * cxw + rot[1, 1] * cyw
-            az = rot[0, 2] * cxw + rot[1, 2] * cyw
-            for k in range(nz):
-                czw = (lo[2] + k + 0.5) * voxel - t[2]
-                z = az + rot[2, 2] * czw
+            # World -> camera: pc = rot^T (c - t); along k the camera coords are linear.
+            x0 = rot[0, 0] * cxw + rot[1, 0] * cyw + rot[2, 0] * c0
+            y0 = rot[0, 1] * cxw + rot[1, 1] * cyw + rot[2, 1] * c0
+            z0 = rot[0, 2] * cxw + rot[1, 2] * cyw + rot[2, 2] * c0
+            # k range where the centre can be in front of the camera and inside the image.
+            k0, k1 = _clip(0, nz - 1, z0, zk)
+            k0, k1 = _clip(k0, k1, fx * x0 + (cx + 0.5) * z0, fx * xk + (cx + 0.5) * zk)
+            k0, k1 = _clip(k0, k1, -(fx * x0 + (cx + 0.5 - w) * z0), -(fx * xk + (cx + 0.5 - w) * zk))
+            k0, k1 = _clip(k0, k1, fy * y0 + (cy + 0.5) * z0, fy * yk + (cy + 0.5) * zk)
+            k0, k1 = _clip(k0, k1, -(fy * y0 + (cy + 0.5 - h) * z0), -(fy * yk + (cy + 0.5 - h) * zk))
+            for k in range(max(k0, 0), min(k1, nz - 1) + 1):
+                z = z0 + zk * k
                 if z <= 1e-6:
                     continue
-                x = ax + rot[2, 0] * czw
+                x = x0 + xk * k
                 ui = math.floor(fx * x / z + cx + 0.5)
                 if ui < 0 or ui >= w:
                     continue
-                y = ay + rot[2, 1] * czw
+                y = y0 + yk * k
                 vi = math.floor(fy * y / z + cy + 0.5)
                 if vi < 0 or vi >= h:
                     continue
@@ -272,16 +319,25 @@ def apply_frame(vol, lo, fslots, logodds, stamp, stamp_value, shift, l_hit, l_mi
 
 @_jit
 def frame_projective(depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, hit_stride, vol, lo):
-    """Projective inverse sensor model of one frame into the frame volume."""
-    _hits(depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, max_range, hit_stride, vol, lo)
-    _projective_free(depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, vol, lo)
+    """Projective inverse sensor model of one frame into the frame volume.
+
+    Returns (negative pixels, hits outside the volume); when either is non-zero the
+    volume is incomplete and must be discarded."""
+    neg, outside = _hits(depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, max_range, hit_stride, vol, lo)
+    if neg == 0 and outside == 0:
+        _projective_free(depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, vol, lo)
+    return neg, outside
 
 
 @_jit
 def frame_raycast(depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, stride, vol, lo):
-    """3D-DDA ray traversal of every ``stride``-th pixel of one frame into the frame volume."""
-    _hits(depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, max_range, stride, vol, lo)
-    _raycast_free(depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, r_max, max_range, stride, vol, lo)
+    """3D-DDA ray traversal of every ``stride``-th pixel of one frame into the frame volume.
+
+    Returns (negative pixels, hits outside the volume) as :func:`frame_projective`."""
+    neg, outside = _hits(depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, max_range, stride, vol, lo)
+    if neg == 0 and outside == 0:
+        _raycast_free(depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, r_max, max_range, stride, vol, lo)
+    return neg, outside
 
 
 @_jit

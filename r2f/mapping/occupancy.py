@@ -93,7 +93,7 @@ class NavGrid:
 class OccupancyMap:
     """Clamped log-odds voxel map (see the module docstring for the sensor model)."""
 
-    _GRID_MARGIN = 4  # blocks of slack on each side when the block index grows
+    _MAX_FRAME_VOXELS = 1 << 27  # scratch volume limit of one frame (128 MB of uint8)
 
     def __init__(self, config: OccupancyConfig | None = None) -> None:
         self.config = config if config is not None else OccupancyConfig()
@@ -277,26 +277,39 @@ class OccupancyMap:
                 non-rigid pose, negative or ``-inf`` depth). The map is left untouched.
         """
         d, rot, t = self._validate(depth, intrinsics, pose)
-        neg, dmax = K.scan_depth(d)
-        if neg:
-            raise ValueError(f"depth has {neg} negative (or -inf) pixels; depth must be >= 0, inf or nan")
         c = self.config
         max_range = math.inf if c.max_integration_range is None else float(c.max_integration_range)
         free_range = min(c.r_max, max_range)
-        # Deepest z any evidence can reach: finite returns (bounded by max_range) and
-        # out-of-range rays (Euclidean range free_range, so z <= free_range).
-        zmax = max(free_range, min(float(dmax), max_range))
-        lo, hi = self._frustum_voxel_bounds(intrinsics, rot, t, zmax)
-        _codes(np.stack([lo, hi]) >> self._shift)  # range check before any change
-        vol = np.zeros(tuple(int(v) for v in hi - lo + 1), dtype=np.uint8)
         geo = (
             d, float(intrinsics.fx), float(intrinsics.fy), float(intrinsics.cx), float(intrinsics.cy),
             rot, t, float(c.voxel_size), float(free_range), float(max_range),
         )
-        if c.method == "projective":
-            K.frame_projective(*geo, int(c.hit_stride), vol, lo)
-        else:
-            K.frame_raycast(*geo, int(c.ray_stride), vol, lo)
+        frame = K.frame_projective if c.method == "projective" else K.frame_raycast
+        stride = int(c.hit_stride if c.method == "projective" else c.ray_stride)
+        # Out-of-range rays reach z <= free_range; finite returns usually do too (a
+        # simulator writes inf beyond r_max). If some land deeper, redo with the deepest.
+        zmax = free_range
+        for _attempt in range(2):
+            lo, hi = self._frustum_voxel_bounds(intrinsics, rot, t, zmax)
+            _codes(np.stack([lo, hi]) >> self._shift)  # range check before any change
+            n_vox = int(np.prod(hi - lo + 1))
+            if n_vox > self._MAX_FRAME_VOXELS:
+                raise ValueError(
+                    f"depth returns reach {zmax:.1f} m: the frame would span {n_vox} voxels; "
+                    "set OccupancyConfig.max_integration_range to bound it"
+                )
+            vol = np.zeros(tuple(int(v) for v in hi - lo + 1), dtype=np.uint8)
+            neg, outside = frame(*geo, stride, vol, lo)
+            if neg:
+                raise ValueError(
+                    f"depth has {neg} negative (or -inf) pixels; depth must be >= 0, inf or nan"
+                )
+            if not outside:
+                break
+            dmax = float(K.scan_depth(d)[1])
+            zmax = max(free_range, min(dmax, max_range)) * (1.0 + 1e-6) + c.voxel_size
+        else:  # pragma: no cover - the second volume holds every return by construction
+            raise RuntimeError("occupancy map: returns outside the frame volume (bug)")
         ev = K.evidence_blocks(vol, lo, self._shift)
         nz = np.argwhere(ev)
         if len(nz) == 0:
@@ -339,7 +352,8 @@ class OccupancyMap:
         if not np.all(np.isfinite(p)):
             raise ValueError("pose contains non-finite values")
         rot = np.ascontiguousarray(p[:3, :3])
-        if not np.allclose(rot.T @ rot, np.eye(3), atol=1e-4) or not np.allclose(p[3], [0, 0, 0, 1]):
+        ortho = float(np.abs(rot.T @ rot - np.eye(3)).max())
+        if ortho > 1e-4 or np.linalg.det(rot) < 0 or np.abs(p[3] - (0.0, 0.0, 0.0, 1.0)).max() > 1e-9:
             raise ValueError("pose is not a rigid transform (rotation not orthonormal or bad last row)")
         return np.ascontiguousarray(d, dtype=np.float32), rot, np.ascontiguousarray(p[:3, 3])
 
