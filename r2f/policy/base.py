@@ -120,6 +120,7 @@ class FrontierNavigationPolicy(abc.ABC):
         self.stalls_on_goal = 0
         self.no_goal_turns = 0
         self.target_point: NDArray[np.float64] | None = None
+        self.target_measured = False
         self.approach_steps = 0
         self.rejected: list[NDArray[np.float64]] = []
         self.trace = PolicyTrace()
@@ -283,18 +284,26 @@ class FrontierNavigationPolicy(abc.ABC):
             # Refine the target while it stays in view (closer views reproject better).
             if det.hit and det.depth_valid and not self._is_rejected(point):
                 self.target_point = point
+                self.target_measured = True
             return
         if not det.fired or self._is_rejected(point):
             return
-        self.on_candidate(obs, world, point)
+        self.on_candidate(obs, world, point, det.depth_valid)
 
-    def on_candidate(self, obs: Observation, world: WorldModel, point: NDArray[np.float64]) -> None:
-        """The detector fired at ``point`` (3,): approach it (R2F-VLN verifies first)."""
-        self.begin_approach(point)
+    def on_candidate(
+        self, obs: Observation, world: WorldModel, point: NDArray[np.float64], measured: bool
+    ) -> None:
+        """The detector fired at ``point`` (3,): approach it (R2F-VLN verifies first).
 
-    def begin_approach(self, point: NDArray[np.float64]) -> None:
+        ``measured`` says whether the point comes from depth or is a beyond-range estimate.
+        """
+        self.begin_approach(point, measured)
+
+    def begin_approach(self, point: NDArray[np.float64], measured: bool = True) -> None:
+        """Drive to ``point`` (3,) and STOP there; an unmeasured point must be confirmed by depth first."""
         self.queue.clear()
         self.target_point = point
+        self.target_measured = measured
         self.trace.target_point = point
         self.approach_steps = 0
         self.path = None
@@ -311,15 +320,19 @@ class FrontierNavigationPolicy(abc.ABC):
         self.approach_steps += 1
         dist = float(np.linalg.norm((self.target_point - obs.agent_position)[[0, 2]]))
         if dist <= self.config.stop_distance:
-            self.trace.stop_reason = "target reached"
-            return Action.STOP
+            if self.target_measured:
+                self.trace.stop_reason = "target reached"
+                return Action.STOP
+            # A beyond-range estimate reached without the target showing up in depth: wrong guess.
+            self.reject_candidate(self.target_point)
+            return self._select_goal(obs, world)
         if self.approach_steps > self.config.max_approach_steps:
             self.reject_candidate(self.target_point)
             return self._select_goal(obs, world)
         if self.path is None or self.approach_steps % self.config.replan_every == 0:
             self.path = self.planner.plan(obs.agent_position, self.target_point)
             if self.path is None:
-                if dist <= self.config.accept_distance:
+                if dist <= self.config.accept_distance and self.target_measured:
                     self.trace.stop_reason = "target reached (unreachable surface)"
                     return Action.STOP
                 self.reject_candidate(self.target_point)
@@ -327,7 +340,7 @@ class FrontierNavigationPolicy(abc.ABC):
             self.controller.set_path(self.path)
         action = self.controller.act(obs.agent_position, obs.agent_yaw)
         if self.controller.arrived:
-            if dist <= self.config.accept_distance:
+            if dist <= self.config.accept_distance and self.target_measured:
                 self.trace.stop_reason = "target reached (path end)"
                 return Action.STOP
             # The path ends short of the target: face it and look again.

@@ -84,6 +84,7 @@ class R2FVLNPolicy(R2FPolicy):
     def reset(self, query: str) -> None:
         super().reset(query)
         self.candidate: NDArray[np.float64] | None = None
+        self.candidate_measured = False
         self.sweep: deque[Action] = deque()
         self.verifications = []
         self.parsed = None
@@ -122,12 +123,15 @@ class R2FVLNPolicy(R2FPolicy):
         return bonus
 
     # -- verification -----------------------------------------------------
-    def on_candidate(self, obs: Observation, world: WorldModel, point: NDArray[np.float64]) -> None:
+    def on_candidate(
+        self, obs: Observation, world: WorldModel, point: NDArray[np.float64], measured: bool
+    ) -> None:
         if not self.landmark_embeddings:
-            self.begin_approach(point)
+            self.begin_approach(point, measured)
             return
         self.queue.clear()
         self.candidate = point
+        self.candidate_measured = measured
         self.verifier.begin(self.landmark_embeddings)
         self.sweep = deque(self.verifier.sweep_plan())
         self.mode = Mode.VERIFY
@@ -143,7 +147,7 @@ class R2FVLNPolicy(R2FPolicy):
         point, self.candidate = self.candidate, None
         world.detector.reset()
         if result.confirmed:
-            self.begin_approach(point)
+            self.begin_approach(point, self.candidate_measured)
             return self._approach(obs, world)
         self.reject_candidate(point)
         return self._select_goal(obs, world)

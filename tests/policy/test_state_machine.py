@@ -228,3 +228,20 @@ def test_stall_triggers_recovery_and_abandons_goal_after_two() -> None:
     n = len(recovery)
     assert any(actions[i : i + n] == recovery for i in range(len(actions) - n))
     assert world.invalidated, "the goal was abandoned after repeated stalls"
+
+
+def test_beyond_range_estimate_is_not_a_stop() -> None:
+    """A detection without valid depth gives only a direction estimate: reaching it is not success."""
+    world = FakeWorld({0: np.array([0.0, 0.0, -8.0])})
+    policy = R2FPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False, no_goal_turns=0))
+    policy.reset("chair")
+    kin = Kinematics()
+    estimate = np.array([0.0, 0.0, -3.0])
+    world.detection = FakeDetection(score=0.9, fired=True, hit=True, depth_valid=False, point=estimate)
+    run(policy, world, kin, 1)
+    assert policy.mode is Mode.APPROACH and not policy.target_measured
+    world.detection = FakeDetection()  # the target never shows up in depth
+    actions = run(policy, world, kin, 30)
+    assert policy.trace.stop_reason != "target reached"
+    assert any(np.allclose(q, estimate) for q in policy.rejected)
+    assert Action.STOP not in actions[:-1]
