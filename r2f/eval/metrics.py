@@ -116,27 +116,34 @@ class NavigationOracle(Protocol):
 
 class GridOracle:
     """:class:`NavigationOracle` over a :class:`r2f.sim.navigation.NavGrid` that answers
-    one-to-many geodesic queries from a single distance field (fast for the
-    hundreds of success points per goal)."""
+    one-to-many geodesic queries (hundreds of success points per goal) with the
+    grid's own values, pre-filtering the targets with one distance field."""
 
     def __init__(self, grid: Any) -> None:
         self.grid = grid
         self._largest: NDArray[np.int64] | None = None
 
     def geodesic_distance(self, a: ArrayLike, b: ArrayLike) -> float:
+        """The grid's own ``geodesic_distance`` (grid or smoothed mode), asked only about
+        the targets that can matter: those whose grid distance, read from one
+        distance field, is within 10 % (+ 3 cells) of the best."""
         targets = np.asarray(b, dtype=np.float64).reshape(-1, 3)
         if len(targets) == 0:
             return math.inf
         g = self.grid
-        field = g.distance_field(a)
-        nav = g.navigable_points(targets)
-        best = math.inf
+        nav = np.asarray(g.navigable_points(targets), dtype=bool)
+        keep = [targets[~nav]]  # off-grid targets: left to the grid's snapping
         if nav.any():
-            cells = g.world_to_cell(targets[nav])
-            best = float(field[cells[:, 0], cells[:, 1]].min())
-        if not nav.all():  # off-grid targets: the grid's own snapping semantics
-            best = min(best, float(g.geodesic_distance(a, targets[~nav])))
-        return best
+            on = targets[nav]
+            cells = g.world_to_cell(on)
+            d = g.distance_field(a)[cells[:, 0], cells[:, 1]]
+            best = float(d.min())
+            if math.isfinite(best):
+                keep.append(on[d <= best * 1.10 + 3.0 * float(g.resolution)])
+        cand = np.concatenate(keep)
+        if len(cand) == 0:
+            return math.inf
+        return float(g.geodesic_distance(a, cand))
 
     def snap_to_navigable(self, p: ArrayLike) -> NDArray[np.float64]:
         return np.asarray(self.grid.snap_to_navigable(p), dtype=np.float64)

@@ -337,6 +337,8 @@ def run_evaluation(
     progress: bool = True,
     show_table: bool = True,
     extra_summary: Mapping[str, Any] | None = None,
+    run_info: Mapping[str, Any] | None = None,
+    retry_errors: bool = False,
 ) -> dict[str, Any]:
     """Run every episode not yet in ``out_dir/episodes.jsonl``; write and return the summary.
 
@@ -350,6 +352,11 @@ def run_evaluation(
         progress: show a tqdm progress bar.
         show_table: print the per-category table at the end.
         extra_summary: extra keys for ``summary.json``.
+        run_info: more settings that define the run (e.g. ``max_steps``,
+            ``planning``, ``seed``): stored in ``run.json`` with task, policy
+            and encoder; a rerun with other values is refused.
+        retry_errors: rerun the episodes recorded with an ``error`` (their old
+            records are removed from ``episodes.jsonl`` first, atomically).
 
     Returns:
         The summary dict (also written to ``out_dir/summary.json``).
@@ -366,10 +373,23 @@ def run_evaluation(
         raise ValueError(f"duplicate episode {dup[1]!r} in scene {dup[0]!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    _check_run_meta(out, {"task": task, "policy": policy, "encoder": encoder})
+    meta: dict[str, Any] = {"task": task, "policy": policy, "encoder": encoder}
+    meta.update(_clean(dict(run_info or {})))
+    _check_run_meta(out, meta)
     jsonl = out / EPISODES_FILE
     wanted = set(keys)
     existing = read_records(jsonl)
+    if retry_errors and any(r.get("error") for r in existing):
+        kept = [r for r in existing if not r.get("error")]
+        log.info("retrying %d errored episodes", len(existing) - len(kept))
+        tmp = jsonl.with_name(jsonl.name + ".tmp")
+        with open(tmp, "w", encoding="utf-8") as f:
+            for r in kept:
+                f.write(json.dumps(r, allow_nan=False) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, jsonl)
+        existing = kept
     done: dict[tuple[str, str], EpisodeRecord] = {}
     for r in existing:
         k = record_key(r["scene_id"], r["episode_id"])

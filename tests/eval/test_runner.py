@@ -205,3 +205,18 @@ def test_workers_that_always_die_abort_the_run(tmp_path: Path) -> None:
         _run(_episodes(6), PerProcess(runners.dying_factory), tmp_path, workers=2)
     recs = _lines(tmp_path)
     assert len(recs) == 3 and all(r["error"].startswith("WorkerCrash") for r in recs)
+
+
+def test_run_info_is_checked_and_errors_can_be_retried(tmp_path: Path) -> None:
+    eps = _episodes(4)
+    first = _run(eps, FakeRunner(fail_ids=("1", "2")), tmp_path, run_info={"max_steps": 500})
+    assert first["errors"] == 2
+    assert json.loads((tmp_path / "run.json").read_text())["max_steps"] == 500
+    with pytest.raises(ValueError, match="max_steps"):
+        _run(eps, FakeRunner(), tmp_path, run_info={"max_steps": 100})
+    fixed = FakeRunner()
+    s = _run(eps, fixed, tmp_path, run_info={"max_steps": 500}, retry_errors=True)
+    assert fixed.calls == ["1", "2"] and s["errors"] == 0
+    ids = [r["episode_id"] for r in _lines(tmp_path)]
+    assert sorted(ids) == ["0", "1", "2", "3"]
+    assert s == _run(eps, FakeRunner(), tmp_path / "clean", run_info={"max_steps": 500})
