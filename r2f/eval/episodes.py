@@ -137,7 +137,7 @@ def resolve_scene_ref(
     Raises:
         ValueError: if the index after ``#`` is not a non-negative integer.
     """
-    path, sep, index = scene_id.partition("#")
+    path, sep, index = scene_id.rpartition("#") if "#" in scene_id else (scene_id, "", "")
     if sep:
         if not index.isdigit():
             raise ValueError(f"scene_id {scene_id!r}: line index after '#' must be a non-negative integer")
