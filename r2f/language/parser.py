@@ -251,6 +251,23 @@ def load_spacy(model: str | None = None) -> Any:
     )
 
 
+_WORDNET_WARNED = False
+
+
+def _wordnet_or_none() -> Any:
+    """The WordNet reader, or None (with one warning) when it cannot be set up."""
+    global _WORDNET_WARNED
+    from r2f.language.wordnet_setup import WordNetUnavailableError, ensure_wordnet
+
+    try:
+        return ensure_wordnet()
+    except WordNetUnavailableError as exc:
+        if not _WORDNET_WARNED:
+            logger.warning("WordNet unavailable, parser runs without it (no English check): %s", exc)
+            _WORDNET_WARNED = True
+        return None
+
+
 class _English:
     """Known-English-word test: spaCy stop words + WordNet lemmas (lazy)."""
 
@@ -266,9 +283,9 @@ class _English:
         hit = self._cache.get(w)
         if hit is None:
             if self._wn is None:
-                from r2f.language.wordnet_setup import ensure_wordnet
-
-                self._wn = ensure_wordnet()
+                self._wn = _wordnet_or_none()
+                if self._wn is None:
+                    return True  # cannot tell: do not reject
             hit = bool(self._wn.synsets(w)) or self._wn.morphy(w) is not None
             self._cache[w] = hit
         return hit
@@ -345,10 +362,9 @@ class InstructionParser:
             return True
         return False
 
-    def _wordnet(self) -> Any:
-        from r2f.language.wordnet_setup import ensure_wordnet
-
-        return ensure_wordnet()
+    def _has_noun(self, lemma: str) -> bool:
+        wn = _wordnet_or_none()
+        return wn is not None and bool(wn.synsets(lemma, pos="n"))
 
     def _is_nominal_root(self, tok: Any) -> bool:
         """A root noun mis-tagged as a verb ("microwave on top of ...", "tv stand located near ...")."""
@@ -370,12 +386,12 @@ class InstructionParser:
                 or tok.lower_ in self.config.navigation_verbs
             ):
                 return False
-        return bool(self._wordnet().synsets(tok.lower_, pos="n"))
+        return self._has_noun(tok.lower_)
 
     def _merge_of(self, head: Any, obj: Any) -> bool:
         if head.lemma_.lower() in self.config.of_merge_heads or head.lower_ in self.config.of_merge_heads:
             return True
-        return bool(self._wordnet().synsets(f"{head.lower_}_of_{obj.lower_}", pos="n"))
+        return self._has_noun(f"{head.lower_}_of_{obj.lower_}")
 
     def _filtered_word(self, tok: Any) -> bool:
         w = tok.lower_
@@ -667,11 +683,22 @@ class InstructionParser:
         try:
             return self.parse(text)
         except InstructionParseError as exc:
-            stripped = " ".join(str(text).split()) if isinstance(text, str) else ""
-            target_text = stripped.lower() if stripped else self.config.empty_fallback_target
             logger.warning("instruction parse failed (%s); using the whole text as the target", exc)
-            np_ = NounPhrase(target_text, target_text, target_text, (), 0, 0)
-            return ParsedInstruction(np_, [], [], text if isinstance(text, str) else "", True, "fallback")
+        except Exception:  # a policy must never crash mid-episode on its instruction
+            logger.exception("unexpected error parsing %r; using the whole text as the target", text)
+        return fallback_parse(text, self.config)
+
+
+def fallback_parse(text: str, config: ParserConfig | None = None) -> ParsedInstruction:
+    """The documented fallback: the whole stripped, lower-cased text is the target, no landmarks.
+
+    An empty (or non-string) instruction gets ``config.empty_fallback_target``.
+    """
+    cfg = config or ParserConfig()
+    stripped = " ".join(text.split()) if isinstance(text, str) else ""
+    target_text = stripped.lower() if stripped else cfg.empty_fallback_target
+    np_ = NounPhrase(target_text, target_text, target_text, (), 0, len(stripped.split()))
+    return ParsedInstruction(np_, [], [], text if isinstance(text, str) else "", True, "fallback")
 
 
 _DEFAULT_PARSER: InstructionParser | None = None
@@ -696,6 +723,14 @@ def parse_instruction(text: str, config: ParserConfig | None = None) -> ParsedIn
 
 
 def parse_instruction_or_fallback(text: str, config: ParserConfig | None = None) -> ParsedInstruction:
-    """Parse an instruction; on failure the whole stripped text is the target (never raises)."""
-    parser = default_parser() if config is None else InstructionParser(config)
+    """Parse an instruction; on failure the whole stripped text is the target (never raises).
+
+    This includes a missing spaCy pipeline (logged as an error): the agent then
+    searches for the raw instruction text.
+    """
+    try:
+        parser = default_parser() if config is None else InstructionParser(config)
+    except Exception:
+        logger.exception("no instruction parser available; using the whole text as the target")
+        return fallback_parse(text, config)
     return parser.parse_or_fallback(text)

@@ -30,6 +30,11 @@ from r2f.language.wordnet_setup import ensure_wordnet
 
 logger = logging.getLogger(__name__)
 
+PHYSICAL_LEXNAMES: frozenset[str] = frozenset(
+    {"noun.artifact", "noun.object", "noun.plant", "noun.animal", "noun.food", "noun.substance"}
+)
+"""WordNet lexicographer files of physical things (an option of :class:`VariantConfig`)."""
+
 TextEmbedder = Callable[[list[str]], NDArray[np.floating[Any]]]
 """``(texts: list[str] of n) -> (n, D)`` unit-norm float array."""
 
@@ -48,6 +53,11 @@ class VariantConfig:
             by frequency); ``None`` = all.
         keep_attributes: put the landmark's attributes in front of head-noun
             synonyms ("white sheets" -> "white bed sheet").
+        lexnames: keep only synsets of these lexicographer files (e.g.
+            :data:`PHYSICAL_LEXNAMES` to drop senses such as "drawer" the person);
+            ``None`` = every noun sense (paper). Note WordNet files "television"
+            (the medium) under noun.communication, so a physical-only filter
+            loses tv -> television.
         cache_size: landmark phrases whose variants are memoised (0 disables).
     """
 
@@ -55,6 +65,7 @@ class VariantConfig:
     k_syn: int = 5
     max_synsets: int | None = None
     keep_attributes: bool = True
+    lexnames: frozenset[str] | None = None
     cache_size: int = 1024
 
 
@@ -83,7 +94,10 @@ def _normalise(name: str) -> str:
 
 
 def wordnet_candidates(
-    landmark: str | NounPhrase, max_synsets: int | None = None, keep_attributes: bool = True
+    landmark: str | NounPhrase,
+    max_synsets: int | None = None,
+    keep_attributes: bool = True,
+    lexnames: frozenset[str] | None = None,
 ) -> list[str]:
     """WordNet 3.0 noun-synset lemma names for ``landmark`` (not including itself).
 
@@ -92,6 +106,7 @@ def wordnet_candidates(
             attributes are used when WordNet lacks the whole phrase).
         max_synsets: use only the first synsets (most frequent senses).
         keep_attributes: prefix the phrase's attributes to head-noun synonyms.
+        lexnames: keep only synsets from these lexicographer files (``None``: all).
 
     Returns:
         Unique lower-case candidates in WordNet order.
@@ -112,6 +127,8 @@ def wordnet_candidates(
         synsets = wn.synsets(head, pos="n")
         if keep_attributes and attrs and " of " not in phrase:
             prefix = " ".join(attrs) + " "
+    if lexnames is not None:
+        synsets = [s for s in synsets if s.lexname() in lexnames]
     if max_synsets is not None:
         synsets = synsets[:max_synsets]
     out: list[str] = []
@@ -157,7 +174,7 @@ class VariantGenerator:
             key = (text, attrs)
             keys.append(key)
             if key not in self._cache and key not in todo:
-                todo[key] = (text, wordnet_candidates(lm, cfg.max_synsets, cfg.keep_attributes))
+                todo[key] = (text, wordnet_candidates(lm, cfg.max_synsets, cfg.keep_attributes, cfg.lexnames))
         if todo:
             texts: list[str] = []
             spans: list[tuple[tuple[str, tuple[str, ...]], int, int]] = []

@@ -265,10 +265,33 @@ def _register_path(root: Path) -> None:
 _READER: Any = None
 
 
+def _make_reader(root: str) -> Any:
+    """An nltk WordNet reader over ``root`` that skips nltk's 3.0 -> 3.0 sense-key remap.
+
+    nltk 3.10's reader maps WordNet 3.0 offsets (used by the OMW multilingual
+    files) onto the loaded version by reading ``index.sense`` twice at load time
+    (about half of the load time). When the loaded database *is* 3.0 the map is
+    the identity and ``map30 = None`` is the exact equivalent.
+    """
+    from nltk.corpus.reader import CorpusReader, WordNetCorpusReader
+    from nltk.corpus.util import LazyCorpusLoader
+
+    class _WordNet30Reader(WordNetCorpusReader):
+        def map_wn(self, version: str = "wordnet") -> Any:
+            if version == "wordnet" and self.get_version() == "3.0":
+                return None
+            return super().map_wn(version)
+
+    omw = LazyCorpusLoader("omw-2.0", CorpusReader, r".*/wn-data-.*\.tab", encoding="utf8")
+    return _WordNet30Reader(root, omw)
+
+
 def ensure_wordnet(config: WordNetSetupConfig | None = None) -> Any:
     """The loaded nltk WordNet reader; installs the data first if nltk cannot find it.
 
-    Safe to call repeatedly (the reader is cached after the first success).
+    Safe to call repeatedly (the reader is cached after the first success). The
+    returned reader has the same API as ``nltk.corpus.wordnet`` (which also works
+    once the data is installed, but loads more slowly; see :func:`_make_reader`).
 
     Raises:
         WordNetUnavailableError: with instructions when the data cannot be set up.
@@ -277,7 +300,6 @@ def ensure_wordnet(config: WordNetSetupConfig | None = None) -> Any:
     if _READER is not None:
         return _READER
     import nltk
-    from nltk.corpus import wordnet
 
     root = (config.nltk_data_dir if config else None) or default_nltk_data_dir()
     _register_path(root)
@@ -288,14 +310,14 @@ def ensure_wordnet(config: WordNetSetupConfig | None = None) -> Any:
         root = install_wordnet(config)
         _register_path(root)
     try:
-        wordnet.ensure_loaded()
-    except LookupError as exc:  # pragma: no cover - depends on the machine
+        reader = _make_reader(str(nltk.data.find("corpora/wordnet")))
+    except (LookupError, OSError) as exc:  # pragma: no cover - depends on the machine
         raise WordNetUnavailableError(
             f"nltk still cannot load WordNet after set-up: {exc}. "
             "Run `python -m r2f.language.wordnet_setup --force`."
         ) from exc
-    _READER = wordnet
-    return wordnet
+    _READER = reader
+    return reader
 
 
 def main(argv: list[str] | None = None) -> int:

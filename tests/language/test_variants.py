@@ -7,7 +7,7 @@ import pytest
 from numpy.typing import NDArray
 
 from r2f.language.parser import parse_instruction
-from r2f.language.variants import VariantConfig, VariantGenerator, wordnet_candidates
+from r2f.language.variants import PHYSICAL_LEXNAMES, VariantConfig, VariantGenerator, wordnet_candidates
 from tests.language.embedder import minilm_embedder
 
 
@@ -25,6 +25,9 @@ def test_wordnet_candidates_real_data() -> None:
     assert "dresser" in wordnet_candidates("chest of drawers")
     # unknown compound: head-noun synonyms keep the attributes
     assert "white bed sheet" in wordnet_candidates("white sheets")
+    # physical senses only: "drawer" the person and "house painting" the act go away
+    assert wordnet_candidates("drawer", lexnames=PHYSICAL_LEXNAMES) == []
+    assert wordnet_candidates("painting", lexnames=PHYSICAL_LEXNAMES) == ["picture"]
 
 
 def test_drawer_painting_pillow(gen: VariantGenerator) -> None:
