@@ -248,6 +248,28 @@ def _assemble(
             }
         )
 
+    if plan.front_door is not None:
+        d = plan.front_door
+        r = plan.rooms[d.room0]
+        x0, x1 = hole_offsets(d.seg0, d.u0, d.u1)
+        doors_out.append(
+            {
+                "id": f"door|1|{r.num}",
+                "room0": r.room_id,
+                "room1": r.room_id,
+                "wall0": _room_wall_id(plan, d.seg0),
+                "wall1": _wall_id("exterior", d.seg0.p0, d.seg0.p1),
+                "assetId": d.hole.asset_id,
+                "assetPosition": {"x": round(0.5 * (x0 + x1), nd), "y": round(d.hole.height / 2, nd), "z": 0},
+                "holePolygon": [
+                    {"x": round(x0, nd), "y": 0, "z": 0},
+                    {"x": round(x1, nd), "y": round(d.hole.height, nd), "z": 0},
+                ],
+                "openable": False,
+                "openness": 0,
+            }
+        )
+
     windows_out = []
     counts: dict[int, int] = {}
     for wp in plan.windows:

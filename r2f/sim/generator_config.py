@@ -66,7 +66,7 @@ class LayoutConfig:
     cross_split_penalty: float = 0.15
     """Score penalty of cutting a rectangle across its shorter side."""
 
-    split_budget: int = 4000
+    split_budget: int = 300
     """Most recursive calls of one floor-plan draw before it is redrawn."""
 
     void_min_side: float = 2.0
@@ -122,6 +122,14 @@ class LayoutConfig:
     door_cost_jitter: float = 0.6
     """Uniform random cost added to every candidate door (variety between houses)."""
 
+    preferred_max_door_cost: float = 1.3
+    """Plans whose door tree needs a pair dearer than this (e.g. bedroom-kitchen,
+    bathroom-kitchen) are redrawn during the first ``strict_attempt_fraction`` of the
+    attempts (so the kitchen opens onto the living room, bathrooms not onto kitchens)."""
+
+    strict_attempt_fraction: float = 0.5
+    """Share of ``max_layout_attempts`` during which ``preferred_max_door_cost`` holds."""
+
     extra_door_probability: float = 0.25
     """Chance of an extra door (beyond the spanning tree) between two non-bathroom rooms."""
 
@@ -130,6 +138,10 @@ class LayoutConfig:
 
     open_plan_probability: float = 0.3
     """Chance that a kitchen-living room connection is an open wall instead of a door."""
+
+    front_door_probability: float = 1.0
+    """Chance of a closed front door (``openness`` 0, as ProcTHOR's exterior doors) in an
+    exterior wall of the living room (else the kitchen, else the first room)."""
 
     window_probability: float = 0.55
     """Chance of a window on each exterior wall of a room."""

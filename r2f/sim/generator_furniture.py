@@ -163,7 +163,7 @@ class RoomFurnisher:
     def _keepouts(self) -> list[Footprint]:
         out = []
         for op in self.openings:
-            if op.kind == "door":
+            if op.kind in ("door", "front_door"):
                 m = self.cfg.door_side_margin
                 out.append(self._strip(op.side, op.u0 - m, op.u1 + m, self.cfg.door_clearance))
             elif op.kind == "open":
@@ -482,9 +482,12 @@ class RoomFurnisher:
                     if rule.placement == "around":
                         self._rule_assets[key] = a
                     return True
-        if rule.required and rule.placement == "wall":
-            # A required wall piece that found no free wall may still fit into a corner.
-            return self._place_instance(dataclasses.replace(rule, placement="corner"), index, count)
+        if rule.required and rule.placement in ("wall", "corner"):
+            # A required piece that found no free wall (corner) may still fit into a corner (wall).
+            other = "corner" if rule.placement == "wall" else "wall"
+            return self._place_instance(
+                dataclasses.replace(rule, placement=other, required=False), index, count
+            )
         return False
 
     def furnish(self, recipe: tuple[FurnitureRule, ...]) -> list[str]:

@@ -152,6 +152,7 @@ class FloorPlan:
     wall_height: float
     openings: list[list[Opening]] = field(default_factory=list)
     connections: list[tuple[int, int]] = field(default_factory=list)
+    front_door: DoorPlan | None = None
 
 
 def _snap(v: float, step: float) -> float:
@@ -376,6 +377,14 @@ def plan_floor(
                     chosen.append((a, b, s))
                     used.add(id(s))
         rest = [c for c in cands if id(c[3]) not in used]
+        strict = attempt < cfg.max_layout_attempts * cfg.strict_attempt_fraction
+        if strict and any(
+            cfg.door_pair_cost.get(
+                _pair_key(rooms[a].room_type, rooms[b].room_type), cfg.door_pair_cost_default
+            ) > cfg.preferred_max_door_cost
+            for a, b, _ in chosen
+        ):
+            continue
         for cost, a, b, s in rest:
             if "Bathroom" in (rooms[a].room_type, rooms[b].room_type):
                 continue
@@ -384,6 +393,7 @@ def plan_floor(
         plan = FloorPlan(rooms, walls, [], [], float(rng.uniform(*cfg.wall_height)))
         plan.openings = [[] for _ in rooms]
         _place_connections(plan, chosen, door_holes, rng, cfg)
+        _place_front_door(plan, door_holes, rng, cfg)
         _place_windows(plan, rng, cfg, data)
         log.debug("floor plan after %d attempts: %s", attempt + 1, [r.room_type for r in rooms])
         return plan
@@ -430,6 +440,32 @@ def _place_connections(
             plan.openings[r].append(Opening("door", s.side, u0, u1, 0.0, hole.height))
 
 
+def _place_front_door(
+    plan: FloorPlan, door_holes: list[HoleRecord], rng: np.random.Generator, cfg: LayoutConfig
+) -> None:
+    """A closed exterior door (ProcTHOR writes one per house, ``openness`` 0)."""
+    if rng.random() >= cfg.front_door_probability:
+        return
+    order = sorted(
+        range(len(plan.rooms)),
+        key=lambda i: ({"LivingRoom": 0, "Kitchen": 1}.get(plan.rooms[i].room_type, 2), i),
+    )
+    hole = door_holes[int(rng.integers(len(door_holes)))]
+    for i in order:
+        segs = [
+            s for s in plan.walls[i]
+            if s.neighbor is None and s.length >= hole.width + 2 * cfg.door_corner_margin
+        ]
+        if not segs:
+            continue
+        s = segs[int(rng.integers(len(segs)))]
+        lo, hi = s.interval()
+        start = float(rng.uniform(lo + cfg.door_corner_margin, hi - cfg.door_corner_margin - hole.width))
+        plan.front_door = DoorPlan(i, i, s, s, hole, start, start + hole.width)
+        plan.openings[i].append(Opening("front_door", s.side, start, start + hole.width, 0.0, hole.height))
+        return
+
+
 def _place_windows(plan: FloorPlan, rng: np.random.Generator, cfg: LayoutConfig, data: GeneratorData) -> None:
     holes = [
         h
@@ -444,6 +480,8 @@ def _place_windows(plan: FloorPlan, rng: np.random.Generator, cfg: LayoutConfig,
         n = 0
         for s in segs:
             if s.neighbor is not None or n >= cfg.max_windows_per_room:
+                continue
+            if plan.front_door is not None and plan.front_door.seg0 is s:
                 continue
             if rng.random() >= cfg.window_probability:
                 continue

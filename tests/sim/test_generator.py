@@ -219,11 +219,17 @@ def test_doors_lie_on_shared_walls_with_holes_inside(houses: dict[int, dict[str,
         for d in h["doors"]:
             w0, w1 = walls[d["wall0"]], walls[d["wall1"]]
             assert w0["roomId"] == d["room0"] and w1["roomId"] == d["room1"]
-            assert d["room0"] != d["room1"]
             a0, a1 = _wall_line(w0)
+            length = float(np.linalg.norm(a1 - a0))
+            if d["room0"] == d["room1"]:
+                # The front door: closed, in an exterior wall (ProcTHOR's "door|1|<room>").
+                assert d["wall1"] == "wall|exterior|" + d["wall0"].split("|", 2)[2]
+                assert d["openness"] == 0 and d["openable"] is False
+                assert d["id"] == f"door|1|{d['room0'].split('|')[1]}"
+                assert 0.0 < d["holePolygon"][0]["x"] < d["holePolygon"][1]["x"] < length
+                continue
             b0, b1 = _wall_line(w1)
             assert np.allclose(a0, b1) and np.allclose(a1, b0), "door walls are the two copies of one wall"
-            length = float(np.linalg.norm(a1 - a0))
             x0, x1 = d["holePolygon"][0]["x"], d["holePolygon"][1]["x"]
             assert 0.0 < x0 < x1 < length
             assert 0.9 <= x1 - x0 <= 1.1, "single door width"
@@ -369,6 +375,8 @@ def test_walkable_floor_connects_every_room(
         pts = np.stack([gx.ravel(), gz.ravel()], axis=1)
         holes: dict[str, list[tuple[float, float]]] = defaultdict(list)
         for d in h["doors"]:
+            if d["openness"] == 0:
+                continue
             a0, a1 = _wall_line(walls[d["wall0"]])
             x0, x1 = d["holePolygon"][0]["x"], d["holePolygon"][1]["x"]
             key = d["wall0"].split("|", 2)[2]
