@@ -110,6 +110,7 @@ class LabelEncoder(DenseEncoder):
         self._thresholds = thresholds or LABEL_MINILM_THRESHOLDS
         self._category_of: CategoryLookup | None = category_of
         self._id_rows: dict[int, int] = {}  # instance id -> row of self._table
+        self._lut = np.full(1, -1, dtype=np.int64)  # instance id + 1 -> row (-1: unresolved)
         self._table = np.zeros((0, self.dim), dtype=np.float32)
         self._text_rows: dict[str, int] = {}
         self._cells: dict[tuple[int, int], tuple[int, int, NDArray[np.int64]]] = {}
@@ -136,6 +137,7 @@ class LabelEncoder(DenseEncoder):
         if category_of is not None:
             self._category_of = category_of
         self._id_rows.clear()
+        self._lut = np.full(1, -1, dtype=np.int64)
         self._rng = np.random.default_rng(self.config.seed if seed is None else seed)
 
     # -- helpers ---------------------------------------------------------
@@ -185,18 +187,29 @@ class LabelEncoder(DenseEncoder):
         return [inv[self._row_for_id(int(i))] for i in np.unique(semantic)]
 
     def _pixel_rows(self, sem: NDArray[np.integer]) -> NDArray[np.int64]:
-        """Row of the embedding table (H*W,) for each pixel."""
-        flat = sem.reshape(-1).astype(np.int64, copy=False)
+        """Row of the embedding table (H*W,) for each pixel.
+
+        Small ids go through a persistent lookup table (id + 1 -> row, -1 = not
+        resolved yet), grown on demand; only ids never seen before are resolved.
+        """
+        flat = sem.reshape(-1)
         lo, hi = int(flat.min()), int(flat.max())
         if lo >= -1 and hi < self.config.max_lut_id:
+            if hi + 2 > len(self._lut):
+                grown = np.full(max(hi + 2, 2 * len(self._lut)), -1, dtype=np.int64)
+                grown[: len(self._lut)] = self._lut
+                self._lut = grown
             shifted = flat + 1  # -1 -> 0
-            present = np.flatnonzero(np.bincount(shifted, minlength=1))
-            lut = np.empty(hi + 2, dtype=np.int64)
-            lut[present] = [self._row_for_id(int(i) - 1) for i in present]
-            return lut[shifted]
+            rows = self._lut[shifted]
+            missing = rows < 0
+            if missing.any():
+                for i in np.unique(shifted[missing]):
+                    self._lut[i] = self._row_for_id(int(i) - 1)
+                rows = self._lut[shifted]
+            return rows
         uniq, inv = np.unique(flat, return_inverse=True)
-        rows = np.array([self._row_for_id(int(i)) for i in uniq], dtype=np.int64)
-        return rows[inv.reshape(-1)]
+        table = np.array([self._row_for_id(int(i)) for i in uniq], dtype=np.int64)
+        return table[inv.reshape(-1)]
 
     def encode_semantic(self, semantic: NDArray[np.integer]) -> NDArray[np.float32]:
         """Patch features (h, w, 384) float32, unit norm, of an (H, W) instance-id image."""
