@@ -70,7 +70,7 @@ def test_accepts_candidate_with_landmarks_in_view(landmarks: list[NDArray[np.flo
         _frame(["pillow", "bed", "window"], 3),
     ]
     for rule in ("any", "fraction"):
-        v = LandmarkVerifier(VerificationConfig(tau_l=MINILM_TAU_L, rule=rule))  # type: ignore[arg-type]
+        v = LandmarkVerifier(VerificationConfig(tau_l=MINILM_TAU_L, rule=rule))
         assert _run(v, landmarks, sweep), rule
         res = v.decide()
         assert res.passed.all() and res.frames == 4
@@ -85,7 +85,7 @@ def test_rejects_distractor_without_landmarks(landmarks: list[NDArray[np.float32
         _frame(["wall", "bed", "rug"], 13),
     ]
     for rule in ("any", "fraction"):
-        v = LandmarkVerifier(VerificationConfig(tau_l=MINILM_TAU_L, rule=rule))  # type: ignore[arg-type]
+        v = LandmarkVerifier(VerificationConfig(tau_l=MINILM_TAU_L, rule=rule))
         assert not _run(v, landmarks, distractor), rule
         res = v.decide()
         assert not res.passed.any()
