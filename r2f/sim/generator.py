@@ -17,6 +17,9 @@ and external houses. Conventions mirrored from ProcTHOR's houses:
 * doors ``door|<a>|<b>`` (room numbers sorted) name ``room0``/``wall0`` and
   ``room1``/``wall1``; ``holePolygon`` x offsets are measured along ``wall0``
   from the first point of its ``polygon``; ``assetPosition`` is the hole centre;
+* the front door ``door|1|<n>`` (1 = outside) is closed (``openness`` 0,
+  ``openable`` false) in an exterior wall of the living room, ``room0 == room1``,
+  ``wall1`` the exterior face;
 * windows ``window|<n>|<k>`` sit in exterior walls (``wall1`` the exterior face);
 * objects ``<n>|<k>`` (children ``<n>|<k>|<j>``) with ``position`` the box centre
   and ``rotation.y`` the yaw in degrees (asset forward +z maps to
@@ -25,6 +28,10 @@ and external houses. Conventions mirrored from ProcTHOR's houses:
 
 Everything is drawn from one ``numpy`` generator seeded with ``seed``: the same
 seed gives the same dict and byte-identical JSON.
+
+procthor's asset database has no bathtub and no stove assets, so bathrooms get
+toilet, sink, plunger, bin, hamper; kitchens fridge, counters (whose receptacle
+items include toasters, coffee machines, microwaves), dining sets, bins, shelves.
 """
 
 from __future__ import annotations
