@@ -236,7 +236,6 @@ def install_wordnet(config: WordNetSetupConfig | None = None, force: bool = Fals
             if force or not d.is_file() or d.stat().st_size != s.stat().st_size:
                 shutil.copyfile(s, d)
                 copied += 1
-        _check_lex_filenums(src / "data.noun")
         sense = dest / "index.sense"
         if force or not sense.is_file() or sense.stat().st_size == 0:
             sense.write_text(index_sense_text(src), encoding="latin-1")
@@ -244,6 +243,7 @@ def install_wordnet(config: WordNetSetupConfig | None = None, force: bool = Fals
         lex = dest / "lexnames"
         text = lexnames_text()
         if force or not lex.is_file() or lex.read_text() != text:
+            _check_lex_filenums(src / "data.noun")
             lex.write_text(text)
             copied += 1
     except OSError as exc:
