@@ -483,3 +483,35 @@ def test_generated_houses_load_and_navigate(tmp_path: Path) -> None:
             inside = room.contains_xz(centres)
             area = (inside & reached).sum() * grid.resolution**2
             assert area > 1.0, f"house {i}: {room.room_id} is not reachable from the start"
+
+
+def test_separating_axis_test_matches_brute_force() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        va, vb = rng.uniform(-1, 1, 4), rng.uniform(0.1, 0.8, 4)
+        ya, yb = rng.uniform(0, 360, 2)
+        a = Footprint(float(va[0]), float(va[1]), float(vb[0]), float(vb[1]), float(ya))
+        b = Footprint(float(va[2]), float(va[3]), float(vb[2]), float(vb[3]), float(yb))
+        dense_a = _rect_points(a, n=40, shrink=1e-3)
+        dense_b = _rect_points(b, n=40, shrink=1e-3)
+        brute = bool(_inside_rect(dense_a, b).any() or _inside_rect(dense_b, a).any())
+        if brute:
+            assert footprints_overlap(a, b), (a, b)
+        elif footprints_overlap(a, b):
+            # Sampling can miss only slivers: shrink both slightly and they must separate.
+            assert not footprints_overlap(a.inflated(-0.02), b.inflated(-0.02)), (a, b)
+
+
+def test_config_validation_and_custom_recipes() -> None:
+    from r2f.sim.generator import FurnitureConfig, FurnitureRule
+
+    with pytest.raises(ValueError, match="min_rooms"):
+        HouseGenConfig(min_rooms=5, max_rooms=4)
+    bad = FurnitureConfig(recipes={"Bedroom": (FurnitureRule("Chair", "front"),)})
+    with pytest.raises(ValueError, match="anchor"):
+        HouseGenConfig(furniture=bad)
+    with pytest.raises(ValueError, match="placement"):
+        HouseGenConfig(furniture=FurnitureConfig(recipes={"Bedroom": (FurnitureRule("Bed", "ceiling"),)}))
+    bare = HouseGenConfig(furniture=FurnitureConfig(recipes={}))
+    h = generate_house(4, n_rooms=3, config=bare)
+    assert h["objects"] == [] and len(h["rooms"]) == 3
