@@ -59,8 +59,9 @@ class LabelEncoderConfig:
     split_camel_case: bool = True
     """Turn ProcTHOR objectTypes into words ("ArmChair" -> "arm chair", "TVStand" -> "tv stand")."""
     noise_std: float = 0.0
-    """Std of Gaussian noise added to each patch feature before renormalising (0 = none).
-    MiniLM features have 384 dims, so noise_std 0.05 changes a unit vector by about 0.05*sqrt(384)."""
+    """Feature noise: each unit patch feature gets a Gaussian vector added whose expected norm
+    is ``noise_std`` (per-dimension std ``noise_std / sqrt(D)``), then is renormalised; the
+    expected cosine to the clean feature is about ``1 / sqrt(1 + noise_std**2)``. 0 = none."""
     seed: int = 0
     """Seed of the noise generator (re-seeded by :meth:`LabelEncoder.reset`)."""
     max_lut_id: int = 1 << 22
@@ -224,7 +225,8 @@ class LabelEncoder(DenseEncoder):
         feats = counts[:, used].astype(np.float32) @ self._table[used]  # (cells, D)
         if self.config.noise_std > 0:
             feats = l2_normalize(feats)
-            feats += self._rng.normal(0.0, self.config.noise_std, size=feats.shape).astype(np.float32)
+            sd = self.config.noise_std / np.sqrt(self.dim)
+            feats += self._rng.normal(0.0, sd, size=feats.shape).astype(np.float32)
         return l2_normalize(feats).reshape(gh, gw, self.dim)
 
     def _encode_image(self, obs: Observation) -> FeatureMap:

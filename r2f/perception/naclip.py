@@ -150,7 +150,8 @@ class NAClipEncoder(DenseEncoder):
     Args:
         config: encoder settings.
         model: an open_clip-style CLIP (``visual`` + ``encode_text``); ``None`` loads
-            real weights (or a random model with ``random_weights``).
+            real weights (or a random model with ``random_weights``). Modified in
+            place (last visual block replaced).
         tokenizer: texts (n,) -> tokens (n, L); defaults to ``model.tokenizer`` or open_clip's.
         random_weights: use a seeded random open_clip-style CLIP of ``random_spec``.
         random_spec: ViT size for ``random_weights`` (tiny by default).

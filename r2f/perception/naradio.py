@@ -164,7 +164,8 @@ class NARadioEncoder(DenseEncoder):
         model: an already built RADIO-like model (real RADIO, or
             :func:`~r2f.perception.vit.random_radio_model`) with the adaptor
             named by ``config.adaptor`` attached; when ``None`` the real one is
-            loaded from the torch hub cache (or a random one, see below).
+            loaded from the torch hub cache (or a random one, see below). The
+            model is modified in place (adaptor detached, last block replaced).
         random_weights: build a seeded random RADIO-like model of ``random_spec``
             instead of loading weights (for tests and benchmarks).
         random_spec: ViT size for ``random_weights`` (tiny by default).

@@ -131,14 +131,15 @@ def test_background_and_unknown_ids(enc: LabelEncoder) -> None:
 
 
 def test_noise_is_seeded_and_unit_norm(text_model: MiniLMTextModel) -> None:
-    cfg = LabelEncoderConfig(noise_std=0.05, seed=3)
+    cfg = LabelEncoderConfig(noise_std=0.3, seed=3)
     a = LabelEncoder(CATS, cfg, text_model).encode_image(make_obs(semantic=bathroom())).features
     b = LabelEncoder(CATS, cfg, text_model).encode_image(make_obs(semantic=bathroom())).features
     clean = LabelEncoder(CATS, text_model=text_model).encode_image(make_obs(semantic=bathroom())).features
     np.testing.assert_array_equal(a, b)
     np.testing.assert_allclose(np.linalg.norm(a, axis=-1), 1.0, atol=1e-5)
     cos = np.sum(a * clean, axis=-1)
-    assert 0.5 < cos.mean() < 0.999
+    assert cos.mean() == pytest.approx(1 / np.sqrt(1 + 0.3**2), abs=0.01)
+    assert cos.min() > 0.85
 
 
 def test_reset_switches_scene_and_needs_semantic(text_model: MiniLMTextModel) -> None:
