@@ -199,9 +199,12 @@ def unity_yaw_to_agent_yaw(rotation_y_deg: float) -> float:
 
 
 class _HouseBuilder:
-    def __init__(self, house: dict[str, Any], source: str, db: AssetDatabase, cfg: SceneConfig) -> None:
+    def __init__(
+        self, house: dict[str, Any], source: str, db: AssetDatabase, cfg: SceneConfig, name: str | None = None
+    ) -> None:
         self.house = house
-        self.source = source
+        self.source = source  # how error messages name the house (file, line)
+        self.name = name or source
         self.db = db
         self.cfg = cfg
         self.mesh = MeshBuilder()
@@ -499,7 +502,7 @@ class _HouseBuilder:
                 ", ".join(sorted(self.unknown)[:10]),
             )
         return Scene(
-            name=self.source,
+            name=self.name,
             vertices=verts,
             triangles=tris,
             triangle_semantic=sem,
@@ -535,16 +538,19 @@ def house_to_scene(
     name: str = "<house>",
     asset_db: AssetDatabase | None = None,
     config: SceneConfig | None = None,
+    label: str | None = None,
 ) -> Scene:
-    """Build a :class:`Scene` from a ProcTHOR-schema house dict.
+    """Build a :class:`Scene` named ``name`` from a ProcTHOR-schema house dict.
 
     Raises:
-        ValueError: naming ``name``, the element and the problem when the house is malformed.
+        ValueError: naming ``label`` (default ``name``), the element and the problem
+            when the house is malformed.
     """
+    where = label or name
     if not isinstance(house, dict):
-        raise ValueError(f"{name}: a house must be a dict, got {type(house).__name__}")
+        raise ValueError(f"{where}: a house must be a dict, got {type(house).__name__}")
     db = asset_db if asset_db is not None else load_asset_database()
-    return _HouseBuilder(house, name, db, config or SceneConfig()).build()
+    return _HouseBuilder(house, where, db, config or SceneConfig(), name=name).build()
 
 
 def load_scene(
@@ -569,4 +575,8 @@ def load_scene(
         path = Path(base_dir) / path
     full = f"{path}#{index}" if index is not None else str(path)
     house, source = read_house(full)
-    return house_to_scene(house, source, asset_db, config)
+    label = source
+    if _is_jsonl(path):
+        i = 0 if index is None else index
+        label = f"{path}, line {i + 1} (index {i})"
+    return house_to_scene(house, source, asset_db, config, label=label)

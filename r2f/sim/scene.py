@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import itertools
+import logging
 import math
 from dataclasses import dataclass, field
 
@@ -22,6 +23,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 F64 = NDArray[np.float64]
+
+log = logging.getLogger(__name__)
 
 STRUCTURE_CATEGORIES: tuple[str, ...] = ("Wall", "Floor", "Ceiling")
 """Categories of the structural (non-object) instances every scene has."""
@@ -437,8 +440,20 @@ class MeshBuilder:
         self.add(corners, BOX_TRIANGLES, semantic_id, color)
 
     def add_polygon(self, polygon_xz: F64, y: float, semantic_id: int, color: tuple[int, int, int]) -> None:
-        """Add a horizontal polygon (M, 2) (x, z) at height ``y``."""
-        poly, tris = triangulate_polygon(polygon_xz)
+        """Add a horizontal polygon (M, 2) (x, z) at height ``y``.
+
+        A polygon ear clipping cannot handle (self-intersecting) is added as a
+        triangle fan, with a warning, rather than failing the whole scene.
+        """
+        try:
+            poly, tris = triangulate_polygon(polygon_xz)
+        except ValueError as e:
+            poly = np.asarray(polygon_xz, dtype=np.float64).reshape(-1, 2)
+            if len(poly) < 3:
+                raise
+            log.warning("polygon with %d points not triangulated (%s): using a triangle fan", len(poly), e)
+            k = np.arange(1, len(poly) - 1)
+            tris = np.stack([np.zeros_like(k), k, k + 1], axis=1).astype(np.int32)
         v = np.column_stack([poly[:, 0], np.full(len(poly), y), poly[:, 1]])
         self.add(v, tris, semantic_id, color)
 

@@ -56,6 +56,15 @@ def test_corrupt_json_names_file_line_and_problem(tmp_path: Path) -> None:
         load_scene(f"{p}#1")
     with pytest.raises(ValueError, match=r"index 7 out of range .*3 houses"):
         load_scene(f"{p}#7")
+    broken = box_room()
+    del broken["walls"][1]["polygon"]
+    p2 = tmp_path / "more.jsonl.gz"
+    _write_jsonl(p2, [json.dumps(box_room()), json.dumps(broken)])
+    with pytest.raises(
+        ValueError, match=r"more\.jsonl\.gz, line 2 \(index 1\): walls\[1\].*missing key 'polygon'"
+    ):
+        load_scene(f"{p2}#1")
+    assert load_scene(f"{p2}#0").name.endswith("more.jsonl.gz#0")
     with pytest.raises(ValueError, match="does not exist"):
         load_scene(tmp_path / "missing.json")
     bad = tmp_path / "bad.json"
@@ -174,6 +183,12 @@ def test_geometry_helpers() -> None:
     # Collinear points are dropped.
     poly, tris = triangulate_polygon(np.array([[0, 0], [1, 0], [2, 0], [2, 2], [0, 2]], dtype=float))
     assert len(poly) == 4 and len(tris) == 2
+    # A self-intersecting (bow-tie) floor falls back to a fan instead of failing the scene.
+    from r2f.sim.scene import MeshBuilder
+
+    mb = MeshBuilder()
+    mb.add_polygon(np.array([[0, 0], [1, 1], [1, 0], [0, 1]], dtype=float), 0.0, 0, (1, 2, 3))
+    assert len(mb.build()[1]) == 2
     rng = np.random.default_rng(0)
     pts = rng.uniform(-0.5, 2.5, size=(500, 2))
     inside = points_in_polygon(pts, l_shape)
