@@ -1,6 +1,7 @@
 """Mapping benchmark: r2f's occupancy map against OctoMap on the same depth stream.
 
-One generated house (:func:`r2f.sim.generator.generate_house`), a real trajectory
+One generated house (:func:`r2f.sim.generator.generate_house`, seed 2, 10 rooms,
+about 130 m^2 with the generator of this writing), a real trajectory
 through it (the start, then every room's centre in nearest-first order along the
 simulator's shortest paths, 0.25 m steps facing the direction of travel, a
 45-degree-step spin in each room), ``frames`` poses picked evenly along it and
@@ -100,14 +101,14 @@ def house_trajectory(
 
 
 def render_stream(
-    frames: int, seed: int = 0
+    frames: int, seed: int = 2, n_rooms: int | None = 10
 ) -> tuple[CameraIntrinsics, list[tuple[NDArray[np.float32], NDArray[np.float64]]], dict[str, Any]]:
     """Render ``frames`` depth images along a trajectory through generated house ``seed``."""
     from r2f.sim.builtin import BuiltinSimulator
     from r2f.sim.generator import generate_house
     from r2f.sim.procthor import load_scene
 
-    scene = load_scene(generate_house(seed))
+    scene = load_scene(generate_house(seed, n_rooms=n_rooms))
     sim = BuiltinSimulator()
     sim.set_scene(scene)
     poses = house_trajectory(sim)
@@ -146,7 +147,7 @@ def _octomap_insert(tree: Any, depth: NDArray[np.float32], intr: CameraIntrinsic
 def run_mapping_benchmark(
     frames: int = 120,
     as_json: bool = False,
-    seed: int = 0,
+    seed: int = 2,
     octomap_discretize: bool = True,
     frontier_every: int = 5,
 ) -> dict[str, Any]:
@@ -168,20 +169,24 @@ def run_mapping_benchmark(
 
     rays = pixel_rays_camera(intr).astype(np.float64)
     # Warm up (numba compilation / cache load) on a throwaway map.
-    OccupancyMap(oc).integrate(stream[0][0], intr, stream[0][1])
+    warm = OccupancyMap(oc)
+    warm.integrate(stream[0][0], intr, stream[0][1])
+    FrontierRegions(cfg.region).update(FrontierExtractor(cfg.frontier).update(warm, floor_y))
     omap = OccupancyMap(oc)
     tree = pyoctomap.OcTree(oc.voxel_size)
     fe = FrontierExtractor(cfg.frontier)
     fr = FrontierRegions(cfg.region, voxel_size=oc.voxel_size)
-    t_r2f, t_oct, t_front = [], [], []
+    t_r2f, t_oct, t_front, c_r2f, c_oct = [], [], [], [], []
     for k, (depth, pose) in enumerate(stream):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         omap.integrate(depth, intr, pose)
-        t1 = time.perf_counter()
+        c1, t1 = time.process_time(), time.perf_counter()
         _octomap_insert(tree, depth, intr, pose, rays, oc.r_max, octomap_discretize)
-        t2 = time.perf_counter()
+        c2, t2 = time.process_time(), time.perf_counter()
         t_r2f.append(t1 - t0)
         t_oct.append(t2 - t1)
+        c_r2f.append(c1 - c0)
+        c_oct.append(c2 - c1)
         if frontier_every and (k + 1) % frontier_every == 0:
             t3 = time.perf_counter()
             fr.update(fe.update(omap, floor_y), agent_position=pose[:3, 3] - np.array([0.0, 1.25, 0.0]))
@@ -227,6 +232,9 @@ def run_mapping_benchmark(
         "r2f_ms_per_frame_median": round(1e3 * float(np.median(t_r2f)), 3),
         "octomap_ms_per_frame": round(oct_ms, 3),
         "octomap_ms_per_frame_median": round(1e3 * float(np.median(t_oct)), 3),
+        "r2f_cpu_ms_per_frame": round(1e3 * float(np.mean(c_r2f)), 3),
+        "octomap_cpu_ms_per_frame": round(1e3 * float(np.mean(c_oct)), 3),
+        "speedup_cpu": round(float(np.sum(c_oct)) / max(float(np.sum(c_r2f)), 1e-9), 2),
         "octomap_discretize": octomap_discretize,
         "speedup": round(oct_ms / r2f_ms, 2),
         "speedup_median": round(float(np.median(t_oct)) / float(np.median(t_r2f)), 2),
@@ -262,7 +270,7 @@ def run_mapping_benchmark(
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     ap.add_argument("--frames", type=int, default=120)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=2)
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--octomap-full-rays", action="store_true", help="insertPointCloud with discretize=False")
     a = ap.parse_args(argv)

@@ -351,15 +351,42 @@ def lookup(codes, cslots, logodds, shift, idx):
     return out
 
 
+@_jit_inline
+def _neighbour(logodds, s, loc, inside, ns, nloc):
+    """Log-odds of a face neighbour: in block ``s`` at ``loc`` when ``inside``, else in block
+    ``ns`` at ``nloc`` (NaN = unknown when ``ns`` is not allocated)."""
+    if inside:
+        return logodds[s, loc]
+    if ns < 0:
+        return np.float32(np.nan)
+    return logodds[ns, nloc]
+
+
+@_jit_inline
+def _is_free(v, tau_free):
+    return 1 if v < tau_free else 0
+
+
+@_jit_inline
+def _is_unknown(v, tau_free, tau_occ):
+    """NaN (a neighbour in an unallocated block) counts as unknown."""
+    return 0 if (v < tau_free or v > tau_occ) else 1
+
+
 @_jit
 def frontier_mask(slots, nbr, logodds, coords, shift, iy_lo, iy_hi, tau_free, tau_occ, k_unknown, k_free):
-    """(len(slots), B**3) uint8: 1 where the voxel is a frontier voxel (see frontiers.py).
+    """Frontier voxels (see frontiers.py) of blocks ``slots``: (row in ``slots``, local index)
+    pairs, grouped by row in increasing order.
 
     ``nbr`` (len(slots), 6) holds the slots of each block's face neighbours in the order
     -x, +x, -y, +y, -z, +z (-1: not allocated, all unknown)."""
     b = 1 << shift
     mask = b - 1
-    out = np.zeros((slots.shape[0], b * b * b), dtype=np.uint8)
+    bb = b * b
+    cap = 1024
+    rows = np.empty(cap, dtype=np.int64)
+    locs = np.empty(cap, dtype=np.int64)
+    n = 0
     for k in range(slots.shape[0]):
         s = slots[k]
         by0 = coords[s, 1] << shift
@@ -367,54 +394,36 @@ def frontier_mask(slots, nbr, logodds, coords, shift, iy_lo, iy_hi, tau_free, ta
         ly1 = min(iy_hi - by0, b - 1)
         if ly0 > ly1:
             continue
+        n0, n1, n2, n3, n4, n5 = nbr[k, 0], nbr[k, 1], nbr[k, 2], nbr[k, 3], nbr[k, 4], nbr[k, 5]
         for lx in range(b):
             for ly in range(ly0, ly1 + 1):
                 for lz in range(b):
-                    lv = logodds[s, ((lx << shift) + ly << shift) + lz]
-                    if not lv < tau_free:
+                    loc = ((lx << shift) + ly << shift) + lz
+                    if not logodds[s, loc] < tau_free:
                         continue
-                    nu = 0
-                    nf = 0
-                    for a in range(6):
-                        jx = lx
-                        jy = ly
-                        jz = lz
-                        ns = s
-                        if a == 0:
-                            jx -= 1
-                            if jx < 0:
-                                ns = nbr[k, 0]
-                        elif a == 1:
-                            jx += 1
-                            if jx > mask:
-                                ns = nbr[k, 1]
-                        elif a == 2:
-                            jy -= 1
-                            if jy < 0:
-                                ns = nbr[k, 2]
-                        elif a == 3:
-                            jy += 1
-                            if jy > mask:
-                                ns = nbr[k, 3]
-                        elif a == 4:
-                            jz -= 1
-                            if jz < 0:
-                                ns = nbr[k, 4]
-                        else:
-                            jz += 1
-                            if jz > mask:
-                                ns = nbr[k, 5]
-                        if ns < 0:
-                            nu += 1
-                            continue
-                        nv = logodds[ns, (((jx & mask) << shift) + (jy & mask) << shift) + (jz & mask)]
-                        if nv < tau_free:
-                            nf += 1
-                        elif not nv > tau_occ:
-                            nu += 1
+                    v0 = _neighbour(logodds, s, loc - bb, lx > 0, n0, loc + mask * bb)
+                    v1 = _neighbour(logodds, s, loc + bb, lx < mask, n1, loc - mask * bb)
+                    v2 = _neighbour(logodds, s, loc - b, ly > 0, n2, loc + mask * b)
+                    v3 = _neighbour(logodds, s, loc + b, ly < mask, n3, loc - mask * b)
+                    v4 = _neighbour(logodds, s, loc - 1, lz > 0, n4, loc + mask)
+                    v5 = _neighbour(logodds, s, loc + 1, lz < mask, n5, loc - mask)
+                    nf = _is_free(v0, tau_free) + _is_free(v1, tau_free) + _is_free(v2, tau_free)
+                    nf += _is_free(v3, tau_free) + _is_free(v4, tau_free) + _is_free(v5, tau_free)
+                    nu = _is_unknown(v0, tau_free, tau_occ) + _is_unknown(v1, tau_free, tau_occ)
+                    nu += _is_unknown(v2, tau_free, tau_occ) + _is_unknown(v3, tau_free, tau_occ)
+                    nu += _is_unknown(v4, tau_free, tau_occ) + _is_unknown(v5, tau_free, tau_occ)
                     if nu >= k_unknown and nf >= k_free:
-                        out[k, ((lx << shift) + ly << shift) + lz] = 1
-    return out
+                        if n == cap:
+                            cap *= 2
+                            rows2 = np.empty(cap, dtype=np.int64)
+                            locs2 = np.empty(cap, dtype=np.int64)
+                            rows2[:n] = rows[:n]
+                            locs2[:n] = locs[:n]
+                            rows, locs = rows2, locs2
+                        rows[n] = k
+                        locs[n] = loc
+                        n += 1
+    return rows[:n], locs[:n]
 
 
 @_jit

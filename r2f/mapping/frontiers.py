@@ -58,11 +58,10 @@ def _extract(
     oc = omap.config
     bc = omap.block_coords()[slots]
     nbr = omap.block_slots((bc[:, None, :] + _FACE[None, 1:]).reshape(-1, 3)).reshape(-1, 6)
-    mask = K.frontier_mask(
+    row, loc = K.frontier_mask(
         slots, nbr, omap._logodds, omap._coords, omap._shift, iy_lo, iy_hi,
         np.float32(oc.tau_free), np.float32(oc.tau_occ), int(cfg.k_unknown), int(cfg.k_free),
     )
-    row, loc = np.nonzero(mask)
     b = omap.block_size
     lx, rem = np.divmod(loc, b * b)
     ly, lz = np.divmod(rem, b)
@@ -94,7 +93,8 @@ class FrontierExtractor:
 
     def __init__(self, config: FrontierConfig | None = None) -> None:
         self.config = config if config is not None else FrontierConfig()
-        self._cache: dict[int, NDArray[np.int64]] = {}
+        self._idx = np.zeros((0, 3), dtype=np.int64)  # frontier voxels, grouped by block
+        self._owner = np.zeros(0, dtype=np.int64)  # block slot of each
         self._map_id: int | None = None
         self._epoch = -1
         self._seen = -1
@@ -106,7 +106,6 @@ class FrontierExtractor:
 
     def reset(self) -> None:
         """Forget the cache; the next :meth:`update` recomputes everything."""
-        self._cache.clear()
         self._map_id = None
 
     def update(self, omap: OccupancyMap, floor_y: float) -> NDArray[np.float64]:
@@ -121,7 +120,6 @@ class FrontierExtractor:
             self._map_id != id(omap) or self._epoch != omap.epoch or self._floor_y != floor_y
         )
         if full:
-            self._cache.clear()
             slots = np.arange(omap.n_blocks, dtype=np.int64)
         else:
             changed = omap.changed_blocks(self._seen)
@@ -137,17 +135,15 @@ class FrontierExtractor:
         self.last_recomputed_blocks = len(slots)
         if len(slots) or full:
             idx, owner = _extract(omap, floor_y, cfg, slots)
-            for s in slots.tolist():
-                self._cache.pop(s, None)
-            if len(idx):
-                cuts = np.flatnonzero(np.diff(owner)) + 1
-                starts = np.concatenate([[0], cuts])
-                for st, part in zip(starts.tolist(), np.split(idx, cuts), strict=True):
-                    self._cache[int(owner[st])] = part
-            keys = sorted(self._cache)
-            allidx = (
-                np.concatenate([self._cache[k] for k in keys]) if keys else np.zeros((0, 3), dtype=np.int64)
-            )
+            if full:
+                self._idx, self._owner = idx, owner
+            else:
+                keep = ~np.isin(self._owner, slots)
+                self._idx = np.concatenate([self._idx[keep], idx])
+                self._owner = np.concatenate([self._owner[keep], owner])
+                order = np.argsort(self._owner, kind="stable")  # by block, as a full pass
+                self._idx, self._owner = self._idx[order], self._owner[order]
+            allidx = self._idx
             if cfg.downsample_cell is not None:
                 allidx = downsample_voxels(allidx, omap.voxel_size, cfg.downsample_cell)
             self._indices = allidx
