@@ -154,7 +154,7 @@ class ParserConfig:
     generic_words: frozenset[str] = frozenset({
         "one", "ones", "location", "position", "spot", "target", "goal", "destination",
         "object", "objects", "thing", "things", "item", "items", "something", "anything",
-        "please", "instruction", "robot", "agent", "i", "you",
+        "please", "instruction", "robot", "agent", "i", "you", "task", "job", "mission", "way",
     })  # fmt: skip
     ignored_modifiers: frozenset[str] = frozenset({
         "other", "another", "same", "certain", "particular", "specific", "very", "only",
@@ -610,33 +610,38 @@ class InstructionParser:
         cfg = self.config
         out: list[tuple[int, str]] = []
         verbs = self._top_level_verbs(doc)
-        # 1. object of the last navigation verb
-        best: int | None = None
+        # 1. objects of navigation verbs, the last verb first; per verb the direct
+        #    object and goal-preposition objects ("to", "for", ...), else objects of
+        #    spatial relations on the verb ("stop in front of the fridge")
+        rooms = cfg.room_words
+        per_verb: list[list[int]] = []
         for v in verbs:
             if not self._is_navigation_verb(v):
                 continue
-            cand: int | None = None
-            for c in v.children:
-                if c.dep_ in ("dobj", "obj") and c.i in phrases:
-                    cand = c.i
-                    break
-            if cand is None:
-                for c in sorted(v.children, key=lambda t: t.i):
-                    preps = [c]
-                    if c.dep_ == "prt":  # "go up to", "head over to"
-                        preps = [g for g in c.children if g.dep_ == "prep"] or [c]
-                    for p in preps:
-                        if p.dep_ in ("prep", "prt") and p.lower_ in cfg.goal_prepositions:
-                            objs = [g for g in p.children if g.dep_ == "pobj" and g.i in phrases]
-                            if objs:
-                                cand = objs[0].i
-                                break
-                    if cand is not None:
-                        break
-            if cand is not None:
-                best = cand
-        if best is not None:
-            out.append((best, "verb-object"))
+            if any(
+                c.dep_ == "auxpass" or (c.dep_ in ("nsubj", "nsubjpass") and c.i in phrases)
+                for c in v.children
+            ):
+                continue  # "the sink is located in ...": a description, not an imperative
+            goals: list[int] = [c.i for c in v.children if c.dep_ in ("dobj", "obj") and c.i in phrases]
+            for c in sorted(v.children, key=lambda t: t.i):
+                preps = [c]
+                if c.dep_ == "prt":  # "go up to", "head over to"
+                    preps = [g for g in c.children if g.dep_ == "prep"] or [c]
+                for p in preps:
+                    if p.dep_ in ("prep", "prt") and p.lower_ in cfg.goal_prepositions:
+                        goals.extend(g.i for g in p.children if g.dep_ == "pobj" and g.i in phrases)
+            if not goals:
+                goals = [
+                    i
+                    for i, (w, att) in sorted(rel_info.items())
+                    if att.i == v.i and self._is_spatial(w) and doc[i].dep_ != "conj"
+                ]
+            if goals:
+                goals.sort(key=lambda i: phrases[i].head_lemma in rooms or phrases[i].text in rooms)
+                per_verb.append(goals)
+        for goals in reversed(per_verb):
+            out.extend((i, "verb-object") for i in goals)
         # 2. subject of the main clause (or attr of "there is" / copula)
         for v in verbs:
             for c in v.children:
