@@ -8,22 +8,37 @@ is attributes + head noun and every other noun phrase is a landmark.
 
 Imperatives ("Go to the bed near the window", "find the ...") have no usable
 subject (spaCy gives none, or "you"), so this parser puts one rule in front of
-the paper's: the object of the last navigation verb of the main clause
-("find", "go to", "look for", "stop at", ...) is the target. The full order is
+the paper's. The full order is
 
-1. object of the last top-level navigation verb (imperatives);
+1. objects of the main clause's navigation verbs ("find", "go to", "look for",
+   "stop at", ...; ``ParserConfig.navigation_verbs``), the last verb first: its
+   direct object and goal-preposition objects, else the objects of spatial
+   relations on the verb ("stop in front of the fridge"); verbs with a
+   non-pronoun subject or in the passive ("the sink is located in ...") are
+   descriptions and skipped;
 2. syntactic subject of the main clause (``nsubj``/``nsubjpass``), or the
    ``attr`` of an expletive/copula ("there is a chair ...", "the goal is the bed");
 3. the root noun of a noun-phrase fragment ("king size bed located near ...");
 4. the first noun phrase before a spatial relation word;
 5. the first noun phrase.
 
+The first candidate that is not a place (``ParserConfig.room_words``: "go to the
+kitchen and find the fridge" -> fridge) wins; a place is the target only when
+nothing else is named. Direction words are dropped from attributes too ("the
+left wall" -> "wall", "front door" -> "door"); "X of Y" is one phrase only for
+WordNet compounds and depiction/container heads ("chest of drawers", "picture of
+a dog", "vase of flowers").
+
 Failure behaviour (documented contract): :func:`parse_instruction` raises
 :class:`InstructionParseError` for empty, punctuation-only, noun-less and
 non-English text. :func:`parse_instruction_or_fallback` never raises: it returns
 the whole stripped text as the target with no landmarks (``fallback=True``), or
 ``ParserConfig.empty_fallback_target`` when the text is empty, so a policy never
-crashes mid-episode.
+crashes mid-episode (also when spaCy is missing or raises). "Non-English" means:
+mostly non-Latin letters, or, over at least ``english_check_min_tokens`` counted
+words (stop words of 2+ letters, other words of 3+ letters), fewer than
+``english_min_fraction`` are English stop words or WordNet lemmas. Without
+WordNet the parser still works, minus that check.
 """
 
 from __future__ import annotations
