@@ -222,6 +222,17 @@ def test_every_shared_house_loads_renders_and_has_a_navigable_start() -> None:
         snapped.append(d)
         assert d < 0.1, f"house {i}: start {s.start_position} is {d:.3f} m from navigable floor"
         assert grid.component_of(start) == grid.largest_component
+        # Every open door is passable straight through its middle (door holes measured along
+        # the wrong wall end would put furniture or wall into about half of them).
+        for op in s.openings:
+            if op.kind != "door" or not op.is_open:
+                continue
+            mid = (op.start + op.end) / 2.0
+            d = (op.end - op.start) / np.linalg.norm(op.end - op.start)
+            t = np.linspace(-0.4, 0.4, 17)[:, None]
+            line = mid + t * np.array([-d[1], d[0]])
+            pts = np.column_stack([line[:, 0], np.zeros(17), line[:, 1]])
+            assert grid.navigable_points(pts).all(), f"house {i}: door {op.opening_id} is blocked"
         r = Renderer(s, RenderConfig(width=64, height=48))
         frames = [r.render(camera_pose(start, s.start_yaw + k * math.pi / 2, 1.25)) for k in range(4)]
         f = frames[0]
