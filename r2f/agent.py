@@ -132,7 +132,7 @@ def run_episode(
     t_start = time.perf_counter()
     obs = sim.reset(episode)
     metrics = EpisodeMetrics.for_episode(episode, metrics_config, sim=sim)
-    metrics.on_reset(obs.agent_position, episode.info.get("optimal_path_length"))
+    metrics.on_reset(obs.agent_position)  # L* through the simulator, with the metric's own definition
     agent.reset(episode.query, obs)
     phases: dict[str, list[float]] = {k: [] for k in
                                       ("encode", "integrate", "frontiers", "ray_frontiers", "detect", "policy",

@@ -9,14 +9,16 @@ from __future__ import annotations
 import dataclasses
 import logging
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from r2f.agent import POLICIES, Agent, AgentConfig, StepCallback, run_episode
 from r2f.eval.metrics import MetricsConfig
 from r2f.perception.base import ENCODER_NAMES, make_encoder
 from r2f.planning.config import ControllerConfig
+from r2f.eval.episodes import resolve_scene_ref
 from r2f.sim.builtin import BuiltinSimulator
+from r2f.sim.procthor import load_scene
+from r2f.sim.scene import Scene
 from r2f.sim.config import SimConfig
 from r2f.types import Episode
 
@@ -71,10 +73,13 @@ class EpisodeRunnerFactory:
         """Build the per-process episode function (called once in each worker)."""
         self.check()
         sim_config = self.sim_config if self.sim_config is not None else SimConfig.preset(self.sim_preset)
-        scenes_dir = self.scenes_dir
-        if scenes_dir is None and self.episodes_file is not None:
-            scenes_dir = str(Path(self.episodes_file).resolve().parent)
-        sim = BuiltinSimulator(sim_config, scenes_dir=scenes_dir)
+        episodes_file, scenes_dir = self.episodes_file, self.scenes_dir
+
+        def load(ref: str) -> Scene:
+            # Scene ids resolve as the episode file format says: against --scenes-dir, else the file's folder.
+            return load_scene(resolve_scene_ref(ref, episodes_file, scenes_dir), config=sim_config.scene)
+
+        sim = BuiltinSimulator(sim_config, scene_loader=load)
         encoder = make_encoder(self.encoder)
         agent = Agent(agent_config_for(sim_config, self.policy, self.planning, self.seed), encoder, sim)
         metrics = dataclasses.replace(MetricsConfig(), max_steps=self.max_steps)
