@@ -77,6 +77,8 @@ class NARadioConfig:
     """Torch device; ``None`` = CUDA when available, else CPU."""
     fp16: bool = True
     """fp16 autocast on CUDA (ignored on CPU)."""
+    required_modules: tuple[str, ...] = ("timm", "einops", "open_clip")
+    """Packages RADIO's hubconf and SigLIP adaptor import; checked before torch.hub is called."""
 
 
 def radio_cache_paths(config: NARadioConfig) -> tuple[Path, Path]:
@@ -119,7 +121,7 @@ def check_radio_weights(config: NARadioConfig) -> tuple[Path, Path]:
 def load_radio(config: NARadioConfig) -> nn.Module:
     """Load real RADIO with its adaptor from the local torch hub cache (never the network)."""
     repo_dir, _ = check_radio_weights(config)
-    for mod in ("timm", "einops", "open_clip"):
+    for mod in config.required_modules:
         try:
             __import__(mod)
         except Exception as e:  # ImportError, or torchvision's operator error via timm

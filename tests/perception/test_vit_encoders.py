@@ -164,3 +164,46 @@ def test_naclip_without_open_clip_fails_fast() -> None:
     with pytest.raises(WeightsUnavailableError, match="open_clip"):
         NAClipEncoder(NAClipConfig(device="cpu"))
     assert time.perf_counter() - t0 < 1.0
+
+
+def _fake_hub(tmp_path: Path, with_checkpoint: bool = True) -> Path:
+    """A torch hub cache holding a stand-in RADIO repo whose entry point builds a random model."""
+    repo = tmp_path / "NVlabs_RADIO_main"
+    repo.mkdir(parents=True)
+    (repo / "hubconf.py").write_text(
+        "from r2f.perception.vit import ViTSpec, random_radio_model\n"
+        "CALLS = []\n"
+        "def radio_model(version='', adaptor_names=None, progress=True, **kw):\n"
+        "    CALLS.append((version, tuple(adaptor_names or ())))\n"
+        "    assert adaptor_names == ['siglip']\n"
+        "    return random_radio_model(ViTSpec(width=32, depth=2, num_heads=4, base_grid=4),"
+        " adaptor_hidden=40, adaptor_dim=24)\n"
+    )
+    if with_checkpoint:
+        (tmp_path / "checkpoints").mkdir()
+        (tmp_path / "checkpoints" / "radio-v2.5-b_half.pth.tar").write_bytes(b"")
+    return tmp_path
+
+
+def test_naradio_loads_from_local_hub_cache_without_network(tmp_path: Path) -> None:
+    hub = _fake_hub(tmp_path)
+    before = torch.hub.get_dir()
+    enc = NARadioEncoder(NARadioConfig(hub_dir=str(hub), device="cpu", required_modules=()))
+    assert torch.hub.get_dir() == before
+    fm = enc.encode_image(make_obs(64, 96))
+    assert fm.features.shape == (4, 6, 24)
+
+
+def test_naradio_missing_checkpoint_named(tmp_path: Path) -> None:
+    hub = _fake_hub(tmp_path, with_checkpoint=False)
+    with pytest.raises(WeightsUnavailableError) as ei:
+        NARadioEncoder(NARadioConfig(hub_dir=str(hub), device="cpu", required_modules=()))
+    msg = str(ei.value)
+    assert "radio-v2.5-b_half.pth.tar" in msg and "hubconf.py" not in msg
+
+
+def test_naradio_missing_package_named(tmp_path: Path) -> None:
+    hub = _fake_hub(tmp_path)
+    cfg = NARadioConfig(hub_dir=str(hub), device="cpu", required_modules=("r2f_no_such_package",))
+    with pytest.raises(WeightsUnavailableError, match="r2f_no_such_package"):
+        NARadioEncoder(cfg)
