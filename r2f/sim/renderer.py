@@ -110,7 +110,9 @@ class Renderer:
         c = self.config
         h, w = c.height, c.width
         rays = self._rays
-        np.matmul(self._rays_cam, T[:3, :3].T.astype(np.float32), out=rays[:, 3:])
+        # einsum, not matmul: an (N, 3) @ (3, 3) float32 matmul goes through BLAS and costs
+        # 10-20x more CPU (75 ms vs 5 ms per 640x480 frame on a 2-core machine).
+        np.einsum("nj,kj->nk", self._rays_cam, T[:3, :3].astype(np.float32), out=rays[:, 3:])
         rays[:, :3] = T[:3, 3].astype(np.float32)
         ans = self._raycaster.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=self._nthreads)
         depth = ans["t_hit"].numpy().reshape(h, w)

@@ -88,10 +88,12 @@ class SceneObject:
         """Planar distance (N,) from points (N, 2) (x, z) to the footprint (0 inside)."""
         p = np.asarray(points, dtype=np.float64).reshape(-1, 2) - self.center[[0, 2]]
         ax = self.axes_xz()
-        local = p @ ax.T  # (N, 2) coordinates along own x and z
-        half = np.array([self.size[0] / 2.0, self.size[2] / 2.0])
-        d = np.maximum(np.abs(local) - half, 0.0)
-        return np.asarray(np.hypot(d[:, 0], d[:, 1]))
+        # Coordinates along the box's own x and z (explicit products: no BLAS for 2x2).
+        lx = p[:, 0] * ax[0, 0] + p[:, 1] * ax[0, 1]
+        lz = p[:, 0] * ax[1, 0] + p[:, 1] * ax[1, 1]
+        dx = np.maximum(np.abs(lx) - self.size[0] / 2.0, 0.0)
+        dz = np.maximum(np.abs(lz) - self.size[2] / 2.0, 0.0)
+        return np.asarray(np.hypot(dx, dz))
 
 
 @dataclass
