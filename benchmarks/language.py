@@ -5,11 +5,11 @@ separately; then every instruction of the parser test table is parsed and its
 landmarks expanded into WordNet variants filtered in MiniLM space (the variant
 cache is cleared before each instruction, so every call embeds its candidates).
 
-    python benchmarks/language.py [--repeat 3] [--threads N] [--json]
+    python benchmarks/language.py [--repeat 3] [--threads 1] [--json]
 
 Wall-clock and process CPU time are both reported: on a shared, loaded machine
-the wall time of torch's multi-threaded forward passes inflates badly (use
-``--threads 1`` there), while CPU time stays close to the unloaded cost.
+the wall time of torch's multi-threaded forward passes inflates badly (hence
+``--threads 1`` by default), while CPU time stays close to the unloaded cost.
 
 With ``--json`` the last line of output is a JSON object with the numbers.
 """
@@ -37,7 +37,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     ap.add_argument("--repeat", type=int, default=3, help="passes over the instruction table")
     ap.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
-    ap.add_argument("--threads", type=int, default=0, help="torch intra-op threads (0: torch default)")
+    ap.add_argument("--threads", type=int, default=1,
+                    help="torch intra-op threads (default 1: short text batches gain nothing from more, "
+                    "and spin-waiting threads inflate badly on a shared machine; 0 = torch's default)")
     args = ap.parse_args(argv)
     import torch
 
