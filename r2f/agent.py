@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from r2f.eval.metrics import EpisodeMetrics, MetricsConfig, PAPER_METRICS
+from r2f.eval.metrics import PAPER_METRICS, EpisodeMetrics, MetricsConfig
 from r2f.perception.base import DenseEncoder
 from r2f.planning.backends import NavmeshPlanner, OccupancyGridPlanner, PlannerBackend
 from r2f.planning.config import ControllerConfig, PlannerConfig
@@ -84,7 +84,7 @@ class Agent:
             scene = getattr(self.sim, "scene", None)
             if scene is None:
                 raise ValueError("the label encoder needs a simulator that exposes its scene")
-            self.encoder.reset(category_of=scene.category_of)  # type: ignore[call-arg]
+            self.encoder.reset(category_of=scene.category_of)
         self.policy.reset(query)
         self.world.reset(self.policy.target_phrase(query), obs)
 
@@ -134,9 +134,21 @@ def run_episode(
     metrics = EpisodeMetrics.for_episode(episode, metrics_config, sim=sim)
     metrics.on_reset(obs.agent_position)  # L* through the simulator, with the metric's own definition
     agent.reset(episode.query, obs)
-    phases: dict[str, list[float]] = {k: [] for k in
-                                      ("encode", "integrate", "frontiers", "ray_frontiers", "detect", "policy",
-                                       "planning", "non_encoder", "simulate", "total")}
+    phases: dict[str, list[float]] = {
+        k: []
+        for k in (
+            "encode",
+            "integrate",
+            "frontiers",
+            "ray_frontiers",
+            "detect",
+            "policy",
+            "planning",
+            "non_encoder",
+            "simulate",
+            "total",
+        )
+    }
     stopped = False
     for step in range(max_steps):
         t0 = time.perf_counter()
@@ -148,11 +160,18 @@ def run_episode(
         metrics.on_step(obs.agent_position, action)
         w = agent.world.timings
         planning = agent.planner.elapsed_s - plan_before
-        for k, v in (("encode", w.encode), ("integrate", w.integrate), ("frontiers", w.frontiers),
-                     ("ray_frontiers", w.ray_frontiers), ("detect", w.detect),
-                     ("policy", agent.last_policy_s - planning), ("planning", planning),
-                     ("non_encoder", w.integrate + w.ray_frontiers + w.detect + agent.last_policy_s),
-                     ("simulate", t2 - t1), ("total", t2 - t0)):
+        for k, v in (
+            ("encode", w.encode),
+            ("integrate", w.integrate),
+            ("frontiers", w.frontiers),
+            ("ray_frontiers", w.ray_frontiers),
+            ("detect", w.detect),
+            ("policy", agent.last_policy_s - planning),
+            ("planning", planning),
+            ("non_encoder", w.integrate + w.ray_frontiers + w.detect + agent.last_policy_s),
+            ("simulate", t2 - t1),
+            ("total", t2 - t0),
+        ):
             phases[k].append(v)
         if on_step is not None:
             on_step(step, obs, action, agent)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import sys
@@ -11,7 +12,9 @@ from typing import Annotated, Any
 
 import typer
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, help="R2F: LLM-free open-vocabulary navigation.")
+app = typer.Typer(
+    add_completion=False, no_args_is_help=True, help="R2F: LLM-free open-vocabulary navigation."
+)
 scene_app = typer.Typer(no_args_is_help=True, help="Inspect ProcTHOR-schema houses.")
 houses_app = typer.Typer(no_args_is_help=True, help="Generate houses.")
 episodes_app = typer.Typer(no_args_is_help=True, help="Make episode files.")
@@ -56,8 +59,15 @@ def demo(
     from r2f.demo import run_demo
 
     try:
-        record = run_demo(seed=seed, n_rooms=rooms, policy=policy, planning=planning, max_steps=max_steps,
-                          out_dir=out, gif=gif)
+        record = run_demo(
+            seed=seed,
+            n_rooms=rooms,
+            policy=policy,
+            planning=planning,
+            max_steps=max_steps,
+            out_dir=out,
+            gif=gif,
+        )
     except ValueError as e:
         _fail(str(e))
         return
@@ -97,15 +107,21 @@ def evaluate(
     is_vln = any(e.instruction_text for e in eps)
     task = task or ("vln" if is_vln else "objectnav")
     factory = EpisodeRunnerFactory(
-        episodes_file=str(episodes), scenes_dir=None if scenes_dir is None else str(scenes_dir),
-        policy=policy, encoder=encoder, planning=planning, max_steps=max_steps, seed=seed,
+        episodes_file=str(episodes),
+        scenes_dir=None if scenes_dir is None else str(scenes_dir),
+        policy=policy,
+        encoder=encoder,
+        planning=planning,
+        max_steps=max_steps,
+        seed=seed,
     )
     try:
         factory.check()
     except ValueError as e:
         _fail(str(e))
-    summary = run_evaluation(eps, PerProcess(factory), out, workers=workers, task=task, policy=policy,
-                             encoder=encoder)
+    summary = run_evaluation(
+        eps, PerProcess(factory), out, workers=workers, task=task, policy=policy, encoder=encoder
+    )
     typer.echo(json.dumps({k: summary[k] for k in ("episodes", "success_rate", "spl") if k in summary}))
 
 
@@ -159,14 +175,18 @@ def scene_show(
         _fail(str(e))
         return
     plot_scene_topdown(scene, out, navgrid=NavGrid(scene))
-    typer.echo(f"wrote {out} ({len(scene.objects)} objects, {len(scene.rooms)} rooms, "
-               f"{scene.n_unknown_assets} unknown assets)")
+    typer.echo(
+        f"wrote {out} ({len(scene.objects)} objects, {len(scene.rooms)} rooms, "
+        f"{scene.n_unknown_assets} unknown assets)"
+    )
 
 
 @app.command()
 def render(
     scene_ref: Annotated[str, typer.Argument(help="FILE.jsonl.gz#INDEX or a .json house.")],
-    out: Annotated[Path, typer.Option(help="Output folder for rgb.png, depth.png, semantic.png.")] = Path("render"),
+    out: Annotated[Path, typer.Option(help="Output folder for rgb.png, depth.png, semantic.png.")] = Path(
+        "render"
+    ),
 ) -> None:
     """Render RGB, depth and semantic images at the house's start pose."""
     from r2f.viz.scene_plot import render_views
@@ -180,7 +200,10 @@ def render(
 
 
 @app.command()
-def parse(instruction: Annotated[str, typer.Argument(help="A free-form instruction.")]) -> None:
+def parse(
+    instruction: Annotated[str, typer.Argument(help="A free-form instruction.")],
+    full: Annotated[bool, typer.Option(help="Every field of the parse (token spans, heads).")] = False,
+) -> None:
     """Show R2F-VLN's parse: target phrase, landmarks, relations."""
     from r2f.language.parser import InstructionParseError, parse_instruction
 
@@ -189,7 +212,17 @@ def parse(instruction: Annotated[str, typer.Argument(help="A free-form instructi
     except InstructionParseError as e:
         _fail(str(e))
         return
-    typer.echo(json.dumps(parsed.to_dict(), indent=2))
+    if full:
+        typer.echo(json.dumps(dataclasses.asdict(parsed), indent=2))
+        return
+    summary = {
+        "target": parsed.target.text,
+        "landmarks": parsed.landmark_texts,
+        "relations": [[r.subject.text if r.subject else None, r.relation, r.anchor.text] for r in parsed.relations],
+        "rule": parsed.rule,
+        "fallback": parsed.fallback,
+    }
+    typer.echo(json.dumps(summary))
 
 
 @bench_app.command("mapping")
@@ -198,8 +231,8 @@ def bench_mapping(
     frames: Annotated[int, typer.Option(help="Depth frames along the trajectory.")] = 120,
 ) -> None:
     """Occupancy integration vs OctoMap on the same frames; frontier extraction time."""
-    sys.path.insert(0, str(_repo_root() / "benchmarks"))
-    from mapping import run_mapping_benchmark  # type: ignore[import-not-found]
+    sys.path.insert(0, str(_repo_root()))  # benchmarks/ lives beside the package in a checkout
+    from benchmarks.mapping import run_mapping_benchmark
 
     run_mapping_benchmark(frames=frames, as_json=as_json)
 

@@ -31,8 +31,11 @@ class ReplayHook:
 
     def __call__(self, step: int, obs: Observation, action: Action, agent: Agent) -> None:
         rec, world, policy = self.recorder, agent.world, agent.policy
-        goal = policy.target_point if policy.target_point is not None else (
-            policy.goal.target if policy.goal is not None else None)
+        goal = (
+            policy.target_point
+            if policy.target_point is not None
+            else (policy.goal.target if policy.goal is not None else None)
+        )
         det = world.detection
         dets = det.estimated_point()[None] if det is not None and det.hit else None
         kwargs: dict[str, Any] = {}
@@ -46,7 +49,9 @@ class ReplayHook:
                 hits = np.flatnonzero(ids == policy.goal.region_id)
                 selected = int(hits[0]) if len(hits) else -1
             kwargs = dict(
-                classes=classes, origin_xz=origin, resolution=res,
+                classes=classes,
+                origin_xz=origin,
+                resolution=res,
                 frontier_centroids=world.region_centroids(),
                 frontier_scores=np.array([by_id.get(i, np.nan) for i in ids.tolist()]),
                 frontier_members=[r.voxels for r in world.regions.regions],
@@ -85,10 +90,16 @@ def run_demo(
         )
         run = factory()
         recorder = EpisodeRecorder(ReplayConfig(), query=episode.query)
-        recorder.set_goal_objects(np.stack([g.position for g in episode.goals]),
-                                  [g.object_category for g in episode.goals])
-        bar = tqdm(total=max_steps, desc=f"{policy}: find {episode.query!r}", unit="step",
-                   disable=not progress, leave=False)
+        recorder.set_goal_objects(
+            np.stack([g.position for g in episode.goals]), [g.object_category for g in episode.goals]
+        )
+        bar = tqdm(
+            total=max_steps,
+            desc=f"{policy}: find {episode.query!r}",
+            unit="step",
+            disable=not progress,
+            leave=False,
+        )
         try:
             record = run(episode, on_step=ReplayHook(recorder, bar))
         finally:
@@ -96,11 +107,14 @@ def run_demo(
         if out_dir is not None:
             import json
 
-            recorder.finish(success=bool(record["success"]), spl=float(record["spl"]),
-                            policy=policy)
+            recorder.finish(success=bool(record["success"]), spl=float(record["spl"]), policy=policy)
             (folder / "record.json").write_text(json.dumps(record, indent=2, default=str))
-            save_replay(recorder, folder / "replay.png", folder / "replay.gif" if gif else None,
-                        scene_topdown=_ground_truth_topdown(run.sim))
+            save_replay(
+                recorder,
+                folder / "replay.png",
+                folder / "replay.gif" if gif else None,
+                scene_topdown=_ground_truth_topdown(run.sim),
+            )
         return record
 
 

@@ -12,24 +12,28 @@ from dataclasses import dataclass
 from typing import Any
 
 from r2f.agent import POLICIES, Agent, AgentConfig, StepCallback, run_episode
+from r2f.eval.episodes import resolve_scene_ref
 from r2f.eval.metrics import MetricsConfig
 from r2f.perception.base import ENCODER_NAMES, make_encoder
 from r2f.planning.config import ControllerConfig
-from r2f.eval.episodes import resolve_scene_ref
 from r2f.sim.builtin import BuiltinSimulator
+from r2f.sim.config import SimConfig
 from r2f.sim.procthor import load_scene
 from r2f.sim.scene import Scene
-from r2f.sim.config import SimConfig
 from r2f.types import Episode
 
 log = logging.getLogger(__name__)
 
 
-def agent_config_for(sim_config: SimConfig, policy: str, planning: str = "navmesh", seed: int = 0) -> AgentConfig:
+def agent_config_for(
+    sim_config: SimConfig, policy: str, planning: str = "navmesh", seed: int = 0
+) -> AgentConfig:
     """An :class:`AgentConfig` whose action space, body and depth range match the simulator's."""
     cfg = AgentConfig(policy=policy, planning=planning, seed=seed)
     cfg.controller = dataclasses.replace(
-        ControllerConfig(), forward_step=sim_config.agent.forward_step, turn_angle_deg=sim_config.agent.turn_deg
+        ControllerConfig(),
+        forward_step=sim_config.agent.forward_step,
+        turn_angle_deg=sim_config.agent.turn_deg,
     )
     cfg.planner = dataclasses.replace(cfg.planner, agent_radius=sim_config.nav.agent_radius)
     r_max = sim_config.render.r_max

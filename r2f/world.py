@@ -64,9 +64,7 @@ class StepTimings:
 class WorldModel:
     """Perception + mapping state of one episode (see module docstring)."""
 
-    def __init__(
-        self, config: WorldConfig, encoder: DenseEncoder, *, use_value_map: bool = False
-    ) -> None:
+    def __init__(self, config: WorldConfig, encoder: DenseEncoder, *, use_value_map: bool = False) -> None:
         self.config = config
         self.encoder = encoder
         self.use_value_map = use_value_map

@@ -27,8 +27,9 @@ def episode_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def _run(episode_file: Path, policy: str) -> list[dict]:
     sim = dataclasses.replace(SimConfig(), render=RenderConfig(width=320, height=240))
-    run = EpisodeRunnerFactory(episodes_file=str(episode_file), policy=policy, max_steps=300, seed=0,
-                               sim_config=sim)()
+    run = EpisodeRunnerFactory(
+        episodes_file=str(episode_file), policy=policy, max_steps=300, seed=0, sim_config=sim
+    )()
     return [run(ep) for ep in load_episodes(episode_file)]
 
 

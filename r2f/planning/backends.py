@@ -65,7 +65,9 @@ class PlannerBackend(abc.ABC):
     def _project(self, point: NDArray[np.float64]) -> NDArray[np.float64] | None: ...
 
     @abc.abstractmethod
-    def _path_lengths(self, start: NDArray[np.float64], goals: NDArray[np.float64]) -> NDArray[np.float64]: ...
+    def _path_lengths(
+        self, start: NDArray[np.float64], goals: NDArray[np.float64]
+    ) -> NDArray[np.float64]: ...
 
 
 class NavmeshPlanner(PlannerBackend):
@@ -137,7 +139,6 @@ class OccupancyGridPlanner(PlannerBackend):
     def _path_lengths(self, start: NDArray[np.float64], goals: NDArray[np.float64]) -> NDArray[np.float64]:
         self._ensure_grid()
         return np.asarray(
-            self.planner.path_lengths(np.asarray(start)[[0, 2]], np.asarray(goals)[:, [0, 2]]), dtype=np.float64
+            self.planner.path_lengths(np.asarray(start)[[0, 2]], np.asarray(goals)[:, [0, 2]]),
+            dtype=np.float64,
         )
-
-

@@ -229,8 +229,10 @@ class FrontierNavigationPolicy(abc.ABC):
         if self.steps_on_goal > self.config.max_steps_per_goal:
             self._abandon_goal(world, "step cap")
             return self._select_goal(obs, world)
-        if self.goal.region_id is not None and world.regions_changed and self.goal.region_id not in set(
-            world.region_ids().tolist()
+        if (
+            self.goal.region_id is not None
+            and world.regions_changed
+            and self.goal.region_id not in set(world.region_ids().tolist())
         ):
             # The frontier was explored on the way: choose again with the new evidence.
             self.goal = None
@@ -259,8 +261,9 @@ class FrontierNavigationPolicy(abc.ABC):
     def _on_arrival(self, obs: Observation, world: WorldModel) -> Action:
         goal = self.goal
         assert goal is not None
-        world.invalidate_near(goal.centroid if goal.centroid is not None else goal.target,
-                              self.config.invalidation_radius)
+        world.invalidate_near(
+            goal.centroid if goal.centroid is not None else goal.target, self.config.invalidation_radius
+        )
         self.goal = None
         self.mode = Mode.SELECT_GOAL
         if self.config.look_at_preferred_bin and goal.preferred_direction is not None:
@@ -344,8 +347,9 @@ class FrontierNavigationPolicy(abc.ABC):
                 self.trace.stop_reason = "target reached (path end)"
                 return Action.STOP
             # The path ends short of the target: face it and look again.
-            turns = turn_actions_towards(obs.agent_yaw, self.target_point - obs.agent_position,
-                                         self.controller_config)
+            turns = turn_actions_towards(
+                obs.agent_yaw, self.target_point - obs.agent_position, self.controller_config
+            )
             self.reject_candidate(self.target_point)
             if turns:
                 self.queue.extend(turns[1:])

@@ -39,9 +39,9 @@ class VLNConfig:
     """R2F-VLN settings beyond R2F's."""
 
     verification: VerificationConfig = field(default_factory=VerificationConfig)
-    """Verification rule and sweep; its ``tau_l`` is overridden by the encoder's unless ``tau_l`` is set."""
+    """Verification rule and sweep; ``tau_l`` (below) overrides its threshold when set."""
     variants: VariantConfig = field(default_factory=VariantConfig)
-    """WordNet variant generation; its ``tau_syn`` is overridden by the encoder's unless ``tau_syn`` is set."""
+    """WordNet variant generation; ``tau_syn`` (below) overrides its threshold when set."""
     tau_l: float | None = None
     """Landmark threshold; None takes the encoder's calibrated value (paper: 0.11 in SigLIP space)."""
     tau_syn: float | None = None
@@ -74,7 +74,9 @@ class R2FVLNPolicy(R2FPolicy):
             turn_deg=ctrl.turn_angle_deg,
         )
         self.verifier = LandmarkVerifier(ver)
-        var = dataclasses.replace(vln.variants, tau_syn=vln.tau_syn if vln.tau_syn is not None else th.tau_syn)
+        var = dataclasses.replace(
+            vln.variants, tau_syn=vln.tau_syn if vln.tau_syn is not None else th.tau_syn
+        )
         self.variant_generator = VariantGenerator(encoder.encode_text, var)
         self.parsed: ParsedInstruction | None = None
         self.landmark_embeddings: list[NDArray[np.float32]] = []
@@ -93,8 +95,12 @@ class R2FVLNPolicy(R2FPolicy):
             self.parsed = parse_instruction_or_fallback(query)
             variants = self.variant_generator.variants_many(self.parsed.landmarks)
             self.landmark_embeddings = [v.embeddings for v in variants]
-            log.info("instruction %r -> target %r, landmarks %s", query, self.parsed.target.text,
-                     [v.variants for v in variants])
+            log.info(
+                "instruction %r -> target %r, landmarks %s",
+                query,
+                self.parsed.target.text,
+                [v.variants for v in variants],
+            )
 
     def target_phrase(self, query: str) -> str:
         """The parsed target phrase (attributes + head noun) of the instruction."""
