@@ -352,25 +352,9 @@ def lookup(codes, cslots, logodds, shift, idx):
 
 
 @_jit_inline
-def _neighbour(logodds, s, loc, inside, ns, nloc):
-    """Log-odds of a face neighbour: in block ``s`` at ``loc`` when ``inside``, else in block
-    ``ns`` at ``nloc`` (NaN = unknown when ``ns`` is not allocated)."""
-    if inside:
-        return logodds[s, loc]
-    if ns < 0:
-        return np.float32(np.nan)
-    return logodds[ns, nloc]
-
-
-@_jit_inline
-def _is_free(v, tau_free):
-    return 1 if v < tau_free else 0
-
-
-@_jit_inline
-def _is_unknown(v, tau_free, tau_occ):
-    """NaN (a neighbour in an unallocated block) counts as unknown."""
-    return 0 if (v < tau_free or v > tau_occ) else 1
+def _free_unknown(v, tau_free, tau_occ):
+    """(1 if free, 1 if unknown) of a log-odds value; NaN (unallocated) is unknown."""
+    return (1 if v < tau_free else 0), (0 if (v < tau_free or v > tau_occ) else 1)
 
 
 @_jit
@@ -383,12 +367,16 @@ def frontier_mask(slots, nbr, logodds, coords, shift, iy_lo, iy_hi, tau_free, ta
     b = 1 << shift
     mask = b - 1
     bb = b * b
-    cap = 1024
-    rows = np.empty(cap, dtype=np.int64)
-    locs = np.empty(cap, dtype=np.int64)
+    b3 = bb * b
+    flat = logodds.reshape(-1)
+    nan = np.float32(np.nan)
+    # Upper bound on the output: no growth (reallocating inside the loop slows it 3x).
+    rows = np.empty(slots.shape[0] * b3, dtype=np.int32)
+    locs = np.empty(slots.shape[0] * b3, dtype=np.int32)
     n = 0
     for k in range(slots.shape[0]):
         s = slots[k]
+        base = s * b3
         by0 = coords[s, 1] << shift
         ly0 = max(iy_lo - by0, 0)
         ly1 = min(iy_hi - by0, b - 1)
@@ -399,31 +387,57 @@ def frontier_mask(slots, nbr, logodds, coords, shift, iy_lo, iy_hi, tau_free, ta
             for ly in range(ly0, ly1 + 1):
                 for lz in range(b):
                     loc = ((lx << shift) + ly << shift) + lz
-                    if not logodds[s, loc] < tau_free:
+                    g = base + loc
+                    if not flat[g] < tau_free:
                         continue
-                    v0 = _neighbour(logodds, s, loc - bb, lx > 0, n0, loc + mask * bb)
-                    v1 = _neighbour(logodds, s, loc + bb, lx < mask, n1, loc - mask * bb)
-                    v2 = _neighbour(logodds, s, loc - b, ly > 0, n2, loc + mask * b)
-                    v3 = _neighbour(logodds, s, loc + b, ly < mask, n3, loc - mask * b)
-                    v4 = _neighbour(logodds, s, loc - 1, lz > 0, n4, loc + mask)
-                    v5 = _neighbour(logodds, s, loc + 1, lz < mask, n5, loc - mask)
-                    nf = _is_free(v0, tau_free) + _is_free(v1, tau_free) + _is_free(v2, tau_free)
-                    nf += _is_free(v3, tau_free) + _is_free(v4, tau_free) + _is_free(v5, tau_free)
-                    nu = _is_unknown(v0, tau_free, tau_occ) + _is_unknown(v1, tau_free, tau_occ)
-                    nu += _is_unknown(v2, tau_free, tau_occ) + _is_unknown(v3, tau_free, tau_occ)
-                    nu += _is_unknown(v4, tau_free, tau_occ) + _is_unknown(v5, tau_free, tau_occ)
-                    if nu >= k_unknown and nf >= k_free:
-                        if n == cap:
-                            cap *= 2
-                            rows2 = np.empty(cap, dtype=np.int64)
-                            locs2 = np.empty(cap, dtype=np.int64)
-                            rows2[:n] = rows[:n]
-                            locs2[:n] = locs[:n]
-                            rows, locs = rows2, locs2
+                    # Face neighbours; across the block face they live in the neighbour block.
+                    if lx > 0:
+                        v0 = flat[g - bb]
+                    elif n0 >= 0:
+                        v0 = flat[n0 * b3 + loc + mask * bb]
+                    else:
+                        v0 = nan
+                    if lx < mask:
+                        v1 = flat[g + bb]
+                    elif n1 >= 0:
+                        v1 = flat[n1 * b3 + loc - mask * bb]
+                    else:
+                        v1 = nan
+                    if ly > 0:
+                        v2 = flat[g - b]
+                    elif n2 >= 0:
+                        v2 = flat[n2 * b3 + loc + mask * b]
+                    else:
+                        v2 = nan
+                    if ly < mask:
+                        v3 = flat[g + b]
+                    elif n3 >= 0:
+                        v3 = flat[n3 * b3 + loc - mask * b]
+                    else:
+                        v3 = nan
+                    if lz > 0:
+                        v4 = flat[g - 1]
+                    elif n4 >= 0:
+                        v4 = flat[n4 * b3 + loc + mask]
+                    else:
+                        v4 = nan
+                    if lz < mask:
+                        v5 = flat[g + 1]
+                    elif n5 >= 0:
+                        v5 = flat[n5 * b3 + loc - mask]
+                    else:
+                        v5 = nan
+                    f0, u0 = _free_unknown(v0, tau_free, tau_occ)
+                    f1, u1 = _free_unknown(v1, tau_free, tau_occ)
+                    f2, u2 = _free_unknown(v2, tau_free, tau_occ)
+                    f3, u3 = _free_unknown(v3, tau_free, tau_occ)
+                    f4, u4 = _free_unknown(v4, tau_free, tau_occ)
+                    f5, u5 = _free_unknown(v5, tau_free, tau_occ)
+                    if u0 + u1 + u2 + u3 + u4 + u5 >= k_unknown and f0 + f1 + f2 + f3 + f4 + f5 >= k_free:
                         rows[n] = k
                         locs[n] = loc
                         n += 1
-    return rows[:n], locs[:n]
+    return rows[:n].astype(np.int64), locs[:n].astype(np.int64)
 
 
 @_jit
