@@ -63,6 +63,10 @@ class LayoutConfig:
     split_jitter: float = 0.25
     """Random score added to each candidate cut of the recursive split (variety)."""
 
+    split_area_slack: float = 0.08
+    """A cut may also move this share of the rectangle off the area-proportional
+    position (room areas are targets, not exact)."""
+
     cross_split_penalty: float = 0.15
     """Score penalty of cutting a rectangle across its shorter side."""
 
@@ -236,19 +240,23 @@ class FurnitureRule:
     min_room_area: float = 0.0
     """Apply only in rooms at least this large."""
 
+    fallback: tuple[str, ...] = ()
+    """Placements tried in turn when ``placement`` finds no pose (a sofa that finds no
+    free wall in a living room full of doors may stand free)."""
+
     region: str = "center"
     """``on_top``: ``center`` (anywhere on top) or ``back`` (along the back edge: pillows)."""
 
 
 def _living_room() -> tuple[FurnitureRule, ...]:
     return (
-        FurnitureRule("Sofa", "wall", required=True),
+        FurnitureRule("Sofa", "wall", required=True, fallback=("corner", "middle")),
         FurnitureRule("CoffeeTable", "front", 0.75, anchor="Sofa", gap=(0.35, 0.5)),
         FurnitureRule("TVStand", "wall", 0.7, opposite_of="Sofa"),
         FurnitureRule("Television", "on_top", 1.0, anchor="TVStand"),
         FurnitureRule("SideTable", "beside", 0.45, anchor="Sofa", gap=(0.05, 0.15)),
         FurnitureRule("ArmChair", "corner", 0.7, (1, 2)),
-        FurnitureRule("HousePlant", "corner", 0.95, (1, 2), required=True),
+        FurnitureRule("HousePlant", "corner", 0.95, (1, 2), required=True, fallback=("wall",)),
         FurnitureRule("FloorLamp", "corner", 0.45),
         FurnitureRule("DiningTable", "middle", 0.4, dining_group=True, min_room_area=22.0),
         FurnitureRule("Chair", "around", 1.0, (2, 4), anchor="DiningTable", dining_group=True),
@@ -262,7 +270,7 @@ def _living_room() -> tuple[FurnitureRule, ...]:
 
 def _bedroom() -> tuple[FurnitureRule, ...]:
     return (
-        FurnitureRule("Bed", "wall", required=True),
+        FurnitureRule("Bed", "wall", required=True, fallback=("corner", "middle")),
         FurnitureRule("Pillow", "on_top", 1.0, (1, 2), anchor="Bed", region="back"),
         FurnitureRule("SideTable", "beside", 0.7, (1, 2), anchor="Bed", gap=(0.03, 0.1), max_height=0.8),
         FurnitureRule("Dresser", "wall", 0.8),
@@ -279,8 +287,8 @@ def _bedroom() -> tuple[FurnitureRule, ...]:
 
 def _bathroom() -> tuple[FurnitureRule, ...]:
     return (
-        FurnitureRule("Toilet", "wall", required=True),
-        FurnitureRule("Sink", "wall", 1.0, min_height=0.6, required=True),
+        FurnitureRule("Toilet", "wall", required=True, fallback=("corner",)),
+        FurnitureRule("Sink", "wall", 1.0, min_height=0.6, required=True, fallback=("corner",)),
         FurnitureRule("Plunger", "beside", 0.6, anchor="Toilet", gap=(0.05, 0.15)),
         FurnitureRule("GarbageCan", "corner", 0.6),
         FurnitureRule("LaundryHamper", "corner", 0.2),
@@ -291,8 +299,11 @@ def _bathroom() -> tuple[FurnitureRule, ...]:
 
 def _kitchen() -> tuple[FurnitureRule, ...]:
     return (
-        FurnitureRule("Fridge", "corner", required=True),
-        FurnitureRule("CounterTop", "wall", 1.0, (1, 2), asset_prefixes=("Countertop_I_",), required=True),
+        FurnitureRule("Fridge", "corner", required=True, fallback=("wall",)),
+        FurnitureRule(
+            "CounterTop", "wall", 1.0, (1, 2), asset_prefixes=("Countertop_I_",), required=True,
+            fallback=("corner",),
+        ),
         FurnitureRule("DiningTable", "middle", 0.75, dining_group=True, min_room_area=11.0),
         FurnitureRule("Chair", "around", 1.0, (2, 4), anchor="DiningTable", dining_group=True),
         FurnitureRule("GarbageCan", "corner", 0.7),
@@ -447,7 +458,7 @@ class HouseGenConfig:
             )
         for rt, rules in self.furniture.recipes.items():
             for r in rules:
-                if r.placement not in PLACEMENTS:
+                if r.placement not in PLACEMENTS or not set(r.fallback) <= set(PLACEMENTS):
                     raise ValueError(f"{rt} rule {r.object_type}: unknown placement {r.placement!r}")
                 if r.placement in ("front", "beside", "around", "on_top") and r.anchor is None:
                     raise ValueError(f"{rt} rule {r.object_type}: placement {r.placement!r} needs an anchor")

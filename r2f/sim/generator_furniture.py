@@ -482,12 +482,9 @@ class RoomFurnisher:
                     if rule.placement == "around":
                         self._rule_assets[key] = a
                     return True
-        if rule.required and rule.placement in ("wall", "corner"):
-            # A required piece that found no free wall (corner) may still fit into a corner (wall).
-            other = "corner" if rule.placement == "wall" else "wall"
-            return self._place_instance(
-                dataclasses.replace(rule, placement=other, required=False), index, count
-            )
+        for alt in rule.fallback:
+            if self._place_instance(dataclasses.replace(rule, placement=alt, fallback=()), index, count):
+                return True
         return False
 
     def furnish(self, recipe: tuple[FurnitureRule, ...]) -> list[str]:

@@ -201,12 +201,13 @@ def _split(
     cands = []
     for k in range(1, len(items)):
         for axis in (0, 1):
-            score = abs(float(cum[k - 1]) - 0.5) + (0.0 if axis == longer else cfg.cross_split_penalty)
-            score += cfg.split_jitter * float(rng.random())
-            cands.append((score, k, axis))
+            for slack in (0.0, cfg.split_area_slack, -cfg.split_area_slack):
+                frac = min(max(float(cum[k - 1]) + slack, 0.05), 0.95)
+                score = abs(float(cum[k - 1]) - 0.5) + (0.0 if axis == longer else cfg.cross_split_penalty)
+                score += cfg.split_jitter * float(rng.random()) + abs(slack)
+                cands.append((score, k, axis, frac))
     cands.sort()
-    for _, k, axis in cands:
-        frac = float(cum[k - 1])
+    for _, k, axis, frac in cands:
         if axis == 0:
             xs = _snap(x0 + frac * (x1 - x0), cfg.grid_step)
             ra, rb = (x0, z0, xs, z1), (xs, z0, x1, z1)
