@@ -86,7 +86,7 @@ def bench_scene(name: str, build: Any, cfg: SimConfig, n_frames: int) -> dict[st
     cam = renderer._rays_cam
     cast_s = []
     for p in poses[: max(n_frames // 3, 1)]:
-        rays[:, 3:] = cam @ p[:3, :3].T.astype(np.float32)
+        np.einsum("nj,kj->nk", cam, p[:3, :3].astype(np.float32), out=rays[:, 3:])
         rays[:, :3] = p[:3, 3]
         a = time.perf_counter()
         renderer._raycaster.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=renderer._nthreads)
