@@ -356,6 +356,22 @@ class NavGrid:
         c = self.world_to_cell(s)[0]
         return int(self._node_ids[c[0], c[1]])
 
+    def _nodes_of(self, points: F64) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+        """Graph nodes of points (N, 3) (navigable ones directly, others snapped); and which
+        points got one (``False`` where nothing navigable lies within ``max_snap_distance``)."""
+        cells = self.world_to_cell(points)
+        inside = self._in_grid(cells)
+        nodes = np.full(len(points), -1, dtype=np.int64)
+        c = cells[inside]
+        nodes[inside] = self._node_ids[c[:, 0], c[:, 1]]
+        for k in np.flatnonzero(nodes < 0):
+            try:
+                nodes[k] = self._node_of(points[k])
+            except ValueError:
+                continue
+        ok = nodes >= 0
+        return nodes[ok], ok
+
     def _field(self, node: int) -> tuple[F64, NDArray[np.int32]]:
         hit = self._cache.get(node)
         if hit is not None:
@@ -390,14 +406,9 @@ class NavGrid:
             raise ValueError(f"nav.geodesic_mode must be 'grid' or 'smoothed', got {mode!r}")
         na = self._node_of(a)
         dist, _ = self._field(na)
-        nodes, grid_d = [], []
-        for t in targets:
-            try:
-                n = self._node_of(t)
-            except ValueError:
-                continue
-            nodes.append(n)
-            grid_d.append(float(dist[n]))
+        nodes, keep = self._nodes_of(targets)
+        targets = targets[keep]
+        grid_d = [float(d) for d in dist[nodes]]
         if not grid_d or not math.isfinite(min(grid_d)):
             return math.inf
         best = min(grid_d)

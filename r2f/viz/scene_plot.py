@@ -150,12 +150,12 @@ def render_views(
     config: SimConfig | None = None,
     position: NDArray[np.float64] | None = None,
     yaw: float | None = None,
-) -> dict[str, Path]:
+) -> list[Path]:
     """Render rgb.png, depth.png (colour-mapped) and semantic.png into ``out_dir``.
 
     The camera stands at ``position``/``yaw`` when given, else at the house's
     start pose (snapped to the navigable grid), else at a navigable point of
-    the largest component. Returns the written paths by name.
+    the largest component. Returns the written paths, in that order.
     """
     import imageio.v3 as iio
 
@@ -178,9 +178,9 @@ def render_views(
         yaw = scene.start_yaw if scene.start_yaw is not None else 0.0
     renderer = Renderer(scene, cfg.render)
     frame = renderer.render(camera_pose(position, yaw, cfg.agent.camera_height))
-    paths = {"rgb": out / "rgb.png", "depth": out / "depth.png", "semantic": out / "semantic.png"}
-    iio.imwrite(paths["rgb"], frame.rgb)
-    iio.imwrite(paths["depth"], colorize_depth(frame.depth, cfg.render.r_max))
-    iio.imwrite(paths["semantic"], colorize_semantic(frame.semantic))
+    paths = [out / "rgb.png", out / "depth.png", out / "semantic.png"]
+    iio.imwrite(paths[0], frame.rgb)
+    iio.imwrite(paths[1], colorize_depth(frame.depth, cfg.render.r_max))
+    iio.imwrite(paths[2], colorize_semantic(frame.semantic))
     log.info("rendered %s at %s yaw %.2f into %s", scene.name, np.round(position, 2).tolist(), yaw, out)
     return paths

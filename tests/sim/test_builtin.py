@@ -136,6 +136,7 @@ def test_plots_and_views(tmp_path: Path) -> None:
     assert img.ndim == 3 and img.shape[0] > 200 and img.shape[1] > 200
     cfg = _small_config()
     paths = render_views(scene, tmp_path / "views", config=cfg)
-    for name in ("rgb", "depth", "semantic"):
-        im = iio.imread(paths[name])
-        assert im.shape == (24, 32, 3), name
+    assert [p.name for p in paths] == ["rgb.png", "depth.png", "semantic.png"]
+    for p in paths:
+        im = iio.imread(p)
+        assert im.shape == (24, 32, 3), p
