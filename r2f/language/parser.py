@@ -130,8 +130,10 @@ class ParserConfig:
     """Word lists and switches of the instruction parser.
 
     Attributes:
-        direction_words: words that are filtered as noun phrases and as
-            attributes (paper: "directional terms").
+        direction_words: nouns that are filtered as noun phrases (paper: "directional
+            terms"; "left", "front", "side", "corner", ...).
+        direction_attributes: modifiers dropped from phrases ("the left wall" ->
+            "wall"); object-type modifiers such as "side table", "front door" stay.
         generic_words: meta nouns that never name a target or landmark.
         ignored_modifiers: modifier words dropped from attributes.
         navigation_verbs: lemmas of verbs whose object is the target (imperatives).
@@ -164,12 +166,17 @@ class ParserConfig:
         "there", "here", "inside", "outside", "north", "south", "east", "west", "forward",
         "ahead", "straight", "around", "far", "near", "next", "opposite", "across",
         "upstairs", "downstairs", "nearby", "beside", "between", "underneath", "left-hand",
-        "right-hand", "lefthand", "righthand", "back-side", "vicinity", "proximity",
+        "right-hand", "lefthand", "righthand", "back-side", "vicinity", "proximity", "head",
+    })  # fmt: skip
+    direction_attributes: frozenset[str] = frozenset({
+        "left", "right", "left-hand", "right-hand", "lefthand", "righthand", "north", "south",
+        "east", "west", "near", "nearby", "far", "farthest", "furthest", "opposite",
     })  # fmt: skip
     generic_words: frozenset[str] = frozenset({
         "one", "ones", "location", "position", "spot", "target", "goal", "destination",
         "object", "objects", "thing", "things", "item", "items", "something", "anything",
-        "please", "instruction", "robot", "agent", "i", "you", "task", "job", "mission", "way",
+        "please", "instruction", "robot", "agent", "i", "you", "task", "job", "mission", "way", "look",
+        "glance",
     })  # fmt: skip
     ignored_modifiers: frozenset[str] = frozenset({
         "other", "another", "same", "certain", "particular", "specific", "very", "only",
@@ -442,23 +449,35 @@ class InstructionParser:
                 parts.append(" ")
         return "".join(parts).strip()
 
-    def _phrase(self, head: Any, extra: list[Any] | None = None) -> NounPhrase:
+    def _phrase(
+        self,
+        head: Any,
+        extra: list[NounPhrase] | None = None,
+        pre: list[Any] | None = None,
+        suffix: Any = None,
+    ) -> NounPhrase:
+        """The phrase headed by ``head``: modifiers (+ glued preceding nouns ``pre``) + head
+        (+ a WordNet-compound ``suffix`` token) (+ " of " + ``extra`` phrases)."""
         mods = [
             t
-            for t in self._modifiers(head)
-            if t.lower_ not in self.config.ignored_modifiers and t.lower_ not in self.config.direction_words
+            for t in sorted([*self._modifiers(head), *(pre or [])], key=lambda t: t.i)
+            if t.lower_ not in self.config.ignored_modifiers
+            and t.lower_ not in self.config.direction_attributes
         ]
         # drop a dangling hyphen left by a filtered neighbour
         mods = [t for k, t in enumerate(mods) if t.text != "-" or (0 < k < len(mods) - 1)]
-        toks = [*mods, head]
+        toks = [*mods, head] + ([suffix] if suffix is not None else [])
         text = self._join(toks)
         start = min(t.i for t in toks)
-        end = head.i + 1
+        last = toks[-1]
+        end = last.i + 1
         if extra:
             text = text + " of " + " ".join(p.text for p in extra)
             end = max([end, *(p.end for p in extra)])
         attrs = tuple(t.lower_ for t in mods if t.text != "-")
-        return NounPhrase(text, head.lower_, head.lemma_.lower(), attrs, start, end)
+        if suffix is not None:
+            attrs = (*attrs, head.lower_)
+        return NounPhrase(text, last.lower_, last.lemma_.lower(), attrs, start, end)
 
     # --------------------------------------------------------------- relations
     def _relation_words(self, doc: Any, head: Any) -> tuple[str, Any] | None:
@@ -525,7 +544,36 @@ class InstructionParser:
                 and (t.i == 0 or doc[t.i - 1].lower_ in ("and", "then", ",", "please"))
             )
         ]
+        # adjacent nouns the parser split ("the bathroom sink" as pobj + dobj) form one phrase
+        glued: dict[int, list[Any]] = {}
+        kept: list[Any] = []
+        for t in sorted(heads, key=lambda t: t.i):
+            prev = kept[-1] if kept else None
+            if (
+                prev is not None
+                and prev.i == t.i - 1
+                and prev.pos_ in ("NOUN", "PROPN")
+                and t.dep_ != "conj"
+                and not self._filtered_word(prev)
+                and not self._filtered_word(t)
+            ):
+                kept.pop()
+                glued[t.i] = [prev, *self._modifiers(prev), *glued.pop(prev.i, [])]
+            kept.append(t)
+        heads = kept
         head_set = {t.i for t in heads}
+        # a WordNet compound whose second word was mis-tagged ("trash can" with "can" as AUX)
+        suffixes: dict[int, Any] = {}
+        for t in heads:
+            nxt = doc[t.i + 1] if t.i + 1 < len(doc) else None
+            if (
+                nxt is not None
+                and nxt.i not in head_set
+                and nxt.is_alpha
+                and nxt.pos_ in ("AUX", "VERB", "ADV", "ADJ", "NOUN", "PART")
+                and self._has_noun(f"{t.lower_}_{nxt.lower_}")
+            ):
+                suffixes[t.i] = nxt
         merged_into: dict[int, list[int]] = {}
         if cfg.merge_of_phrases:
             for t in heads:
@@ -542,8 +590,8 @@ class InstructionParser:
         for t in heads:
             if t.i in absorbed or self._filtered_word(t):
                 continue
-            extra = [self._phrase(doc[j]) for j in merged_into.get(t.i, [])]
-            phrases[t.i] = self._phrase(t, extra)
+            extra = [self._phrase(doc[j], pre=glued.get(j)) for j in merged_into.get(t.i, [])]
+            phrases[t.i] = self._phrase(t, extra, glued.get(t.i), suffixes.get(t.i))
         if not phrases:
             raise InstructionParseError(
                 f"instruction {text!r} names no object (no noun phrase left after removing "
@@ -554,6 +602,8 @@ class InstructionParser:
         rel_info: dict[int, tuple[str, Any]] = {}
         for i in sorted(phrases):
             r = self._relation_words(doc, doc[i])
+            if r is None and glued.get(i):  # the split-off first noun carries the preposition
+                r = self._relation_words(doc, min(glued[i], key=lambda t: t.i))
             if r is not None:
                 rel_info[i] = r
             elif doc[i].dep_ == "conj" and doc[i].head.i < i:
@@ -646,6 +696,11 @@ class InstructionParser:
                 for p in preps:
                     if p.dep_ in ("prep", "prt") and p.lower_ in cfg.goal_prepositions:
                         goals.extend(g.i for g in p.children if g.dep_ == "pobj" and g.i in phrases)
+            for c in v.children:  # "find the mirror hanging above ...": mirror parsed as nsubj of "hanging"
+                if c.dep_ in ("ccomp", "xcomp") and not self._is_navigation_verb(c):
+                    goals.extend(
+                        g.i for g in c.children if g.dep_ in ("nsubj", "nsubjpass") and g.i in phrases
+                    )
             if not goals:
                 goals = [
                     i
@@ -653,7 +708,7 @@ class InstructionParser:
                     if att.i == v.i and self._is_spatial(w) and doc[i].dep_ != "conj"
                 ]
             if goals:
-                goals.sort(key=lambda i: phrases[i].head_lemma in rooms or phrases[i].text in rooms)
+                goals.sort(key=lambda i: (phrases[i].head_lemma in rooms or phrases[i].text in rooms, i))
                 per_verb.append(goals)
         for goals in reversed(per_verb):
             out.extend((i, "verb-object") for i in goals)

@@ -111,10 +111,11 @@ def test_pipeline_loaded_once() -> None:
 
 
 def test_config_word_lists_are_respected() -> None:
-    cfg = ParserConfig(direction_words=ParserConfig().direction_words - {"front"})
+    cfg = ParserConfig(direction_attributes=ParserConfig().direction_attributes | {"front"})
     p = InstructionParser(cfg).parse("Please go to the shoe rack near the front door")
-    assert p.landmark_texts == ["front door"]
-    assert parse_instruction("Please go to the shoe rack near the front door").landmark_texts == ["door"]
+    assert p.landmark_texts == ["door"]
+    default = parse_instruction("Please go to the shoe rack near the front door")
+    assert default.landmark_texts == ["front door"]
     p = InstructionParser(ParserConfig(merge_of_phrases=False)).parse("Find the chest of drawers")
     assert p.target.text == "chest" and p.landmark_texts == ["drawers"]
 
