@@ -267,14 +267,67 @@ def run_mapping_benchmark(
     return res
 
 
+def compare_methods(frames: int = 40, seed: int = 2, as_json: bool = False) -> dict[str, Any]:
+    """Integration variants on one stream against full-resolution 3D-DDA (every pixel's ray).
+
+    For each variant: CPU ms per frame, ``agree`` (class agreement on voxels both
+    observe), ``cover`` (share of the reference's observed voxels the variant observes)
+    and ``occ_iou`` (IoU of the occupied sets).
+    """
+    from r2f.mapping.config import OccupancyConfig
+
+    intr, stream, _ = render_stream(frames, seed)
+    variants = {
+        "projective_hit_stride1": OccupancyConfig(),
+        "projective_hit_stride2": OccupancyConfig(hit_stride=2),
+        "raycast_stride4": OccupancyConfig(method="raycast", ray_stride=4),
+        "raycast_stride2": OccupancyConfig(method="raycast", ray_stride=2),
+        "raycast_stride1": OccupancyConfig(method="raycast", ray_stride=1),
+    }
+    maps: dict[str, OccupancyMap] = {}
+    cpu: dict[str, float] = {}
+    for name, vc in variants.items():
+        OccupancyMap(vc).integrate(stream[0][0], intr, stream[0][1])  # warm up
+        m = OccupancyMap(vc)
+        t0 = time.process_time()
+        for depth, pose in stream:
+            m.integrate(depth, intr, pose)
+        cpu[name] = 1e3 * (time.process_time() - t0) / len(stream)
+        maps[name] = m
+    ref = maps["raycast_stride1"]
+    idx, lo = ref.observed_voxels()
+    rc = ref.classify_log_odds(lo)
+    out: dict[str, Any] = {"frames": len(stream), "reference": "raycast_stride1"}
+    for name, m in maps.items():
+        c = m.classify_index(idx)
+        both = c != VoxelClass.UNKNOWN
+        occ, occ_ref = c == VoxelClass.OCCUPIED, rc == VoxelClass.OCCUPIED
+        out[name] = {
+            "cpu_ms_per_frame": round(cpu[name], 3),
+            "agree": round(float(np.mean(c[both] == rc[both])), 4),
+            "cover": round(float(np.mean(both)), 4),
+            "occ_iou": round(float(np.sum(occ & occ_ref) / max(np.sum(occ | occ_ref), 1)), 4),
+        }
+    if as_json:
+        sys.stdout.write(json.dumps(out) + "\n")
+    else:
+        sys.stdout.write("".join(f"{k:<24}  {v}\n" for k, v in out.items()))
+    sys.stdout.flush()
+    return out
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     ap.add_argument("--frames", type=int, default=120)
     ap.add_argument("--seed", type=int, default=2)
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--octomap-full-rays", action="store_true", help="insertPointCloud with discretize=False")
+    ap.add_argument("--methods", action="store_true", help="compare integration variants instead")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, stream=sys.stderr)
+    if a.methods:
+        compare_methods(min(a.frames, 40), a.seed, a.json)
+        return
     run_mapping_benchmark(a.frames, a.json, a.seed, octomap_discretize=not a.octomap_full_rays)
 
 
