@@ -375,7 +375,7 @@ class FrontierRegions:
         best_for_old: dict[int, tuple[int, int]] = {}
         for nl, ol, ct in zip(pairs_new.tolist(), pairs_old.tolist(), counts.tolist(), strict=True):
             cur = best_for_old.get(ol)
-            if cur is None or ct > cur[0] or (ct == cur[0] and nid_lt(new_ids[nl], cur[1])):
+            if cur is None or ct > cur[0] or (ct == cur[0] and int(new_ids[nl]) < cur[1]):
                 best_for_old[ol] = (ct, int(new_ids[nl]))
         for ol, (_, nid) in best_for_old.items():
             id_map[ol] = nid
@@ -404,11 +404,6 @@ class FrontierRegions:
         cents = np.array([g.centroid for g in regions])
         near = np.any(self._dist2(cents, self._visited) <= r * r, axis=1)
         return [g for g, n in zip(regions, near, strict=True) if not n]
-
-
-def nid_lt(a: int, b: int) -> bool:
-    """Tie-break helper: the smaller id wins."""
-    return int(a) < int(b)
 
 
 def _pair_counts(
