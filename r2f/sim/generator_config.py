@@ -129,7 +129,11 @@ class LayoutConfig:
     preferred_max_door_cost: float = 1.3
     """Plans whose door tree needs a pair dearer than this (e.g. bedroom-kitchen,
     bathroom-kitchen) are redrawn during the first ``strict_attempt_fraction`` of the
-    attempts (so the kitchen opens onto the living room, bathrooms not onto kitchens)."""
+    attempts (so the kitchen opens onto the living room, bathrooms not onto kitchens);
+    so are plans in which a bathroom needs two doors (a walk-through bathroom)."""
+
+    preferred_max_bedroom_doors: int = 2
+    """During the strict attempts, plans with a bedroom needing more doors than this are redrawn."""
 
     strict_attempt_fraction: float = 0.5
     """Share of ``max_layout_attempts`` during which ``preferred_max_door_cost`` holds."""
@@ -359,6 +363,9 @@ class FurnitureConfig:
     window_check_depth: float = 0.35
     """Objects within this distance of a window's wall and taller than its sill may not
     stand in front of it."""
+
+    window_sill_tolerance: float = 0.1
+    """Objects reaching at most this far above a window's sill may stand in front of it."""
 
     goal_types: tuple[str, ...] = (
         "Chair",

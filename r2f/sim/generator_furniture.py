@@ -222,7 +222,7 @@ class RoomFurnisher:
 
     def _blocks_window(self, foot: Footprint, top: float) -> bool:
         for op in self.openings:
-            if op.kind != "window" or top <= op.y0:
+            if op.kind != "window" or top <= op.y0 + self.cfg.window_sill_tolerance:
                 continue
             strip = self._strip(op.side, op.u0, op.u1, self.cfg.window_check_depth)
             if footprints_overlap(foot, strip):

@@ -386,6 +386,13 @@ def plan_floor(
             for a, b, _ in chosen
         ):
             continue
+        degree = [sum(i in (a, b) for a, b, _ in chosen) for i in range(n_rooms)]
+        if strict and any(
+            degree[i] > (1 if is_bath[i] else cfg.preferred_max_bedroom_doors)
+            for i in range(n_rooms)
+            if rooms[i].room_type in ("Bathroom", "Bedroom")
+        ):
+            continue  # walk-through bathrooms, bedrooms that are corridors
         for cost, a, b, s in rest:
             if "Bathroom" in (rooms[a].room_type, rooms[b].room_type):
                 continue
