@@ -236,7 +236,8 @@ class FurnitureRule:
     """``front``: turn to face the anchor (a chair at a desk) instead of facing its way."""
 
     opposite_of: str | None = None
-    """``wall``/``on_wall``: prefer the wall opposite this type's (the TV faces the sofa)."""
+    """``wall``/``on_wall``: prefer the wall opposite this type's (the TV faces the sofa),
+    and never use that object's own wall."""
 
     skip_if_present: bool = False
     """Skip when the room already holds this type (a wall TV only without a TV stand)."""

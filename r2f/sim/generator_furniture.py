@@ -281,15 +281,24 @@ class RoomFurnisher:
     # ----- candidate poses -----------------------------------------------------------------------
 
     def _sides(self, rule: FurnitureRule) -> list[int]:
-        """Side preference for one attempt: the side opposite ``rule.opposite_of`` first, if any."""
+        """Side preference for one attempt: the side opposite ``rule.opposite_of`` first, if any,
+        and never that object's own side (no television above the sofa)."""
         sides = [int(s) for s in self.rng.permutation(4)]
         if rule.opposite_of is not None:
             ref = [p.side for p in self.placed if p.object_type == rule.opposite_of and p.side is not None]
             if ref:
                 want = (ref[0] + 2) % 4
                 sides.remove(want)
+                sides.remove(ref[0])
                 sides.insert(0, want)
         return sides
+
+    def _pick_side(self, rule: FurnitureRule, attempt: int, n_try: int) -> int:
+        """The wall of one attempt: the preferred side during the first half of the attempts."""
+        sides = self._sides(rule)
+        if rule.opposite_of is not None and attempt < n_try // 2:
+            return sides[0]
+        return sides[attempt % len(sides)]
 
     def _wall_pose(self, side: int, w: float, d: float, offset: float) -> Footprint | None:
         axis, c, lo, hi = self.room.side_line(side)
@@ -310,8 +319,7 @@ class RoomFurnisher:
         r = self.room
         if rule.placement == "wall":
             for i in range(n_try):
-                sides = self._sides(rule)
-                side = sides[0] if (rule.opposite_of is not None and i < n_try // 2) else sides[i % 4]
+                side = self._pick_side(rule, i, n_try)
                 f = self._wall_pose(side, w, d, g)
                 if f is not None:
                     yield f, side
@@ -378,8 +386,7 @@ class RoomFurnisher:
                 yield slots[int(i)]
         elif rule.placement == "on_wall":
             for i in range(n_try):
-                sides = self._sides(rule)
-                side = sides[0] if (rule.opposite_of is not None and i < n_try // 2) else sides[i % 4]
+                side = self._pick_side(rule, i, n_try)
                 f = self._wall_pose(side, w, d, g)
                 if f is None:
                     continue
