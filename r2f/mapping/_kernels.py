@@ -457,9 +457,11 @@ def navigability(n_used, coords, logodds, shift, iy_lo, iy_hi, tau_free, tau_occ
             continue
         for lx in range(b):
             i = bx0 + lx - cx0
+            if i < 0 or i >= nx:
+                continue
             for lz in range(b):
                 j = bz0 + lz - cz0
-                if out[i, j] == 2:
+                if j < 0 or j >= nz or out[i, j] == 2:
                     continue
                 for ly in range(ly0, ly1 + 1):
                     lv = logodds[s, ((lx << shift) + ly << shift) + lz]

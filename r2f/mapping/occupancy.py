@@ -401,13 +401,19 @@ class OccupancyMap:
         hi = math.floor((floor_y + band[1]) / s - 0.5 + eps)
         return lo, hi
 
-    def navigability_2d(self, floor_y: float, band: tuple[float, float] = (0.1, 1.5)) -> NavGrid:
+    def navigability_2d(
+        self,
+        floor_y: float,
+        band: tuple[float, float] = (0.1, 1.5),
+        xz_bounds: tuple[float, float, float, float] | None = None,
+    ) -> NavGrid:
         """Floor-plane grid (free / obstacle / unknown) for robots without a navmesh.
 
         A column of voxels (one XZ cell of ``voxel_size``) is OCCUPIED when any voxel
         whose centre lies in ``floor_y + [band[0], band[1]]`` is occupied, FREE when
         none is occupied and at least one is free, UNKNOWN otherwise. The grid covers
-        the XZ extent of the allocated blocks.
+        the XZ extent of the allocated blocks, or only ``xz_bounds`` = (x_min, z_min,
+        x_max, z_max) (m) when given (a window around the robot on a long trajectory).
         """
         iy_lo, iy_hi = self.band_index_range(floor_y, band)
         n = self.n_blocks
@@ -417,6 +423,15 @@ class OccupancyMap:
         co = self._coords[:n]
         cmin = co.min(axis=0) * b
         cmax = (co.max(axis=0) + 1) * b
+        if xz_bounds is not None:
+            x0, z0, x1, z1 = (float(v) for v in xz_bounds)
+            if not (all(math.isfinite(v) for v in (x0, z0, x1, z1)) and x0 < x1 and z0 < z1):
+                raise ValueError(f"xz_bounds must be finite (x_min, z_min, x_max, z_max), got {xz_bounds}")
+            s = self.voxel_size
+            cmin = cmin.copy()
+            cmax = cmax.copy()
+            cmin[0], cmin[2] = math.floor(x0 / s), math.floor(z0 / s)
+            cmax[0], cmax[2] = math.floor(x1 / s) + 1, math.floor(z1 / s) + 1
         nx = int(cmax[0] - cmin[0])
         nz = int(cmax[2] - cmin[2])
         c = self.config

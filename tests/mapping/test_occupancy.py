@@ -353,6 +353,16 @@ def test_navigability_2d_marks_obstacles_free_and_unknown():
     assert vals[3] == VoxelClass.OCCUPIED  # the wall at x = 2
     assert vals[4] == VoxelClass.UNKNOWN
     np.testing.assert_allclose(nav.cell_to_world(cells[:1])[0, [0, 2]], [1.05, -0.35], atol=1e-9)
+    # A window: same classes where it overlaps the full grid, UNKNOWN outside the map.
+    win = m.navigability_2d(0.0, xz_bounds=(0.5, -1.0, 3.0, 0.5))
+    assert win.grid.shape == (26, 16)
+    np.testing.assert_allclose(win.origin, [0.5, -1.0], atol=1e-9)
+    wc = win.world_to_cell(np.array([[1.0, 0, -0.4], [2.9, 0, 0.0]]))
+    assert win.grid[wc[0, 0], wc[0, 1]] == VoxelClass.OCCUPIED
+    assert win.grid[wc[1, 0], wc[1, 1]] == VoxelClass.UNKNOWN
+    full_cells = nav.world_to_cell(win.cell_to_world(np.argwhere(np.ones(win.grid.shape, bool))))
+    ok = (full_cells >= 0).all(1) & (full_cells < nav.grid.shape).all(1)
+    np.testing.assert_array_equal(win.grid.ravel()[ok], nav.grid[full_cells[ok, 0], full_cells[ok, 1]])
 
 
 def test_set_log_odds_and_classify():
