@@ -144,7 +144,7 @@ class ParserConfig:
         room_words: places (rooms, areas) that are a target only when no object
             candidate exists ("head to the bathroom; the towel is on the rack" -> towel).
         relation_prefixes: words joined to the following preposition to form one
-            relation ("next" + "to").
+            relation ("next" + "to"; only before "to", "from", "of").
         merge_of_phrases: join "X of Y" into one phrase when "X_of_Y" is a WordNet
             noun ("chest of drawers") or X is in ``of_merge_heads`` ("picture of a
             dog"); otherwise Y is a landmark related to X by "of" ("drawer of the
@@ -208,6 +208,7 @@ class ParserConfig:
     )  # fmt: skip
     relation_prefixes: frozenset[str] = frozenset({
         "next", "close", "adjacent", "near", "across", "opposite", "away", "right", "left",
+        "closest", "nearest", "closer", "nearer",
     })  # fmt: skip
     room_words: frozenset[str] = frozenset({
         "room", "kitchen", "bathroom", "bedroom", "living room", "dining room", "hallway", "hall",
@@ -504,7 +505,11 @@ class InstructionParser:
             outer = attach.head
             words = [t for t in doc[outer.i : prep.i + 1]]
             attach = outer.head
-        elif before is not None and before.lower_ in self.config.relation_prefixes:
+        elif (
+            before is not None
+            and before.lower_ in self.config.relation_prefixes
+            and prep.lower_ in ("to", "from", "of")
+        ):
             # "next to", "close to", "across from"
             words.insert(0, before)
             if attach.i == before.i:
@@ -653,7 +658,8 @@ class InstructionParser:
         return tok.lemma_.lower() in nav or tok.lower_ in nav
 
     def _top_level_verbs(self, doc: Any) -> list[Any]:
-        """Verbs of the main clause: the root, its conjuncts and x/ccomp chains."""
+        """Verbs of the main clause: the root, its conjuncts, x/ccomp chains and
+        "to"-infinitive purpose clauses."""
         out: list[Any] = []
         for sent in doc.sents:
             stack = [sent.root]
@@ -664,8 +670,26 @@ class InstructionParser:
                 stack.extend(
                     c
                     for c in v.children
-                    if c.dep_ in ("conj", "xcomp", "ccomp") and c.pos_ in ("VERB", "AUX")
+                    if c.pos_ in ("VERB", "AUX")
+                    and (
+                        c.dep_ in ("conj", "xcomp", "ccomp")
+                        # purpose clause: "enter the second door to find the bathtub"
+                        or (
+                            c.dep_ == "advcl"
+                            and any(a.dep_ == "aux" and a.lower_ == "to" for a in c.children)
+                        )
+                    )
                 )
+        # "to find ..." infinitives wherever the parser attached them ("... on the right to find X")
+        seen = {v.i for v in out}
+        for t in doc:
+            if (
+                t.i not in seen
+                and t.pos_ == "VERB"
+                and t.dep_ in ("advcl", "acl", "xcomp")
+                and any(a.dep_ == "aux" and a.lower_ == "to" for a in t.children)
+            ):
+                out.append(t)
         return sorted(out, key=lambda t: t.i)
 
     def _target_candidates(
