@@ -70,8 +70,8 @@ def test_geodesic_equals_brute_force_dijkstra() -> None:
 
 def test_smoothed_geodesic_is_close_to_euclidean_in_the_open() -> None:
     scene = load_scene(box_room(8.0, 8.0))
-    smooth = NavGrid(scene)
-    grid = NavGrid(scene, NavConfig(geodesic_mode="grid"))
+    smooth = NavGrid(scene, NavConfig(geodesic_mode="smoothed"))
+    grid = NavGrid(scene)
     rng = np.random.default_rng(3)
     for _ in range(10):
         a, b = rng.uniform(0.5, 7.5, size=(2, 3))
