@@ -78,14 +78,16 @@ def _room_wall_id(plan: FloorPlan, seg: WallSeg) -> str:
     return _wall_id(str(plan.rooms[seg.room].num), seg.p0, seg.p1)
 
 
-def _materials(rng: np.random.Generator, data: GeneratorData) -> dict[str, Any]:
+def _materials(data: GeneratorData) -> dict[str, Any]:
     walls = data.materials.get("Wall", []) or ["PureWhite"]
     floors = (data.materials.get("Wood", []) + data.materials.get("Fabric", [])) or ["WhiteWood1"]
     return {"wall": walls, "floor": floors}
 
 
-def _wall_material(rng: np.random.Generator, data: GeneratorData, names: list[str]) -> dict[str, Any]:
-    if data.wall_colors and rng.random() < 0.6:
+def _wall_material(
+    rng: np.random.Generator, data: GeneratorData, names: list[str], plain_p: float
+) -> dict[str, Any]:
+    if data.wall_colors and rng.random() < plain_p:
         c = data.wall_colors[int(rng.integers(len(data.wall_colors)))]
         return {"color": {k: float(c[k]) for k in ("r", "g", "b")}, "name": "PureWhite"}
     return {"name": names[int(rng.integers(len(names)))]}
@@ -179,7 +181,7 @@ def _assemble(
 ) -> dict[str, Any]:
     nd = cfg.coordinate_decimals
     h = plan.wall_height
-    mats = _materials(rng, data)
+    mats = _materials(data)
     layers = [f"Procedural{(i % 3) + 1}" for i in range(len(plan.rooms))]
     rooms_out = []
     for r, segs in zip(plan.rooms, plan.walls, strict=True):
@@ -198,7 +200,7 @@ def _assemble(
     exterior: list[dict[str, Any]] = []
     ext_material = {"name": mats["wall"][int(rng.integers(len(mats["wall"])))]}
     for r, segs in zip(plan.rooms, plan.walls, strict=True):
-        material = _wall_material(rng, data, mats["wall"])
+        material = _wall_material(rng, data, mats["wall"], cfg.plain_wall_color_probability)
         for s in segs:
             w: dict[str, Any] = {
                 "id": _room_wall_id(plan, s),

@@ -424,6 +424,21 @@ class FurnitureConfig:
     child_edge_margin: float = 0.03
     """Least distance from an item on top to the edge of its receptacle's top."""
 
+    child_gap: float = 0.01
+    """Least gap between two items on the same receptacle."""
+
+    pillow_jitter: float = 0.02
+    """Random sideways shift of ``back``-region items (pillows) from their even spacing."""
+
+    ceiling_clearance: float = 0.05
+    """Least gap between the top of anything and the ceiling."""
+
+    chair_spacing: float = 0.15
+    """Least free width between two chairs along one side of a table."""
+
+    wall_mount_opening_margin: float = 0.1
+    """Least distance along the wall from a wall-mounted object to a door/window hole."""
+
     start_room_type: str = "LivingRoom"
     """Room type the agent starts in (the first room when absent)."""
 
@@ -452,6 +467,10 @@ class HouseGenConfig:
 
     furniture: FurnitureConfig = field(default_factory=FurnitureConfig)
     """Furniture settings."""
+
+    plain_wall_color_probability: float = 0.6
+    """Chance that a room's walls are ProcTHOR's ``PureWhite`` with a solid colour
+    (else a named wall material)."""
 
     coordinate_decimals: int = 4
     """Positions are rounded to this many decimals (exact JSON round trips)."""

@@ -262,7 +262,7 @@ class RoomFurnisher:
 
     def _try_wall_mounted(self, asset: AssetRecord, foot: Footprint, y0: float, side: int) -> bool:
         y1 = y0 + asset.height
-        if y0 < 0.0 or y1 > self.wall_height - 0.05:
+        if y0 < 0.0 or y1 > self.wall_height - self.cfg.ceiling_clearance:
             return False
         box = Box3(foot, y0, y1)
         for p in self.placed:
@@ -375,7 +375,7 @@ class RoomFurnisher:
                     (ra, fa, an.foot.hx, an.foot.hz),
                     (-ra, fa, an.foot.hx, an.foot.hz),
                 ):
-                    k = max(1, min(2, int((2 * half_t) // (w + 0.15))))
+                    k = max(1, min(2, int((2 * half_t) // (w + self.cfg.chair_spacing))))
                     gap = float(self.rng.uniform(*rule.gap))
                     for j in range(k):
                         off = (j - (k - 1) / 2) * (2 * half_t / k)
@@ -393,7 +393,10 @@ class RoomFurnisher:
                 t0 = (f.cz if side in (WEST, EAST) else f.cx) - w / 2
                 t1 = t0 + w
                 clash = any(
-                    op.side == side and op.u0 - 0.1 < t1 and t0 < op.u1 + 0.1 for op in self.openings
+                    op.side == side
+                    and op.u0 - self.cfg.wall_mount_opening_margin < t1
+                    and t0 < op.u1 + self.cfg.wall_mount_opening_margin
+                    for op in self.openings
                 )
                 if not clash:
                     yield f, side
@@ -432,7 +435,7 @@ class RoomFurnisher:
             for an in anchors:
                 if a.width > 2 * an.foot.hx - 2 * m or a.depth > 2 * an.foot.hz - 2 * m:
                     continue
-                if an.y1 + a.height > self.wall_height - 0.05:
+                if an.y1 + a.height > self.wall_height - self.cfg.ceiling_clearance:
                     continue
                 for _ in range(self.cfg.placement_attempts // 3):
                     free_x = an.foot.hx - a.width / 2 - m
@@ -440,7 +443,8 @@ class RoomFurnisher:
                     if rule.region == "back":
                         lz = -free_z
                         lx = (index - (count - 1) / 2) * (2 * free_x / max(count, 1)) if count > 1 else 0.0
-                        lx = float(np.clip(lx + self.rng.uniform(-0.02, 0.02), -free_x, free_x))
+                        j = self.cfg.pillow_jitter
+                        lx = float(np.clip(lx + self.rng.uniform(-j, j), -free_x, free_x))
                     elif rule.object_type == "Television":
                         lx, lz = 0.0, float(self.rng.uniform(-free_z, free_z))
                     else:
@@ -455,7 +459,7 @@ class RoomFurnisher:
         p = np.array([parent.foot.cx, parent.foot.cz]) + lx * ra + lz * fa
         foot = Footprint(float(p[0]), float(p[1]), a.width / 2, a.depth / 2, parent.foot.yaw)
         for c in parent.children:
-            if footprints_overlap(foot.inflated(0.01), c.foot):
+            if footprints_overlap(foot.inflated(self.cfg.child_gap), c.foot):
                 return False
         y0 = parent.y1
         box = Box3(foot, y0, y0 + a.height)
