@@ -125,6 +125,47 @@ def evaluate(
     typer.echo(json.dumps({k: summary[k] for k in ("episodes", "success_rate", "spl") if k in summary}))
 
 
+@app.command()
+def replay(
+    episodes: Annotated[Path, typer.Option(help="Episode file (Habitat objectnav / VLN json.gz).")],
+    episode_id: Annotated[str, typer.Option(help="The episode to run.")],
+    out: Annotated[Path, typer.Option(help="Output folder for record.json, replay.png, replay.gif.")],
+    policy: Annotated[str, typer.Option(help="r2f, r2f-vln, nearest-frontier, value-map, random.")] = "r2f",
+    scenes_dir: Annotated[Path | None, typer.Option(help="Folder the scene ids are relative to.")] = None,
+    planning: Annotated[str, typer.Option(help="navmesh or map.")] = "navmesh",
+    max_steps: Annotated[int, typer.Option(help="Step budget.")] = 500,
+    gif: Annotated[bool, typer.Option(help="Also write an animated GIF.")] = True,
+) -> None:
+    """Run one episode of a file and draw its top-down replay."""
+    from r2f.demo import run_with_replay
+    from r2f.eval.episodes import load_episodes
+    from r2f.evaluation import EpisodeRunnerFactory
+
+    try:
+        eps = [e for e in load_episodes(episodes) if str(e.episode_id) == episode_id]
+    except (OSError, ValueError) as e:
+        _fail(str(e))
+        return
+    if not eps:
+        _fail(f"no episode {episode_id!r} in {episodes}")
+    factory = EpisodeRunnerFactory(
+        episodes_file=str(episodes),
+        scenes_dir=None if scenes_dir is None else str(scenes_dir),
+        policy=policy,
+        planning=planning,
+        max_steps=max_steps,
+    )
+    try:
+        factory.check()
+    except ValueError as e:
+        _fail(str(e))
+    r = run_with_replay(factory, eps[0], out, gif=gif)
+    typer.echo(
+        f"query={r['query']!r} success={r['success']} spl={r['spl']:.3f} steps={r['steps']} "
+        f"stop={r['stop_reason']!r} replay={out / 'replay.png'}"
+    )
+
+
 @houses_app.command("make")
 def houses_make(
     out: Annotated[Path, typer.Option(help="Output .jsonl.gz (one house per line).")],
@@ -218,7 +259,9 @@ def parse(
     summary = {
         "target": parsed.target.text,
         "landmarks": parsed.landmark_texts,
-        "relations": [[r.subject.text if r.subject else None, r.relation, r.anchor.text] for r in parsed.relations],
+        "relations": [
+            [r.subject.text if r.subject else None, r.relation, r.anchor.text] for r in parsed.relations
+        ],
         "rule": parsed.rule,
         "fallback": parsed.fallback,
     }

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import tempfile
 from pathlib import Path
@@ -16,7 +17,7 @@ from r2f.eval.generate import make_objectnav_episodes
 from r2f.evaluation import EpisodeRunnerFactory
 from r2f.sim.builtin import BuiltinSimulator
 from r2f.sim.generator import write_houses
-from r2f.types import Action, Observation
+from r2f.types import Action, Episode, Observation
 from r2f.viz.replay import EpisodeRecorder, ReplayConfig, TopdownMap, save_replay
 
 log = logging.getLogger(__name__)
@@ -88,34 +89,47 @@ def run_demo(
         factory = EpisodeRunnerFactory(
             episodes_file=str(episodes_file), policy=policy, planning=planning, max_steps=max_steps, seed=seed
         )
-        run = factory()
-        recorder = EpisodeRecorder(ReplayConfig(), query=episode.query)
-        recorder.set_goal_objects(
-            np.stack([g.position for g in episode.goals]), [g.object_category for g in episode.goals]
-        )
-        bar = tqdm(
-            total=max_steps,
-            desc=f"{policy}: find {episode.query!r}",
-            unit="step",
-            disable=not progress,
-            leave=False,
-        )
-        try:
-            record = run(episode, on_step=ReplayHook(recorder, bar))
-        finally:
-            bar.close()
-        if out_dir is not None:
-            import json
+        return run_with_replay(factory, episode, out_dir, gif=gif, progress=progress)
 
-            recorder.finish(success=bool(record["success"]), spl=float(record["spl"]), policy=policy)
-            (folder / "record.json").write_text(json.dumps(record, indent=2, default=str))
-            save_replay(
-                recorder,
-                folder / "replay.png",
-                folder / "replay.gif" if gif else None,
-                scene_topdown=_ground_truth_topdown(run.sim),
-            )
-        return record
+
+def run_with_replay(
+    factory: EpisodeRunnerFactory,
+    episode: Episode,
+    out_dir: Path | None,
+    gif: bool = True,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run one episode with a progress bar; with ``out_dir``, write record.json, replay.png (and .gif)."""
+    run = factory()
+    recorder = EpisodeRecorder(ReplayConfig(), query=episode.query)
+    recorder.set_goal_objects(
+        np.stack([g.position for g in episode.goals]), [g.object_category for g in episode.goals]
+    )
+    bar = tqdm(
+        total=factory.max_steps,
+        desc=f"{factory.policy}: find {episode.query!r}",
+        unit="step",
+        disable=not progress,
+        leave=False,
+    )
+    try:
+        record = run(episode, on_step=ReplayHook(recorder, bar))
+    finally:
+        bar.close()
+    if out_dir is not None:
+        folder = Path(out_dir)
+        folder.mkdir(parents=True, exist_ok=True)
+        recorder.finish(
+            success=bool(record["success"]), spl=float(record["spl"] or 0.0), policy=factory.policy
+        )
+        (folder / "record.json").write_text(json.dumps(record, indent=2, default=str))
+        save_replay(
+            recorder,
+            folder / "replay.png",
+            folder / "replay.gif" if gif else None,
+            scene_topdown=_ground_truth_topdown(run.sim),
+        )
+    return record
 
 
 def _ground_truth_topdown(sim: BuiltinSimulator) -> TopdownMap:

@@ -121,6 +121,7 @@ class FrontierNavigationPolicy(abc.ABC):
         self.no_goal_turns = 0
         self.target_point: NDArray[np.float64] | None = None
         self.target_measured = False
+        self.target_cloud: NDArray[np.float64] | None = None
         self.approach_steps = 0
         self.rejected: list[NDArray[np.float64]] = []
         self.trace = PolicyTrace()
@@ -284,14 +285,27 @@ class FrontierNavigationPolicy(abc.ABC):
             return
         point = det.estimated_point()
         if self.mode is Mode.APPROACH:
-            # Refine the target while it stays in view (closer views reproject better).
-            if det.hit and det.depth_valid and not self._is_rejected(point):
-                self.target_point = point
-                self.target_measured = True
+            # Refine the target while it stays in view: closer views reproject better, and the
+            # median of all target patches approximates a large object's centre, not its edge.
+            if det.hit and len(det.target_points) and self.target_point is not None:
+                self._add_target_points(det.target_points)
             return
         if not det.fired or self._is_rejected(point):
             return
         self.on_candidate(obs, world, point, det.depth_valid)
+        if self.mode is Mode.APPROACH and len(det.target_points):
+            self._add_target_points(det.target_points)
+
+    def _add_target_points(self, points: NDArray[np.float64]) -> None:
+        assert self.target_point is not None
+        r = self.config.target_cluster_radius
+        near = points[np.linalg.norm((points - self.target_point)[:, [0, 2]], axis=1) <= r]
+        if len(near) == 0 or self._is_rejected(np.median(near, axis=0)):
+            return
+        cloud = near if self.target_cloud is None else np.vstack([self.target_cloud, near])
+        self.target_cloud = cloud[-self.config.max_target_points :]
+        self.target_point = np.median(self.target_cloud, axis=0)
+        self.target_measured = True
 
     def on_candidate(
         self, obs: Observation, world: WorldModel, point: NDArray[np.float64], measured: bool
@@ -307,6 +321,7 @@ class FrontierNavigationPolicy(abc.ABC):
         self.queue.clear()
         self.target_point = point
         self.target_measured = measured
+        self.target_cloud = None
         self.trace.target_point = point
         self.approach_steps = 0
         self.path = None

@@ -33,6 +33,12 @@ class PolicyConfig:
     accept_distance: float = 1.3
     """When the approach path ends farther than ``stop_distance`` from the target point, STOP
     anyway if within this distance (the target's surface is hard to reach); else keep exploring."""
+    target_cluster_radius: float = 2.0
+    """Target patches seen during the approach within this planar distance (m) of the current
+    target estimate refine it (the estimate is their median): large objects are approached at
+    their visible centre rather than at the edge the first detection saw."""
+    max_target_points: int = 4000
+    """The refinement keeps at most this many most recent target points."""
     max_approach_steps: int = 60
     """Give up an approach (reject the candidate, resume exploring) after this many steps."""
     rejected_radius: float = 1.0

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -31,7 +31,7 @@ from r2f.types import FeatureMap, Observation
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Detection", "DetectorConfig", "GoalDetector", "patch_depth"]
+__all__ = ["Detection", "DetectorConfig", "GoalDetector", "patch_depth", "patch_points"]
 
 
 @dataclass
@@ -89,6 +89,10 @@ class Detection:
             the estimate ``beyond_range_distance`` when there is no valid depth.
         depth_valid: whether ``goal_point`` comes from measured depth.
         camera_position: (3,) ray origin.
+        target_points: (K, 3) world points of every patch at or above ``tau_g`` that has
+            valid depth (empty when this frame is not a hit): the visible extent of the
+            target, whose centre is a better approach goal for large objects than the
+            argmax patch on their near edge.
     """
 
     score: float
@@ -101,6 +105,7 @@ class Detection:
     distance: float
     depth_valid: bool
     camera_position: NDArray[np.float64]
+    target_points: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
 
     @property
     def hit(self) -> bool:
@@ -141,6 +146,41 @@ def patch_depth(
     if not ok.any():
         return math.nan, frac
     return float(np.median(block[ok])), frac
+
+
+def patch_points(
+    obs: Observation,
+    feature_map: FeatureMap,
+    mask: NDArray[np.bool_],
+    r_max: float,
+    min_valid_fraction: float,
+) -> NDArray[np.float64]:
+    """World points (K, 3) of the patch centres selected by ``mask`` (h, w), at their median depth.
+
+    Patches with fewer than ``min_valid_fraction`` finite in-range depth pixels are left out.
+    When the image does not tile evenly into the grid, each patch's centre pixel depth is used.
+    """
+    rows, cols = np.nonzero(mask)
+    if len(rows) == 0:
+        return np.zeros((0, 3))
+    h, w = feature_map.grid_shape
+    H, W = obs.depth.shape
+    depth = np.asarray(obs.depth, dtype=np.float64)
+    if H % h == 0 and W % w == 0:
+        blocks = depth.reshape(h, H // h, w, W // w).transpose(0, 2, 1, 3)[rows, cols].reshape(len(rows), -1)
+        ok = np.isfinite(blocks) & (blocks < r_max)
+        frac = ok.mean(axis=1)
+        z = np.nanmedian(np.where(ok, blocks, np.nan), axis=1) if ok.any() else np.full(len(rows), np.nan)
+        keep = (frac >= max(min_valid_fraction, 1e-9)) & np.isfinite(z)
+    else:
+        u, v = feature_map.cell_center_pixel(rows, cols)  # type: ignore[arg-type]
+        z = depth[np.clip(np.round(v).astype(int), 0, H - 1), np.clip(np.round(u).astype(int), 0, W - 1)]
+        keep = np.isfinite(z) & (z < r_max)
+    rows, cols, z = rows[keep], cols[keep], z[keep]
+    u, v = feature_map.cell_center_pixel(rows, cols)
+    k = obs.intrinsics
+    p_cam = np.stack([(np.asarray(u) - k.cx) / k.fx * z, (np.asarray(v) - k.cy) / k.fy * z, z], axis=1)
+    return p_cam @ obs.pose[:3, :3].T + obs.pose[:3, 3]
 
 
 class GoalDetector:
@@ -201,7 +241,13 @@ class GoalDetector:
         else:
             est = cfg.beyond_range_distance
             distance = float(cfg.r_max if est is None else est)
+        points = (
+            patch_points(obs, feature_map, sim >= cfg.tau_g, cfg.r_max, cfg.min_valid_fraction)
+            if self.consecutive > 0
+            else np.zeros((0, 3))
+        )
         det = Detection(
+            target_points=points,
             score=score,
             consecutive=self.consecutive,
             fired=fired,

@@ -40,6 +40,7 @@ class FakeDetection:
     hit: bool = False
     depth_valid: bool = True
     point: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    target_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
     def estimated_point(self) -> np.ndarray:
         return self.point
@@ -245,3 +246,22 @@ def test_beyond_range_estimate_is_not_a_stop() -> None:
     assert policy.trace.stop_reason != "target reached"
     assert any(np.allclose(q, estimate) for q in policy.rejected)
     assert Action.STOP not in actions[:-1]
+
+
+def test_approach_goes_to_the_median_of_the_target_patches() -> None:
+    """A large object: the first detection sees its near edge, the target patches span its top."""
+    world = FakeWorld({0: np.array([0.0, 0.0, -8.0])})
+    policy = R2FPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False))
+    policy.reset("bed")
+    kin = Kinematics()
+    edge = np.array([0.0, 0.5, -2.0])
+    top = np.array([[x, 0.5, z] for x in (-0.5, 0.0, 0.5) for z in (-2.0, -2.5, -3.0, -3.5)])
+    world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=edge, target_points=top)
+    run(policy, world, kin, 1)
+    assert policy.mode is Mode.APPROACH
+    assert policy.target_point is not None
+    assert np.allclose(policy.target_point[[0, 2]], [0.0, -2.75])
+    far_away = np.array([[5.0, 0.5, 5.0]])  # another instance: outside the cluster radius, ignored
+    world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=edge, target_points=far_away)
+    run(policy, world, kin, 1)
+    assert np.allclose(policy.target_point[[0, 2]], [0.0, -2.75])
