@@ -108,7 +108,6 @@ class WorldModel:
         self.features = self.encoder.encode_image(obs)
         t1 = time.perf_counter()
         self.occupancy.integrate(obs.depth, obs.intrinsics, obs.pose)
-        self.regions.record_position(obs.agent_position)
         t2 = time.perf_counter()
         self.regions_changed = False
         if self.steps % self.config.n_map == 0:
@@ -142,6 +141,12 @@ class WorldModel:
     def region_centroids(self) -> NDArray[np.float64]:
         """Centroids (M, 3) of the current valid frontier regions, in ``region_ids`` order."""
         return self.regions.centroids()
+
+    def mark_visited(self, point: NDArray[np.float64]) -> None:
+        """Record a reached exploration goal (3,): regions within the visited filter of it are
+        no longer novel. Only reached goals count; recording every step would also drop the
+        frontiers of doorways the agent merely walked past."""
+        self.regions.record_position(point)
 
     def invalidate_near(self, point: NDArray[np.float64], radius: float | None = None) -> None:
         """Invalidate frontier regions near ``point`` (3,) (reached or unreachable goals)."""

@@ -157,8 +157,9 @@ class RegionConfig:
     suppressed from then on. Paper: 1.0 m."""
 
     visited_filter: float = 2.0
-    """Regions whose centroid lies within this distance (m) of any recorded agent
-    position are dropped. Paper: 2.0 m. 0 disables the filter."""
+    """Regions whose centroid lies within this distance (m) of any recorded position
+    are dropped. Paper: 2.0 m. 0 disables the filter. The agent records the places
+    where it reached an exploration goal (:meth:`r2f.world.WorldModel.mark_visited`)."""
 
     planar_distances: bool = True
     """Invalidation and visited-filter distances are measured in the floor plane (XZ)

@@ -162,15 +162,19 @@ class FrontierNavigationPolicy(abc.ABC):
     ) -> ExplorationGoal | None:
         """Pick the next exploration goal among reachable frontier ``candidates`` (may be empty)."""
 
-    def candidates(self, obs: Observation, world: WorldModel) -> list[Candidate]:
-        """Valid frontier regions with their navigable projections, nearest first by path length."""
+    def candidates(self, obs: Observation, world: WorldModel, relaxed: bool = False) -> list[Candidate]:
+        """Valid frontier regions with their navigable projections, nearest first by path length.
+
+        ``relaxed`` drops the ``goal_snap_max`` filter (the last resort before terminating:
+        a frontier seen through a window or across furniture may still lead somewhere).
+        """
         ids, cents = world.region_ids(), world.region_centroids()
         out: list[Candidate] = []
         for rid, c in zip(ids.tolist(), cents, strict=True):
             target = self.planner.project(c)
             if target is None:
                 continue
-            if np.linalg.norm((target - c)[[0, 2]]) > self.config.goal_snap_max:
+            if not relaxed and np.linalg.norm((target - c)[[0, 2]]) > self.config.goal_snap_max:
                 continue
             if np.linalg.norm((target - obs.agent_position)[[0, 2]]) < self.config.min_goal_distance:
                 continue
@@ -185,6 +189,8 @@ class FrontierNavigationPolicy(abc.ABC):
 
     def _select_goal(self, obs: Observation, world: WorldModel) -> Action:
         cands = self.candidates(obs, world)
+        if not cands and self.no_goal_turns >= self.config.no_goal_turns // 2:
+            cands = self.candidates(obs, world, relaxed=True)
         for _ in range(self.config.max_planning_candidates):
             goal = self.choose_goal(obs, world, cands)
             if goal is None:
@@ -265,6 +271,7 @@ class FrontierNavigationPolicy(abc.ABC):
         world.invalidate_near(
             goal.centroid if goal.centroid is not None else goal.target, self.config.invalidation_radius
         )
+        world.mark_visited(obs.agent_position)
         self.goal = None
         self.mode = Mode.SELECT_GOAL
         if self.config.look_at_preferred_bin and goal.preferred_direction is not None:

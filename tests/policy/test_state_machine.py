@@ -70,6 +70,7 @@ class FakeWorld:
         self.detection: FakeDetection | None = FakeDetection()
         self.regions_changed = False
         self.invalidated: list[np.ndarray] = []
+        self.visited: list[np.ndarray] = []
         self.ray_frontiers = FakeRayFrontiers()
         self.query_embedding = np.zeros(4)
         self.features = None
@@ -79,6 +80,9 @@ class FakeWorld:
 
     def region_centroids(self) -> np.ndarray:
         return np.array([self.regions[i] for i in sorted(self.regions)]).reshape(-1, 3)
+
+    def mark_visited(self, point: np.ndarray) -> None:
+        self.visited.append(np.asarray(point))
 
     def invalidate_near(self, point: np.ndarray, radius: float | None = None) -> None:
         self.invalidated.append(np.asarray(point))
@@ -144,6 +148,7 @@ def test_tracks_nearest_frontier_and_invalidates_it_on_arrival() -> None:
     run(policy, world, kin, 40)
     # It went to the near region first (x = 3), invalidated it on arrival ...
     assert np.allclose(world.invalidated[0], near)
+    assert len(world.visited) >= 1 and np.linalg.norm((world.visited[0] - near)[[0, 2]]) < 0.5
     assert policy.trace.goals[0].region_id == 1 and policy.trace.goals[0].reason == "nearest"
     # ... then selected the remaining one.
     assert policy.trace.goals[1].region_id == 0
