@@ -8,9 +8,13 @@ import logging
 import sys
 import time
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any, NoReturn
 
 import typer
+
+if TYPE_CHECKING:
+    from r2f.evaluation import EpisodeRunnerFactory
+    from r2f.types import Episode
 
 app = typer.Typer(
     add_completion=False, no_args_is_help=True, help="R2F: LLM-free open-vocabulary navigation."
@@ -35,7 +39,7 @@ def _setup_logging(verbose: bool) -> None:
     )
 
 
-def _fail(msg: str) -> None:
+def _fail(msg: str) -> NoReturn:
     typer.secho(f"error: {msg}", fg=typer.colors.RED, err=True)
     raise typer.Exit(2)
 
@@ -70,7 +74,6 @@ def demo(
         )
     except ValueError as e:
         _fail(str(e))
-        return
     typer.echo(
         f"query={record['query']!r} success={record['success']} spl={record['spl']:.3f} "
         f"steps={record['steps']} seconds={record['wall_s']:.1f} "
@@ -93,32 +96,15 @@ def evaluate(
     seed: Annotated[int, typer.Option(help="Agent seed.")] = 0,
 ) -> None:
     """Evaluate a policy on every episode of a file (resumable)."""
-    from r2f.eval.episodes import load_episodes
     from r2f.eval.runner import PerProcess, run_evaluation
-    from r2f.evaluation import EpisodeRunnerFactory
 
-    try:
-        eps = load_episodes(episodes)
-    except (OSError, ValueError) as e:
-        _fail(str(e))
-        return
+    eps = _load_episodes(episodes)
     if limit is not None:
         eps = eps[:limit]
     is_vln = any(e.instruction_text for e in eps)
     task = task or ("vln" if is_vln else "objectnav")
-    factory = EpisodeRunnerFactory(
-        episodes_file=str(episodes),
-        scenes_dir=None if scenes_dir is None else str(scenes_dir),
-        policy=policy,
-        encoder=encoder,
-        planning=planning,
-        max_steps=max_steps,
-        seed=seed,
-    )
-    try:
-        factory.check()
-    except ValueError as e:
-        _fail(str(e))
+    factory = _runner_factory(episodes, scenes_dir, policy=policy, encoder=encoder, planning=planning,
+                              max_steps=max_steps, seed=seed)
     summary = run_evaluation(
         eps, PerProcess(factory), out, workers=workers, task=task, policy=policy, encoder=encoder
     )
@@ -138,27 +124,11 @@ def replay(
 ) -> None:
     """Run one episode of a file and draw its top-down replay."""
     from r2f.demo import run_with_replay
-    from r2f.eval.episodes import load_episodes
-    from r2f.evaluation import EpisodeRunnerFactory
 
-    try:
-        eps = [e for e in load_episodes(episodes) if str(e.episode_id) == episode_id]
-    except (OSError, ValueError) as e:
-        _fail(str(e))
-        return
+    eps = [e for e in _load_episodes(episodes) if str(e.episode_id) == episode_id]
     if not eps:
         _fail(f"no episode {episode_id!r} in {episodes}")
-    factory = EpisodeRunnerFactory(
-        episodes_file=str(episodes),
-        scenes_dir=None if scenes_dir is None else str(scenes_dir),
-        policy=policy,
-        planning=planning,
-        max_steps=max_steps,
-    )
-    try:
-        factory.check()
-    except ValueError as e:
-        _fail(str(e))
+    factory = _runner_factory(episodes, scenes_dir, policy=policy, planning=planning, max_steps=max_steps)
     r = run_with_replay(factory, eps[0], out, gif=gif)
     typer.echo(
         f"query={r['query']!r} success={r['success']} spl={r['spl']:.3f} steps={r['steps']} "
@@ -196,7 +166,6 @@ def episodes_make(
         eps = make_episodes(houses, out, task=task, per_house=per_house, seed=seed)  # type: ignore[arg-type]
     except (OSError, ValueError) as e:
         _fail(str(e))
-        return
     typer.echo(f"wrote {len(eps)} {task} episodes to {out}")
 
 
@@ -214,7 +183,6 @@ def scene_show(
         scene = load_scene(scene_ref)
     except (OSError, ValueError) as e:
         _fail(str(e))
-        return
     plot_scene_topdown(scene, out, navgrid=NavGrid(scene))
     typer.echo(
         f"wrote {out} ({len(scene.objects)} objects, {len(scene.rooms)} rooms, "
@@ -236,7 +204,6 @@ def render(
         paths = render_views(scene_ref, out)
     except (OSError, ValueError) as e:
         _fail(str(e))
-        return
     typer.echo(f"wrote {', '.join(str(p) for p in paths)}")
 
 
@@ -252,7 +219,6 @@ def parse(
         parsed = parse_instruction(instruction)
     except InstructionParseError as e:
         _fail(str(e))
-        return
     if full:
         typer.echo(json.dumps(dataclasses.asdict(parsed), indent=2))
         return
@@ -297,6 +263,28 @@ def bench_step(
         typer.echo(f"{k:>20}: {v}")
     if as_json:
         typer.echo(json.dumps(result))
+
+
+def _load_episodes(path: Path) -> list[Episode]:
+    from r2f.eval.episodes import load_episodes
+
+    try:
+        return load_episodes(path)
+    except (OSError, ValueError) as e:
+        _fail(str(e))
+
+
+def _runner_factory(episodes: Path, scenes_dir: Path | None, **kwargs: Any) -> EpisodeRunnerFactory:
+    from r2f.evaluation import EpisodeRunnerFactory
+
+    factory = EpisodeRunnerFactory(
+        episodes_file=str(episodes), scenes_dir=None if scenes_dir is None else str(scenes_dir), **kwargs
+    )
+    try:
+        factory.check()
+    except ValueError as e:
+        _fail(str(e))
+    return factory
 
 
 def _repo_root() -> Path:
