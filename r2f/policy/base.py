@@ -32,6 +32,7 @@ from r2f.planning.backends import PlannerBackend
 from r2f.planning.config import ControllerConfig
 from r2f.planning.controller import StallDetector, WaypointController, turn_actions_towards
 from r2f.policy.config import PolicyConfig
+from r2f.policy.detector import Detection
 from r2f.types import Action, Observation
 from r2f.world import WorldModel
 
@@ -122,6 +123,7 @@ class FrontierNavigationPolicy(abc.ABC):
         self.target_point: NDArray[np.float64] | None = None
         self.target_measured = False
         self.target_cloud: NDArray[np.float64] | None = None
+        self.target_anchor: NDArray[np.float64] | None = None
         self.approach_steps = 0
         self.rejected: list[NDArray[np.float64]] = []
         self.trace = PolicyTrace()
@@ -292,27 +294,39 @@ class FrontierNavigationPolicy(abc.ABC):
             return
         point = det.estimated_point()
         if self.mode is Mode.APPROACH:
-            # Refine the target while it stays in view: closer views reproject better, and the
-            # median of all target patches approximates a large object's centre, not its edge.
-            if det.hit and len(det.target_points) and self.target_point is not None:
-                self._add_target_points(det.target_points)
+            if det.hit:
+                self._refine_target(det)
             return
         if not det.fired or self._is_rejected(point):
             return
         self.on_candidate(obs, world, point, det.depth_valid)
-        if self.mode is Mode.APPROACH and len(det.target_points):
-            self._add_target_points(det.target_points)
+        if self.mode is Mode.APPROACH:
+            self._refine_target(det)
 
-    def _add_target_points(self, points: NDArray[np.float64]) -> None:
-        assert self.target_point is not None
-        r = self.config.target_cluster_radius
-        near = points[np.linalg.norm((points - self.target_point)[:, [0, 2]], axis=1) <= r]
-        if len(near) == 0 or self._is_rejected(np.median(near, axis=0)):
+    def _refine_target(self, det: Detection) -> None:
+        """Update the approach target from a frame where the target is seen.
+
+        The anchor is the latest argmax patch with measured depth (else the first beyond-range
+        estimate). Once measured, the target is the median of the target-patch points near the
+        anchor: large objects are approached at their visible centre, not the edge first seen.
+        """
+        if self.target_point is None or self._is_rejected(det.estimated_point()):
             return
-        cloud = near if self.target_cloud is None else np.vstack([self.target_cloud, near])
-        self.target_cloud = cloud[-self.config.max_target_points :]
-        self.target_point = np.median(self.target_cloud, axis=0)
-        self.target_measured = True
+        if det.depth_valid and det.goal_point is not None:
+            self.target_anchor = det.goal_point
+            self.target_measured = True
+        if len(det.target_points):
+            cloud = det.target_points if self.target_cloud is None else np.vstack(
+                [self.target_cloud, det.target_points]
+            )
+            self.target_cloud = cloud[-self.config.max_target_points :]
+        anchor = self.target_anchor if self.target_anchor is not None else self.target_point
+        if not self.target_measured or self.target_cloud is None:
+            self.target_point = anchor
+            return
+        r = self.config.target_cluster_radius
+        near = self.target_cloud[np.linalg.norm((self.target_cloud - anchor)[:, [0, 2]], axis=1) <= r]
+        self.target_point = np.median(near, axis=0) if len(near) else anchor
 
     def on_candidate(
         self, obs: Observation, world: WorldModel, point: NDArray[np.float64], measured: bool
@@ -328,6 +342,7 @@ class FrontierNavigationPolicy(abc.ABC):
         self.queue.clear()
         self.target_point = point
         self.target_measured = measured
+        self.target_anchor = point if measured else None
         self.target_cloud = None
         self.trace.target_point = point
         self.approach_steps = 0

@@ -53,6 +53,11 @@ class DetectorConfig:
     """Fraction of a patch's pixels that must have finite in-range depth for the patch
     depth to be trusted (ours; the paper does not say)."""
 
+    target_min_valid_fraction: float = 0.5
+    """Fraction of valid depth pixels a target patch needs to contribute a ``target_points``
+    entry (ours): a patch of a far object with a sliver of a nearer occluder must not
+    place the target on the occluder."""
+
     beyond_range_distance: float | None = None
     """Distance (m, along the ray) reported for a patch without valid depth; ``None`` = ``r_max``."""
 
@@ -170,8 +175,10 @@ def patch_points(
         blocks = depth.reshape(h, H // h, w, W // w).transpose(0, 2, 1, 3)[rows, cols].reshape(len(rows), -1)
         ok = np.isfinite(blocks) & (blocks < r_max)
         frac = ok.mean(axis=1)
-        z = np.nanmedian(np.where(ok, blocks, np.nan), axis=1) if ok.any() else np.full(len(rows), np.nan)
-        keep = (frac >= max(min_valid_fraction, 1e-9)) & np.isfinite(z)
+        keep = (frac >= max(min_valid_fraction, 1e-9)) & ok.any(axis=1)
+        rows, cols, blocks, ok = rows[keep], cols[keep], blocks[keep], ok[keep]
+        z = np.nanmedian(np.where(ok, blocks, np.nan), axis=1) if len(rows) else np.zeros(0)
+        keep = np.ones(len(rows), dtype=bool)
     else:
         u, v = feature_map.cell_center_pixel(rows, cols)  # type: ignore[arg-type]
         z = depth[np.clip(np.round(v).astype(int), 0, H - 1), np.clip(np.round(u).astype(int), 0, W - 1)]
@@ -242,7 +249,7 @@ class GoalDetector:
             est = cfg.beyond_range_distance
             distance = float(cfg.r_max if est is None else est)
         points = (
-            patch_points(obs, feature_map, sim >= cfg.tau_g, cfg.r_max, cfg.min_valid_fraction)
+            patch_points(obs, feature_map, sim >= cfg.tau_g, cfg.r_max, cfg.target_min_valid_fraction)
             if self.consecutive > 0
             else np.zeros((0, 3))
         )

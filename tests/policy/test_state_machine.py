@@ -45,6 +45,10 @@ class FakeDetection:
     def estimated_point(self) -> np.ndarray:
         return self.point
 
+    @property
+    def goal_point(self) -> np.ndarray | None:
+        return self.point if self.depth_valid else None
+
 
 @dataclass
 class FakeScores:
@@ -270,3 +274,24 @@ def test_approach_goes_to_the_median_of_the_target_patches() -> None:
     world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=edge, target_points=far_away)
     run(policy, world, kin, 1)
     assert np.allclose(policy.target_point[[0, 2]], [0.0, -2.75])
+
+
+def test_unmeasured_detection_is_not_moved_by_partial_depth_patches() -> None:
+    """Target patches measured on a nearer occluder do not replace a beyond-range estimate;
+    the first measured argmax patch anchors the target."""
+    world = FakeWorld({0: np.array([0.0, 0.0, -8.0])})
+    policy = R2FPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False))
+    policy.reset("tv")
+    kin = Kinematics()
+    estimate = np.array([0.0, 1.5, -4.0])
+    occluder = np.array([[0.5, 1.5, -2.5]])
+    world.detection = FakeDetection(score=0.9, fired=True, hit=True, depth_valid=False, point=estimate,
+                                    target_points=occluder)
+    run(policy, world, kin, 1)
+    assert policy.target_point is not None and np.allclose(policy.target_point, estimate)
+    measured = np.array([0.2, 1.5, -4.5])
+    world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=measured,
+                                    target_points=np.array([[0.2, 1.5, -4.5], [0.4, 1.5, -4.7]]))
+    run(policy, world, kin, 1)
+    assert policy.target_measured
+    assert np.allclose(policy.target_point[[0, 2]], [0.3, -4.6])  # the occluder point is > 2 m away
