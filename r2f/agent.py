@@ -44,6 +44,9 @@ class AgentConfig:
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     seed: int = 0
     """Seed of everything random in the agent (ray subsampling, random baseline)."""
+    planning_clearance: float = 0.1
+    """``navmesh`` planning keeps this extra clearance (m) beyond the body radius where the scene
+    allows: 15 deg turns and 0.25 m steps cannot follow a passage only as wide as the body."""
 
     def __post_init__(self) -> None:
         if self.policy not in POLICIES:
@@ -62,7 +65,7 @@ class Agent:
         policy_cls = _policy_class(config.policy)
         self.world = WorldModel(config.world, encoder, use_value_map=policy_cls.needs_value_map)
         if config.planning == "navmesh":
-            self.planner: PlannerBackend = NavmeshPlanner(sim)
+            self.planner: PlannerBackend = NavmeshPlanner(sim, config.planning_clearance)
         else:
             self.planner = OccupancyGridPlanner(GridPlanner(config.planner), self.world.navigability_grid)
         self.policy = self._make_policy(policy_cls)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import abc
 import time
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -71,27 +71,41 @@ class PlannerBackend(abc.ABC):
 
 
 class NavmeshPlanner(PlannerBackend):
-    """The simulator's own shortest-path planner (the paper's navmesh setting)."""
+    """The simulator's own shortest-path planner (the paper's navmesh setting).
+
+    With ``extra_clearance`` > 0 and a simulator that offers ``planning_navgrid`` (the built-in
+    one), paths are planned on a navmesh for a body that much wider, falling back to the plain
+    one where that finds nothing (a doorway narrower than the margin).
+    """
 
     name = "navmesh"
 
-    def __init__(self, sim: Simulator) -> None:
+    def __init__(self, sim: Simulator, extra_clearance: float = 0.0) -> None:
         super().__init__()
         self.sim = sim
+        self.extra_clearance = extra_clearance
+
+    def _grids(self) -> list[Any]:
+        grids: list[Any] = []
+        make = getattr(self.sim, "planning_navgrid", None)
+        if self.extra_clearance > 0 and callable(make):
+            grids.append(make(self.extra_clearance))
+        grids.append(self.sim)
+        return grids
 
     def _plan(self, start: NDArray[np.float64], goal: NDArray[np.float64]) -> NDArray[np.float64] | None:
-        target = self.sim.snap_to_navigable(goal)
-        path = np.asarray(self.sim.shortest_path(start, target), dtype=np.float64)
-        return path if len(path) else None
+        for grid in self._grids():
+            target = grid.snap_to_navigable(goal)
+            path = np.asarray(grid.shortest_path(start, target), dtype=np.float64)
+            if len(path):
+                return path
+        return None
 
     def _project(self, point: NDArray[np.float64]) -> NDArray[np.float64] | None:
         p = np.asarray(self.sim.snap_to_navigable(point), dtype=np.float64)
         return p if np.all(np.isfinite(p)) else None
 
     def _path_lengths(self, start: NDArray[np.float64], goals: NDArray[np.float64]) -> NDArray[np.float64]:
-        batch = getattr(self.sim, "geodesic_distances", None)
-        if callable(batch):
-            return np.asarray(batch(start, goals), dtype=np.float64)
         return np.array([self.sim.geodesic_distance(start, g) for g in goals], dtype=np.float64)
 
 

@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 
 from r2f.planning.backends import PlannerBackend
 from r2f.planning.config import ControllerConfig
-from r2f.planning.controller import StallDetector, WaypointController, turn_actions_towards
+from r2f.planning.controller import StallDetector, WaypointController, heading_error, turn_actions_towards
 from r2f.policy.config import PolicyConfig
 from r2f.policy.detector import Detection
 from r2f.types import Action, Observation
@@ -126,6 +126,8 @@ class FrontierNavigationPolicy(abc.ABC):
         self.target_anchor: NDArray[np.float64] | None = None
         self.approach_steps = 0
         self.rejected: list[NDArray[np.float64]] = []
+        self._last_action: Action | None = None
+        self._last_position: NDArray[np.float64] | None = None
         self.trace = PolicyTrace()
         self.stall.reset()
         if self.config.initial_spin:
@@ -149,7 +151,24 @@ class FrontierNavigationPolicy(abc.ABC):
             Mode.APPROACH: self._approach,
             Mode.VERIFY: self._verify,
         }[self.mode]
-        return self._emit(handler(obs, world))
+        return self._emit(self._avoid_repeated_bump(obs, handler(obs, world)))
+
+    def _avoid_repeated_bump(self, obs: Observation, action: Action) -> Action:
+        """A MOVE_FORWARD that did not move the agent hit something (the discrete heading can be
+        a few degrees off a narrow path): turn once toward the steering point before pushing again."""
+        bumped = (
+            self._last_action is Action.MOVE_FORWARD
+            and self._last_position is not None
+            and float(np.linalg.norm((obs.agent_position - self._last_position)[[0, 2]])) < self.config.bump_motion
+        )
+        self._last_position = np.asarray(obs.agent_position, dtype=np.float64).copy()
+        if action is Action.MOVE_FORWARD and bumped and self.controller.target is not None:
+            carrot = self.controller.carrot(obs.agent_position[[0, 2]])
+            direction = np.array([carrot[0], 0.0, carrot[1]]) - obs.agent_position
+            err = heading_error(obs.agent_yaw, direction)
+            action = Action.TURN_LEFT if err >= 0.0 else Action.TURN_RIGHT
+        self._last_action = action
+        return action
 
     def _emit(self, action: Action) -> Action:
         self.trace.modes.append(self.mode.value)
@@ -315,6 +334,10 @@ class FrontierNavigationPolicy(abc.ABC):
         if det.depth_valid and det.goal_point is not None:
             self.target_anchor = det.goal_point
             self.target_measured = True
+        elif not self.target_measured:
+            # Still beyond range: follow the latest ray, r_max ahead, until depth measures it.
+            self.target_point = det.estimated_point()
+            return
         if len(det.target_points):
             cloud = det.target_points if self.target_cloud is None else np.vstack(
                 [self.target_cloud, det.target_points]
@@ -347,6 +370,7 @@ class FrontierNavigationPolicy(abc.ABC):
         self.trace.target_point = point
         self.approach_steps = 0
         self.path = None
+        self.stall.reset()
         self.mode = Mode.APPROACH
 
     def reject_candidate(self, point: NDArray[np.float64]) -> None:
@@ -369,6 +393,14 @@ class FrontierNavigationPolicy(abc.ABC):
         if self.approach_steps > self.config.max_approach_steps:
             self.reject_candidate(self.target_point)
             return self._select_goal(obs, world)
+        if self.stall.update(obs.agent_position):
+            self.stall.reset()
+            self.path = None
+            if dist <= self.config.accept_distance and self.target_measured:
+                self.trace.stop_reason = "target reached (stalled close to it)"
+                return Action.STOP
+            self.queue.extend(self.controller_config.recovery_actions)
+            return self.queue.popleft()
         if self.path is None or self.approach_steps % self.config.replan_every == 0:
             self.path = self.planner.plan(obs.agent_position, self.target_point)
             if self.path is None:
@@ -381,6 +413,7 @@ class FrontierNavigationPolicy(abc.ABC):
         action = self.controller.act(obs.agent_position, obs.agent_yaw)
         if self.controller.arrived:
             if dist <= self.config.accept_distance and self.target_measured:
+                # The planner's path ends at the reachable point closest to the target.
                 self.trace.stop_reason = "target reached (path end)"
                 return Action.STOP
             # The path ends short of the target: face it and look again.

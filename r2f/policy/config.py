@@ -30,9 +30,10 @@ class PolicyConfig:
     """On arrival at a semantic goal, turn toward the direction of its best bin."""
     stop_distance: float = 0.9
     """STOP once the agent is within this planar distance (m) of the detected target point."""
-    accept_distance: float = 1.3
-    """When the approach path ends farther than ``stop_distance`` from the target point, STOP
-    anyway if within this distance (the target's surface is hard to reach); else keep exploring."""
+    accept_distance: float = 1.8
+    """When the approach path ends (at the reachable point closest to the target) farther than
+    ``stop_distance`` from a measured target point, STOP anyway within this distance (wall-mounted
+    or furniture-surrounded targets cannot be reached closer); farther, reject it and explore."""
     target_cluster_radius: float = 2.0
     """Target patches seen during the approach within this planar distance (m) of the current
     target estimate refine it (the estimate is their median): large objects are approached at
@@ -43,6 +44,9 @@ class PolicyConfig:
     """Give up an approach (reject the candidate, resume exploring) after this many steps."""
     rejected_radius: float = 1.0
     """A detection within this distance (m) of a rejected candidate does not retrigger."""
+    bump_motion: float = 0.01
+    """A MOVE_FORWARD that moved the agent less than this (m) counts as a bump; the next forward
+    move is replaced by one turn toward the path."""
     no_goal_turns: int = 24
     """With no frontier left, look around for this many turns before terminating with STOP."""
     max_planning_candidates: int = 8

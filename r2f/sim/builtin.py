@@ -8,12 +8,13 @@ Built scenes (mesh, renderer, navigable grid) are cached per scene id.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import os
 from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +40,7 @@ class _Loaded:
     scene: Scene
     renderer: Renderer
     navgrid: NavGrid
+    planning_grids: dict[float, NavGrid] = field(default_factory=dict)
 
 
 class BuiltinSimulator:
@@ -138,6 +140,21 @@ class BuiltinSimulator:
     @property
     def navgrid(self) -> NavGrid:
         return self._require().navgrid
+
+    def planning_navgrid(self, extra_clearance: float) -> NavGrid:
+        """A navigable grid of the current scene for a body ``extra_clearance`` m wider (cached).
+
+        Like recomputing Habitat's navmesh with a larger agent radius: a planner that keeps this
+        margin never sends a discrete-action agent through a passage only as wide as its body.
+        """
+        hit = self._require()
+        key = round(float(extra_clearance), 4)
+        grid = hit.planning_grids.get(key)
+        if grid is None:
+            nav = dataclasses.replace(self.config.nav, agent_radius=self.config.nav.agent_radius + key)
+            grid = NavGrid(hit.scene, nav)
+            hit.planning_grids[key] = grid
+        return grid
 
     @property
     def renderer(self) -> Renderer:
