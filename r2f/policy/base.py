@@ -156,11 +156,12 @@ class FrontierNavigationPolicy(abc.ABC):
     def _avoid_repeated_bump(self, obs: Observation, action: Action) -> Action:
         """A MOVE_FORWARD that did not move the agent hit something (the discrete heading can be
         a few degrees off a narrow path): turn once toward the steering point before pushing again."""
-        bumped = (
-            self._last_action is Action.MOVE_FORWARD
-            and self._last_position is not None
-            and float(np.linalg.norm((obs.agent_position - self._last_position)[[0, 2]])) < self.config.bump_motion
+        moved = (
+            math.inf
+            if self._last_position is None
+            else float(np.linalg.norm((obs.agent_position - self._last_position)[[0, 2]]))
         )
+        bumped = self._last_action is Action.MOVE_FORWARD and moved < self.config.bump_motion
         self._last_position = np.asarray(obs.agent_position, dtype=np.float64).copy()
         if action is Action.MOVE_FORWARD and bumped and self.controller.target is not None:
             carrot = self.controller.carrot(obs.agent_position[[0, 2]])
