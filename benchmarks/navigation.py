@@ -86,7 +86,8 @@ def main() -> None:
         print(
             f"{name:>18}: episodes {s['episodes']}  SR {s['success_rate']:.3f}  "
             f"SPL {s['spl']:.3f}  "
-            f"steps {s['mean_steps']:.1f}  s/episode {s['mean_episode_s']:.2f}  ms/step {s['mean_step_ms']:.1f}"
+            f"steps {s['mean_steps']:.1f}  s/episode {s['mean_episode_s']:.2f}  "
+            f"ms/step {s['mean_step_ms']:.1f}"
         )
     if args.json:
         print(json.dumps(result, default=str))
