@@ -28,8 +28,10 @@ class PolicyConfig:
     """Frontier regions within this radius (m) of a reached goal are invalidated (paper: 1.0 m)."""
     look_at_preferred_bin: bool = True
     """On arrival at a semantic goal, turn toward the direction of its best bin."""
-    stop_distance: float = 0.9
-    """STOP once the agent is within this planar distance (m) of the detected target point."""
+    stop_distance: float = 0.5
+    """STOP once the agent is within this planar distance (m) of the detected target point (a
+    point on the object's visible surface, so the object's centre lies beyond it; usually the
+    path ends first, see ``accept_distance``)."""
     accept_distance: float = 1.8
     """When the approach path ends (at the reachable point closest to the target) farther than
     ``stop_distance`` from a measured target point, STOP anyway within this distance (wall-mounted
