@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from r2f.mapping.config import MappingConfig
 from r2f.mapping.frontiers import FrontierExtractor
-from r2f.mapping.occupancy import OccupancyMap
+from r2f.mapping.occupancy import OccupancyMap, VoxelClass
 from r2f.mapping.ray_frontiers import RayFrontierConfig, SemanticRayFrontiers
 from r2f.mapping.regions import FrontierRegions
 from r2f.mapping.value_map import ValueMap, ValueMapConfig
@@ -157,3 +157,20 @@ class WorldModel:
         """2D grid of the own map for the ``map`` planner: (classes, origin_xz, resolution, floor_y)."""
         grid = self.occupancy.navigability_2d(self.floor_y)
         return grid.grid.astype(np.uint8), grid.origin, grid.resolution, self.floor_y
+
+    def floor_frontier_points(self, max_points: int) -> NDArray[np.float64]:
+        """Classic 2D (Yamauchi) frontier cells of the navigability grid, as floor points (K, 3).
+
+        Free cells with an unknown 4-neighbour, subsampled evenly to at most ``max_points``.
+        A fallback for when no 3D frontier region qualifies (the paper's k_u = 3 unknown
+        6-neighbours rejects flat free/unknown boundaries, e.g. behind a turning corridor).
+        """
+        classes, origin, res, floor_y = self.navigability_grid()
+        free = classes == VoxelClass.FREE
+        unknown = np.pad(classes == VoxelClass.UNKNOWN, 1, constant_values=True)
+        border = unknown[:-2, 1:-1] | unknown[2:, 1:-1] | unknown[1:-1, :-2] | unknown[1:-1, 2:]
+        cells = np.argwhere(free & border)
+        if len(cells) > max_points:
+            cells = cells[np.linspace(0, len(cells) - 1, max_points).astype(np.int64)]
+        xz = origin + (cells + 0.5) * res
+        return np.stack([xz[:, 0], np.full(len(xz), floor_y), xz[:, 1]], axis=1)

@@ -126,6 +126,7 @@ class FrontierNavigationPolicy(abc.ABC):
         self.target_anchor: NDArray[np.float64] | None = None
         self.approach_steps = 0
         self.rejected: list[NDArray[np.float64]] = []
+        self.floor_goals_tried: list[NDArray[np.float64]] = []
         self._last_action: Action | None = None
         self._last_position: NDArray[np.float64] | None = None
         self.trace = PolicyTrace()
@@ -228,8 +229,36 @@ class FrontierNavigationPolicy(abc.ABC):
         if self.no_goal_turns < self.config.no_goal_turns:
             self.no_goal_turns += 1
             return Action.TURN_LEFT
+        floor_goal = self._floor_frontier_goal(obs, world)
+        if floor_goal is not None:
+            return self._track_goal(obs, world)
         self.trace.stop_reason = "no frontier left"
         return Action.STOP
+
+    def _floor_frontier_goal(self, obs: Observation, world: WorldModel) -> ExplorationGoal | None:
+        """Last resort before terminating: the nearest reachable 2D frontier cell of the map
+        (never one near a cell already tried: it may be unobservable, e.g. under a table)."""
+        points = world.floor_frontier_points(self.config.max_floor_frontier_points)
+        keep = (
+            np.linalg.norm((points - obs.agent_position)[:, [0, 2]], axis=1)
+            >= self.config.min_floor_frontier_distance
+        )
+        for done in self.floor_goals_tried:
+            keep &= np.linalg.norm((points - done)[:, [0, 2]], axis=1) > self.config.invalidation_radius
+        points = points[keep]
+        if len(points) == 0:
+            return None
+        lengths = self.planner.path_lengths(obs.agent_position, points)
+        for i in np.argsort(lengths)[: self.config.max_planning_candidates]:
+            if not np.isfinite(lengths[i]):
+                break
+            path = self.planner.plan(obs.agent_position, points[i])
+            if path is not None and len(path):
+                goal = ExplorationGoal(target=points[i], centroid=points[i], reason="floor-frontier")
+                self.floor_goals_tried.append(points[i])
+                self._start_goal(goal, path)
+                return goal
+        return None
 
     def _start_goal(self, goal: ExplorationGoal, path: NDArray[np.float64]) -> None:
         self.goal = goal
@@ -340,8 +369,10 @@ class FrontierNavigationPolicy(abc.ABC):
             self.target_point = det.estimated_point()
             return
         if len(det.target_points):
-            cloud = det.target_points if self.target_cloud is None else np.vstack(
-                [self.target_cloud, det.target_points]
+            cloud = (
+                det.target_points
+                if self.target_cloud is None
+                else np.vstack([self.target_cloud, det.target_points])
             )
             self.target_cloud = cloud[-self.config.max_target_points :]
         anchor = self.target_anchor if self.target_anchor is not None else self.target_point

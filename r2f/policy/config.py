@@ -51,6 +51,11 @@ class PolicyConfig:
     move is replaced by one turn toward the path."""
     no_goal_turns: int = 24
     """With no frontier left, look around for this many turns before terminating with STOP."""
+    max_floor_frontier_points: int = 400
+    """The 2D-frontier fallback considers at most this many frontier cells (evenly subsampled)."""
+    min_floor_frontier_distance: float = 1.5
+    """2D frontier cells closer than this (m) are ignored by the fallback: the floor right around
+    the agent is below the camera's field of view and stays unknown."""
     max_planning_candidates: int = 8
     """At most this many candidate goals are tried (projection + planning) per selection."""
 

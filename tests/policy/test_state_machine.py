@@ -85,6 +85,9 @@ class FakeWorld:
     def region_centroids(self) -> np.ndarray:
         return np.array([self.regions[i] for i in sorted(self.regions)]).reshape(-1, 3)
 
+    def floor_frontier_points(self, max_points: int) -> np.ndarray:
+        return np.zeros((0, 3))
+
     def mark_visited(self, point: np.ndarray) -> None:
         self.visited.append(np.asarray(point))
 
@@ -295,3 +298,22 @@ def test_unmeasured_detection_is_not_moved_by_partial_depth_patches() -> None:
     run(policy, world, kin, 1)
     assert policy.target_measured
     assert np.allclose(policy.target_point[[0, 2]], [0.3, -4.6])  # the occluder point is > 2 m away
+
+
+def test_floor_frontier_fallback_before_terminating() -> None:
+    """No 3D frontier region qualifies: the nearest 2D frontier cell (not too close) is explored."""
+
+    class FloorWorld(FakeWorld):
+        def floor_frontier_points(self, max_points: int) -> np.ndarray:
+            return np.array([[0.0, 0.0, -0.5], [0.0, 0.0, -3.0], [4.0, 0.0, 0.0]])
+
+    world = FloorWorld({})
+    policy = NearestFrontierPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False, no_goal_turns=2))
+    policy.reset("toilet")
+    kin = Kinematics()
+    actions = run(policy, world, kin, 80)
+    goals = [g for g in policy.trace.goals if g.reason == "floor-frontier"]
+    # The cell 0.5 m away is inside the blind zone at first and skipped; from (0, -3) it is
+    # the nearest one left; every cell is tried once.
+    assert [tuple(g.target) for g in goals] == [(0.0, 0.0, -3.0), (0.0, 0.0, -0.5), (4.0, 0.0, 0.0)]
+    assert actions[-1] is Action.STOP and policy.trace.stop_reason == "no frontier left"
