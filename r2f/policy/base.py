@@ -381,7 +381,13 @@ class FrontierNavigationPolicy(abc.ABC):
             return
         r = self.config.target_cluster_radius
         near = self.target_cloud[np.linalg.norm((self.target_cloud - anchor)[:, [0, 2]], axis=1) <= r]
-        self.target_point = np.median(near, axis=0) if len(near) else anchor
+        if len(near) == 0:
+            self.target_point = anchor
+            return
+        # Mid-range of the visible extent: nearer parts of an object cover more patches, so a
+        # median would sit on the near side of a bed or sofa; the robust extent is centred.
+        lo, hi = np.percentile(near, [10.0, 90.0], axis=0)
+        self.target_point = (lo + hi) / 2.0
 
     def on_candidate(
         self, obs: Observation, world: WorldModel, point: NDArray[np.float64], measured: bool

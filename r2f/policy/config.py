@@ -32,14 +32,14 @@ class PolicyConfig:
     """STOP once the agent is within this planar distance (m) of the detected target point (a
     point on the object's visible surface, so the object's centre lies beyond it; usually the
     path ends first, see ``accept_distance``)."""
-    accept_distance: float = 1.8
+    accept_distance: float = 1.5
     """When the approach path ends (at the reachable point closest to the target) farther than
     ``stop_distance`` from a measured target point, STOP anyway within this distance (wall-mounted
     or furniture-surrounded targets cannot be reached closer); farther, reject it and explore."""
     target_cluster_radius: float = 2.0
-    """Target patches seen during the approach within this planar distance (m) of the current
-    target estimate refine it (the estimate is their median): large objects are approached at
-    their visible centre rather than at the edge the first detection saw."""
+    """Target patches seen during the approach within this planar distance (m) of the anchor
+    (the last measured argmax patch) refine the target to the centre of their extent: large
+    objects are approached at their centre rather than at the edge the first detection saw."""
     max_target_points: int = 4000
     """The refinement keeps at most this many most recent target points."""
     max_approach_steps: int = 60

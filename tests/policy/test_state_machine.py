@@ -260,7 +260,7 @@ def test_beyond_range_estimate_is_not_a_stop() -> None:
     assert Action.STOP not in actions[:-1]
 
 
-def test_approach_goes_to_the_median_of_the_target_patches() -> None:
+def test_approach_goes_to_the_centre_of_the_target_patches() -> None:
     """A large object: the first detection sees its near edge, the target patches span its top."""
     world = FakeWorld({0: np.array([0.0, 0.0, -8.0])})
     policy = R2FPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False))
