@@ -32,11 +32,17 @@ class PlannerBackend(abc.ABC):
     def __init__(self) -> None:
         self.elapsed_s = 0.0
 
-    def plan(self, start: NDArray[np.float64], goal: NDArray[np.float64]) -> NDArray[np.float64] | None:
-        """Waypoints (N, 3) from ``start`` (3,) to near ``goal`` (3,), or None if unreachable."""
+    def plan(
+        self, start: NDArray[np.float64], goal: NDArray[np.float64], precise: bool = False
+    ) -> NDArray[np.float64] | None:
+        """Waypoints (N, 3) from ``start`` (3,) to near ``goal`` (3,), or None if unreachable.
+
+        ``precise`` drops any safety margin the back end keeps, to get as close as the body
+        allows (the last metres of an approach to a detected object).
+        """
         t0 = time.perf_counter()
         try:
-            return self._plan(start, goal)
+            return self._plan(start, goal, precise)
         finally:
             self.elapsed_s += time.perf_counter() - t0
 
@@ -59,7 +65,9 @@ class PlannerBackend(abc.ABC):
             self.elapsed_s += time.perf_counter() - t0
 
     @abc.abstractmethod
-    def _plan(self, start: NDArray[np.float64], goal: NDArray[np.float64]) -> NDArray[np.float64] | None: ...
+    def _plan(
+        self, start: NDArray[np.float64], goal: NDArray[np.float64], precise: bool
+    ) -> NDArray[np.float64] | None: ...
 
     @abc.abstractmethod
     def _project(self, point: NDArray[np.float64]) -> NDArray[np.float64] | None: ...
@@ -85,16 +93,18 @@ class NavmeshPlanner(PlannerBackend):
         self.sim = sim
         self.extra_clearance = extra_clearance
 
-    def _grids(self) -> list[Any]:
+    def _grids(self, precise: bool) -> list[Any]:
         grids: list[Any] = []
         make = getattr(self.sim, "planning_navgrid", None)
-        if self.extra_clearance > 0 and callable(make):
+        if self.extra_clearance > 0 and callable(make) and not precise:
             grids.append(make(self.extra_clearance))
         grids.append(self.sim)
         return grids
 
-    def _plan(self, start: NDArray[np.float64], goal: NDArray[np.float64]) -> NDArray[np.float64] | None:
-        for grid in self._grids():
+    def _plan(
+        self, start: NDArray[np.float64], goal: NDArray[np.float64], precise: bool
+    ) -> NDArray[np.float64] | None:
+        for grid in self._grids(precise):
             target = grid.snap_to_navigable(goal)
             path = np.asarray(grid.shortest_path(start, target), dtype=np.float64)
             if len(path):
@@ -140,7 +150,9 @@ class OccupancyGridPlanner(PlannerBackend):
         xz = np.asarray(xz, dtype=np.float64).reshape(-1, 2)
         return np.stack([xz[:, 0], np.full(len(xz), self._floor_y), xz[:, 1]], axis=1)
 
-    def _plan(self, start: NDArray[np.float64], goal: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    def _plan(
+        self, start: NDArray[np.float64], goal: NDArray[np.float64], precise: bool
+    ) -> NDArray[np.float64] | None:
         self._ensure_grid()
         path = self.planner.plan(np.asarray(start)[[0, 2]], np.asarray(goal)[[0, 2]])
         return None if path is None else self._lift(path)

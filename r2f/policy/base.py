@@ -125,6 +125,7 @@ class FrontierNavigationPolicy(abc.ABC):
         self.target_cloud: NDArray[np.float64] | None = None
         self.target_anchor: NDArray[np.float64] | None = None
         self.approach_steps = 0
+        self.precise_approach = False
         self.rejected: list[NDArray[np.float64]] = []
         self.floor_goals_tried: list[NDArray[np.float64]] = []
         self._last_action: Action | None = None
@@ -407,6 +408,7 @@ class FrontierNavigationPolicy(abc.ABC):
         self.target_cloud = None
         self.trace.target_point = point
         self.approach_steps = 0
+        self.precise_approach = False
         self.path = None
         self.stall.reset()
         self.mode = Mode.APPROACH
@@ -440,7 +442,9 @@ class FrontierNavigationPolicy(abc.ABC):
             self.queue.extend(self.controller_config.recovery_actions)
             return self.queue.popleft()
         if self.path is None or self.approach_steps % self.config.replan_every == 0:
-            self.path = self.planner.plan(obs.agent_position, self.target_point)
+            self.path = self.planner.plan(
+                obs.agent_position, self.target_point, precise=self.precise_approach
+            )
             if self.path is None:
                 if dist <= self.config.accept_distance and self.target_measured:
                     self.trace.stop_reason = "target reached (unreachable surface)"
@@ -449,6 +453,14 @@ class FrontierNavigationPolicy(abc.ABC):
                 return self._select_goal(obs, world)
             self.controller.set_path(self.path)
         action = self.controller.act(obs.agent_position, obs.agent_yaw)
+        if self.controller.arrived and not self.precise_approach and self.target_measured:
+            # The margin-keeping path ended: the last bit as close as the body allows.
+            self.precise_approach = True
+            path = self.planner.plan(obs.agent_position, self.target_point, precise=True)
+            if path is not None and len(path) > 1:
+                self.path = path
+                self.controller.set_path(path)
+                action = self.controller.act(obs.agent_position, obs.agent_yaw)
         if self.controller.arrived:
             if dist <= self.config.accept_distance and self.target_measured:
                 # The planner's path ends at the reachable point closest to the target.

@@ -23,7 +23,7 @@ INTR = CameraIntrinsics.from_hfov(64, 48, 79.0)
 class StraightLinePlanner(PlannerBackend):
     """Open floor: straight paths, identity projection, Euclidean lengths."""
 
-    def _plan(self, start: Any, goal: Any) -> Any:
+    def _plan(self, start: Any, goal: Any, precise: bool) -> Any:
         return np.stack([np.asarray(start, float), np.asarray(goal, float)])
 
     def _project(self, point: Any) -> Any:
