@@ -12,6 +12,11 @@ class PolicyConfig:
     initial_spin: bool = True
     """Turn a full circle at the start of an episode to seed the map and the ray frontiers
     (turns add no path length, so SPL is unaffected)."""
+    evidence_margin: float | None = None
+    """R2F: when set, a region has semantic evidence only if its score exceeds the median score
+    of the current regions by this much (encoder similarity units); None is the paper's rule
+    (any region with rays has evidence). Measured on the 13 ProcTHOR episodes where R2F and
+    nearest-frontier differ most: 0.05 with the label encoder lowered SPL, so it is off."""
     goal_snap_max: float = 2.0
     """A region whose centroid lies farther than this (m) from its projection onto the
     navigable surface is skipped (authors' code: 2 m)."""

@@ -23,7 +23,12 @@ def nearest_goal(candidates: list[Candidate], reason: str = "nearest") -> Explor
 
 
 class R2FPolicy(FrontierNavigationPolicy):
-    """Highest-scoring semantic ray frontier first, nearest frontier as the fallback."""
+    """Highest-scoring semantic ray frontier first, nearest frontier as the fallback.
+
+    With ``PolicyConfig.evidence_margin`` set, a region counts as having semantic evidence
+    only when its score stands that far above the median score of the current regions
+    (most out-of-range rays see walls and floors, which score alike for any query).
+    """
 
     name = "r2f"
 
@@ -37,6 +42,10 @@ class R2FPolicy(FrontierNavigationPolicy):
         if not candidates:
             return None
         scores = world.ray_frontiers.scores(world.query_embedding).as_dict()
+        margin = self.config.evidence_margin
+        if margin is not None and len(scores) >= 2:  # a lone region is the only choice anyway
+            floor = float(np.median([v[0] for v in scores.values()])) + margin
+            scores = {k: v for k, v in scores.items() if v[0] >= floor}
         bonus = self.region_bonus(world, [c.region_id for c in candidates])
         best: tuple[float, Candidate] | None = None
         for cand, b in zip(candidates, bonus, strict=True):

@@ -317,3 +317,19 @@ def test_floor_frontier_fallback_before_terminating() -> None:
     # the nearest one left; every cell is tried once.
     assert [tuple(g.target) for g in goals] == [(0.0, 0.0, -3.0), (0.0, 0.0, -0.5), (4.0, 0.0, 0.0)]
     assert actions[-1] is Action.STOP and policy.trace.stop_reason == "no frontier left"
+
+
+def test_r2f_ignores_score_differences_below_the_evidence_margin() -> None:
+    """Regions whose rays all saw walls score alike: R2F then takes the nearest frontier."""
+    far, near, other = np.array([0.0, 0.0, -6.0]), np.array([3.0, 0.0, 0.0]), np.array([-5.0, 0.0, 0.0])
+    world = FakeWorld({0: far, 1: near, 2: other})
+    d = np.array([0.0, 0.0, -1.0])
+    world.ray_frontiers.table = {0: (0.33, 1, d), 1: (0.31, 1, d), 2: (0.30, 1, d)}
+    policy = R2FPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False, evidence_margin=0.05))
+    policy.reset("toilet")
+    policy.act(Kinematics().obs(), world)
+    assert policy.trace.goals[0].region_id == 1 and policy.trace.goals[0].reason == "nearest"
+    world.ray_frontiers.table[0] = (0.60, 1, d)  # something related to the query seen there
+    policy.reset("toilet")
+    policy.act(Kinematics().obs(), world)
+    assert policy.trace.goals[0].region_id == 0 and policy.trace.goals[0].reason == "semantic"
