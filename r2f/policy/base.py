@@ -413,6 +413,11 @@ class FrontierNavigationPolicy(abc.ABC):
         self.stall.reset()
         self.mode = Mode.APPROACH
 
+    def at_target(self, obs: Observation, world: WorldModel, reason: str) -> Action:
+        """The approach ended at the target: STOP (R2F-VLN verifies its landmarks first)."""
+        self.trace.stop_reason = reason
+        return Action.STOP
+
     def reject_candidate(self, point: NDArray[np.float64]) -> None:
         """Remember ``point`` (3,) as a wrong target and go back to exploring."""
         self.rejected.append(np.asarray(point, dtype=np.float64))
@@ -425,8 +430,7 @@ class FrontierNavigationPolicy(abc.ABC):
         dist = float(np.linalg.norm((self.target_point - obs.agent_position)[[0, 2]]))
         if dist <= self.config.stop_distance:
             if self.target_measured:
-                self.trace.stop_reason = "target reached"
-                return Action.STOP
+                return self.at_target(obs, world, "target reached")
             # A beyond-range estimate reached without the target showing up in depth: wrong guess.
             self.reject_candidate(self.target_point)
             return self._select_goal(obs, world)
@@ -437,8 +441,7 @@ class FrontierNavigationPolicy(abc.ABC):
             self.stall.reset()
             self.path = None
             if dist <= self.config.accept_distance and self.target_measured:
-                self.trace.stop_reason = "target reached (stalled close to it)"
-                return Action.STOP
+                return self.at_target(obs, world, "target reached (stalled close to it)")
             self.queue.extend(self.controller_config.recovery_actions)
             return self.queue.popleft()
         if self.path is None or self.approach_steps % self.config.replan_every == 0:
@@ -447,8 +450,7 @@ class FrontierNavigationPolicy(abc.ABC):
             )
             if self.path is None:
                 if dist <= self.config.accept_distance and self.target_measured:
-                    self.trace.stop_reason = "target reached (unreachable surface)"
-                    return Action.STOP
+                    return self.at_target(obs, world, "target reached (unreachable surface)")
                 self.reject_candidate(self.target_point)
                 return self._select_goal(obs, world)
             self.controller.set_path(self.path)
@@ -464,8 +466,7 @@ class FrontierNavigationPolicy(abc.ABC):
         if self.controller.arrived:
             if dist <= self.config.accept_distance and self.target_measured:
                 # The planner's path ends at the reachable point closest to the target.
-                self.trace.stop_reason = "target reached (path end)"
-                return Action.STOP
+                return self.at_target(obs, world, "target reached (path end)")
             # The path ends short of the target: face it and look again.
             turns = turn_actions_towards(
                 obs.agent_yaw, self.target_point - obs.agent_position, self.controller_config

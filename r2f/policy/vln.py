@@ -46,6 +46,10 @@ class VLNConfig:
     """Landmark threshold; None takes the encoder's calibrated value (paper: 0.11 in SigLIP space)."""
     tau_syn: float | None = None
     """Synonym threshold; None takes the encoder's calibrated value (paper: 0.60 in SigLIP space)."""
+    verify_at_detection: bool = False
+    """True: sweep for landmarks where the detector fires (the paper). False (default): approach
+    first and sweep at the target before STOP, where landmarks within a few metres of it are in
+    view and large enough to be recognised (measured on generated VLN episodes, see RESULTS.md)."""
     landmark_weight: float = 0.0
     """Frontier score bonus per unit of mean landmark similarity (paper: none, 0; the authors' code
     adds 0.3 x the mean over landmarks of each landmark's best bin similarity)."""
@@ -87,6 +91,8 @@ class R2FVLNPolicy(R2FPolicy):
         super().reset(query)
         self.candidate: NDArray[np.float64] | None = None
         self.candidate_measured = False
+        self.verified_here = False
+        self.stop_reason_pending = ""
         self.sweep: deque[Action] = deque()
         self.verifications = []
         self.parsed = None
@@ -132,12 +138,23 @@ class R2FVLNPolicy(R2FPolicy):
     def on_candidate(
         self, obs: Observation, world: WorldModel, point: NDArray[np.float64], measured: bool
     ) -> None:
-        if not self.landmark_embeddings:
-            self.begin_approach(point, measured)
+        if self.vln_config.verify_at_detection and self.landmark_embeddings:
+            self._begin_verification(point)
+            self.candidate_measured = measured
             return
+        self.begin_approach(point, measured)
+
+    def at_target(self, obs: Observation, world: WorldModel, reason: str) -> Action:
+        if self.vln_config.verify_at_detection or not self.landmark_embeddings or self.verified_here:
+            return super().at_target(obs, world, reason)
+        assert self.target_point is not None
+        self.stop_reason_pending = reason
+        self._begin_verification(self.target_point)
+        return self._verify(obs, world)
+
+    def _begin_verification(self, point: NDArray[np.float64]) -> None:
         self.queue.clear()
         self.candidate = point
-        self.candidate_measured = measured
         self.verifier.begin(self.landmark_embeddings)
         self.sweep = deque(self.verifier.sweep_plan())
         self.mode = Mode.VERIFY
@@ -152,8 +169,11 @@ class R2FVLNPolicy(R2FPolicy):
         log.debug("verification at %s: %s", self.candidate, result.reason)
         point, self.candidate = self.candidate, None
         world.detector.reset()
-        if result.confirmed:
+        if not result.confirmed:
+            self.reject_candidate(point)
+            return self._select_goal(obs, world)
+        if self.vln_config.verify_at_detection:
             self.begin_approach(point, self.candidate_measured)
             return self._approach(obs, world)
-        self.reject_candidate(point)
-        return self._select_goal(obs, world)
+        self.verified_here = True
+        return super().at_target(obs, world, self.stop_reason_pending + ", landmarks verified")
