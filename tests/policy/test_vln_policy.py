@@ -1,0 +1,56 @@
+"""R2F-VLN's verification inside the state machine, with the real parser, WordNet and text model."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from r2f.perception.label import LabelEncoder
+from r2f.policy.base import Mode
+from r2f.policy.config import PolicyConfig
+from r2f.policy.vln import R2FVLNPolicy
+from r2f.types import Action, FeatureMap
+from tests.policy.test_state_machine import FakeDetection, FakeWorld, Kinematics, StraightLinePlanner, run
+
+
+class _Detector:
+    def reset(self) -> None:
+        pass
+
+
+@pytest.fixture(scope="module")
+def encoder() -> LabelEncoder:
+    return LabelEncoder()
+
+
+def _world_seeing(encoder: LabelEncoder, text: str) -> FakeWorld:
+    world = FakeWorld({0: np.array([0.0, 0.0, -8.0])})
+    world.detector = _Detector()  # type: ignore[attr-defined]
+    emb = encoder.encode_text([text])[0]
+    world.features = FeatureMap(np.broadcast_to(emb, (3, 4, emb.shape[0])).copy(), 48, 64)
+    return world
+
+
+@pytest.mark.parametrize(("seen", "confirmed"), [("lamp", True), ("sofa", False)])
+def test_landmarks_are_verified_at_the_target(encoder: LabelEncoder, seen: str, confirmed: bool) -> None:
+    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False))
+    policy.reset("the bed near the lamp")
+    assert policy.target_phrase("the bed near the lamp") == "bed"
+    assert policy.parsed is not None and policy.parsed.landmark_texts == ["lamp"]
+    world = _world_seeing(encoder, seen)
+    kin = Kinematics()
+    target = np.array([0.0, 0.5, -2.0])
+    world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=target)
+    actions = run(policy, world, kin, 60)
+    sweep = policy.verifier.sweep_plan()
+    assert policy.verifications, "the sweep ran at the target"
+    n = len(sweep)
+    assert any(actions[i : i + n] == sweep for i in range(len(actions) - n + 1))
+    if confirmed:
+        assert actions[-1] is Action.STOP
+        assert policy.trace.stop_reason.endswith("landmarks verified")
+        assert policy.verifications[-1].confirmed
+    else:
+        assert not policy.verifications[0].confirmed
+        assert any(np.allclose(q, target) for q in policy.rejected)
+        assert policy.mode is not Mode.DONE or policy.trace.stop_reason == "no frontier left"
