@@ -47,9 +47,9 @@ class VLNConfig:
     tau_syn: float | None = None
     """Synonym threshold; None takes the encoder's calibrated value (paper: 0.60 in SigLIP space)."""
     verify_at_detection: bool = False
-    """True: sweep for landmarks where the detector fires (the paper). False (default): approach
-    first and sweep at the target before STOP, where landmarks within a few metres of it are in
-    view and large enough to be recognised (measured on generated VLN episodes, see RESULTS.md)."""
+    """True: sweep for landmarks where the detector fires, then approach (the paper). False
+    (default): approach at once, accumulating landmark evidence on every frame of the approach,
+    and sweep at the target before STOP: landmarks seen from afar and from close by both count."""
     landmark_weight: float = 0.0
     """Frontier score bonus per unit of mean landmark similarity (paper: none, 0; the authors' code
     adds 0.3 x the mean over landmarks of each landmark's best bin similarity)."""
@@ -143,19 +143,31 @@ class R2FVLNPolicy(R2FPolicy):
             self.candidate_measured = measured
             return
         self.begin_approach(point, measured)
+        # Landmark evidence accumulates over the whole approach, then the sweep at the target.
+        self.verifier.begin(self.landmark_embeddings)
+
+    def _approach(self, obs: Observation, world: WorldModel) -> Action:
+        if (
+            self.landmark_embeddings
+            and not self.vln_config.verify_at_detection
+            and world.features is not None
+        ):
+            self.verifier.observe(world.features)
+        return super()._approach(obs, world)
 
     def at_target(self, obs: Observation, world: WorldModel, reason: str) -> Action:
         if self.vln_config.verify_at_detection or not self.landmark_embeddings or self.verified_here:
             return super().at_target(obs, world, reason)
         assert self.target_point is not None
         self.stop_reason_pending = reason
-        self._begin_verification(self.target_point)
+        self._begin_verification(self.target_point, keep_evidence=True)
         return self._verify(obs, world)
 
-    def _begin_verification(self, point: NDArray[np.float64]) -> None:
+    def _begin_verification(self, point: NDArray[np.float64], keep_evidence: bool = False) -> None:
         self.queue.clear()
         self.candidate = point
-        self.verifier.begin(self.landmark_embeddings)
+        if not keep_evidence:
+            self.verifier.begin(self.landmark_embeddings)
         self.sweep = deque(self.verifier.sweep_plan())
         self.mode = Mode.VERIFY
 
