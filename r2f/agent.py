@@ -68,7 +68,9 @@ class Agent:
             self.planner: PlannerBackend = NavmeshPlanner(sim, config.planning_clearance)
         else:
             self.planner = OccupancyGridPlanner(GridPlanner(config.planner), self.world.navigability_grid)
-        self.policy = self._make_policy(policy_cls)
+        self._default_policy = self._make_policy(policy_cls)
+        self.policy = self._default_policy
+        self._r2f_on_instructions: FrontierNavigationPolicy | None = None
 
     def _make_policy(self, cls: type[FrontierNavigationPolicy]) -> FrontierNavigationPolicy:
         c = self.config
@@ -80,8 +82,27 @@ class Agent:
             return R2FVLNPolicy(self.planner, self.encoder, c.policy_config, c.controller)
         return cls(self.planner, c.policy_config, c.controller)
 
-    def reset(self, query: str, obs: Observation) -> None:
-        """Start an episode (after the simulator's reset): ``query`` is the category or instruction."""
+    def _instruction_policy(self) -> FrontierNavigationPolicy:
+        """``r2f`` on a free-form instruction: R2F-VLN's parse without its verification."""
+        if self._r2f_on_instructions is None:
+            from r2f.policy.vln import R2FVLNPolicy, VLNConfig
+
+            c = self.config
+            policy = R2FVLNPolicy(
+                self.planner, self.encoder, c.policy_config, c.controller, VLNConfig(verify=False)
+            )
+            policy.name = "r2f"
+            self._r2f_on_instructions = policy
+        return self._r2f_on_instructions
+
+    def reset(self, query: str, obs: Observation, instruction: bool = False) -> None:
+        """Start an episode (after the simulator's reset): ``query`` is the category or, with
+        ``instruction``, a free-form instruction (``r2f`` then parses it for its target phrase)."""
+        self.policy = (
+            self._instruction_policy()
+            if instruction and self.config.policy == "r2f"
+            else self._default_policy
+        )
         if self.encoder.name == "label":
             # The label perception mode reads semantic ids; their names are per scene.
             scene = getattr(self.sim, "scene", None)
@@ -136,7 +157,7 @@ def run_episode(
     obs = sim.reset(episode)
     metrics = EpisodeMetrics.for_episode(episode, metrics_config, sim=sim)
     metrics.on_reset(obs.agent_position)  # L* through the simulator, with the metric's own definition
-    agent.reset(episode.query, obs)
+    agent.reset(episode.query, obs, instruction=episode.instruction_text is not None)
     phases: dict[str, list[float]] = {
         k: []
         for k in (

@@ -46,6 +46,9 @@ class VLNConfig:
     """Landmark threshold; None takes the encoder's calibrated value (paper: 0.11 in SigLIP space)."""
     tau_syn: float | None = None
     """Synonym threshold; None takes the encoder's calibrated value (paper: 0.60 in SigLIP space)."""
+    verify: bool = True
+    """False: parse the instruction (target phrase drives scoring and detection) but never verify
+    landmarks; this is what ``--policy r2f`` runs on VLN episodes (the paper's ablation)."""
     verify_at_detection: bool = False
     """True: sweep for landmarks where the detector fires, then approach (the paper). False
     (default): approach at once, accumulating landmark evidence on every frame of the approach,
@@ -138,6 +141,9 @@ class R2FVLNPolicy(R2FPolicy):
     def on_candidate(
         self, obs: Observation, world: WorldModel, point: NDArray[np.float64], measured: bool
     ) -> None:
+        if not self.vln_config.verify:
+            self.begin_approach(point, measured)
+            return
         if self.vln_config.verify_at_detection and self.landmark_embeddings:
             self._begin_verification(point)
             self.candidate_measured = measured
@@ -156,7 +162,12 @@ class R2FVLNPolicy(R2FPolicy):
         return super()._approach(obs, world)
 
     def at_target(self, obs: Observation, world: WorldModel, reason: str) -> Action:
-        if self.vln_config.verify_at_detection or not self.landmark_embeddings or self.verified_here:
+        if (
+            not self.vln_config.verify
+            or self.vln_config.verify_at_detection
+            or not self.landmark_embeddings
+            or self.verified_here
+        ):
             return super().at_target(obs, world, reason)
         assert self.target_point is not None
         self.stop_reason_pending = reason
