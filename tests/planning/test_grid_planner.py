@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import heapq
 import itertools
 import math
 
@@ -11,34 +10,9 @@ import pytest
 
 from r2f.planning.config import PlannerConfig
 from r2f.planning.grid_planner import CellClass, GridPlanner
+from tests.reference import brute_dijkstra
 
 F, OB, U = int(CellClass.FREE), int(CellClass.OBSTACLE), int(CellClass.UNKNOWN)
-
-
-def brute_dijkstra(cost: np.ndarray, start: tuple[int, int]) -> np.ndarray:
-    """Reference Dijkstra with the planner's documented edge rule (cell units)."""
-    nx, nz = cost.shape
-    dist = np.full(cost.shape, np.inf)
-    dist[start] = 0.0
-    pq = [(0.0, start)]
-    while pq:
-        d, (i, j) = heapq.heappop(pq)
-        if d > dist[i, j]:
-            continue
-        for di in (-1, 0, 1):
-            for dj in (-1, 0, 1):
-                if di == 0 and dj == 0:
-                    continue
-                a, b = i + di, j + dj
-                if not (0 <= a < nx and 0 <= b < nz) or not np.isfinite(cost[a, b]):
-                    continue
-                if di and dj and not (np.isfinite(cost[a, j]) and np.isfinite(cost[i, b])):
-                    continue
-                nd = d + math.hypot(di, dj) * 0.5 * (cost[i, j] + cost[a, b])
-                if nd < dist[a, b] - 1e-12:
-                    dist[a, b] = nd
-                    heapq.heappush(pq, (nd, (a, b)))
-    return dist
 
 
 def brute_blocked(classes: np.ndarray, res: float, radius: float, unknown_blocked: bool) -> np.ndarray:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import heapq
 import itertools
 import math
 
@@ -15,33 +14,8 @@ from r2f.sim.navigation import NavGrid
 from r2f.sim.procthor import load_scene
 from r2f.sim.scene import Scene, points_in_polygon
 from r2f.types import Action
+from tests.reference import brute_dijkstra
 from tests.sim.houses import SHARED_HOUSES, box_room, obj, two_rooms
-
-
-def _brute_dijkstra(nav: np.ndarray, src: tuple[int, int], res: float) -> np.ndarray:
-    """Textbook heap Dijkstra on the 8-connected grid; diagonals need both side cells free."""
-    dist = np.full(nav.shape, np.inf)
-    dist[src] = 0.0
-    heap = [(0.0, src)]
-    nz, nx = nav.shape
-    while heap:
-        d, (i, j) = heapq.heappop(heap)
-        if d > dist[i, j]:
-            continue
-        for di in (-1, 0, 1):
-            for dj in (-1, 0, 1):
-                if di == 0 and dj == 0:
-                    continue
-                a, b = i + di, j + dj
-                if not (0 <= a < nz and 0 <= b < nx) or not nav[a, b]:
-                    continue
-                if di and dj and not (nav[i + di, j] and nav[i, j + dj]):
-                    continue
-                nd = d + res * (math.sqrt(2.0) if di and dj else 1.0)
-                if nd < dist[a, b] - 1e-12:
-                    dist[a, b] = nd
-                    heapq.heappush(heap, (nd, (a, b)))
-    return dist
 
 
 def _small_scene() -> Scene:
@@ -58,7 +32,7 @@ def test_geodesic_equals_brute_force_dijkstra() -> None:
     cells = np.argwhere(nav)
     for _ in range(5):
         s = tuple(int(v) for v in cells[rng.integers(len(cells))])
-        brute = _brute_dijkstra(nav, s, 0.1)  # type: ignore[arg-type]
+        brute = brute_dijkstra(np.where(nav, 1.0, np.inf), s) * 0.1  # type: ignore[arg-type]
         field = grid.distance_field(grid.cell_to_world(np.array([s]))[0])
         np.testing.assert_allclose(field[nav], brute[nav], atol=1e-9)
         assert np.isinf(field[~nav]).all()
