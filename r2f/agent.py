@@ -110,7 +110,7 @@ class Agent:
                 raise ValueError("the label encoder needs a simulator that exposes its scene")
             self.encoder.reset(category_of=scene.category_of)
         self.policy.reset(query)
-        self.world.reset(self.policy.target_phrase(query), obs)
+        self.world.reset(self.policy.target_forms(query), obs)
 
     def act(self, obs: Observation) -> Action:
         """Update the world model with ``obs`` and return the policy's action."""

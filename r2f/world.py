@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -70,7 +71,8 @@ class WorldModel:
         self.use_value_map = use_value_map
         self.timings = StepTimings()
         self.query = ""
-        self.query_embedding = np.zeros(encoder.dim, dtype=np.float32)
+        self.query_forms: list[str] = []
+        self.query_embedding = np.zeros((1, encoder.dim), dtype=np.float32)
         self.floor_y = 0.0
         self.steps = 0
         self.features: FeatureMap | None = None
@@ -89,10 +91,15 @@ class WorldModel:
         self.value_map = ValueMap(cfg.value_map) if self.use_value_map else None
         self.frontier_points = np.zeros((0, 3))
 
-    def reset(self, query: str, first_obs: Observation) -> None:
-        """Start a new episode for ``query`` (a target phrase), with the agent standing at ``first_obs``."""
-        self.query = query
-        self.query_embedding = self.encoder.encode_text([query])[0]
+    def reset(self, query: str | Sequence[str], first_obs: Observation) -> None:
+        """Start a new episode for ``query`` (a target phrase, or several forms of it, the best of
+        which scores; :mod:`r2f.language.targets`), with the agent standing at ``first_obs``."""
+        forms = [query] if isinstance(query, str) else list(query)
+        if not forms:
+            raise ValueError("a query needs at least one form")
+        self.query = forms[0]
+        self.query_forms = forms
+        self.query_embedding = self.encoder.encode_text(forms)  # (K, D)
         self.floor_y = float(first_obs.agent_position[1])
         self.steps = 0
         self.features = None

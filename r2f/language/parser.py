@@ -69,6 +69,9 @@ class NounPhrase:
         head: the head noun as written (lower case), e.g. ``"pillows"``.
         head_lemma: the head noun's lemma, e.g. ``"pillow"`` (WordNet look-up key).
         attributes: modifier words before the head, in order, e.g. ``("king", "size")``.
+        noun_text: the phrase without adjectival and numeric modifiers, the object's name
+            rather than its description: "large wooden coffee table" -> "coffee table",
+            "king size bed" -> "king size bed" (noun compounds stay). Empty = ``text``.
         start: index of the phrase's first token in the spaCy doc.
         end: one past the index of its last token.
     """
@@ -79,6 +82,12 @@ class NounPhrase:
     attributes: tuple[str, ...] = ()
     start: int = 0
     end: int = 0
+    noun_text: str = ""
+
+    @property
+    def name(self) -> str:
+        """:attr:`noun_text`, or :attr:`text` when it is not set."""
+        return self.noun_text or self.text
 
 
 @dataclass(frozen=True)
@@ -231,6 +240,13 @@ class ParserConfig:
 
 
 _NOMINAL_DEPS = frozenset({"pobj", "dobj", "nsubj", "nsubjpass", "attr", "appos", "oprd", "dative", "ROOT"})
+
+
+def _mods_children(mods: list[Any], index: int, mod_ids: set[int]) -> list[Any]:
+    """The modifiers among ``mods`` that are children of the token at ``index``."""
+    return [t for t in mods if t.i in mod_ids and t.head.i == index and t.i != index]
+
+
 _MODIFIER_DEPS = frozenset({"amod", "compound", "nummod", "nmod", "npadvmod", "quantmod", "poss_no"})
 _SKIP_POS = frozenset(
     {"DET", "PRON", "PUNCT", "CCONJ", "SCONJ", "ADP", "PART", "AUX", "SYM", "SPACE", "INTJ"}
@@ -478,7 +494,19 @@ class InstructionParser:
         attrs = tuple(t.lower_ for t in mods if t.text != "-")
         if suffix is not None:
             attrs = (*attrs, head.lower_)
-        return NounPhrase(text, last.lower_, last.lemma_.lower(), attrs, start, end)
+        noun_ids = {t.i for t in mods if t.pos_ in ("NOUN", "PROPN") and t.dep_ in ("compound", "nmod")}
+        mod_ids = {t.i for t in mods}
+        # A noun modified by a dropped word goes with it ("two-seat sofa" -> "sofa", not "seat sofa").
+        noun_ids = {
+            i
+            for i in noun_ids
+            if all(c.i in noun_ids or c.text == "-" for c in _mods_children(mods, i, mod_ids))
+        }
+        nouns = [t for t in mods if t.i in noun_ids]
+        noun_text = self._join([*nouns, head] + ([suffix] if suffix is not None else []))
+        if extra:
+            noun_text = noun_text + " of " + " ".join(p.name for p in extra)
+        return NounPhrase(text, last.lower_, last.lemma_.lower(), attrs, start, end, noun_text)
 
     # --------------------------------------------------------------- relations
     def _relation_words(self, doc: Any, head: Any) -> tuple[str, Any] | None:

@@ -7,6 +7,10 @@ head noun, with the phrase's attributes kept in front ("white bed sheet").
 Candidates whose cosine similarity to the landmark phrase is below ``tau_syn``
 are dropped; the landmark itself is always the first variant and at most
 ``k_syn`` variants (the landmark included) are kept, ranked by similarity.
+The landmark's name without adjectives and the other spelling of a compound noun
+("armchair" / "arm chair", :func:`r2f.language.targets.target_forms`) are not
+synonyms but the same words; with ``VariantConfig.spellings`` they follow the
+landmark unfiltered (they count towards ``k_syn``).
 
 The embedding comes from a :data:`TextEmbedder`: any callable mapping a list of
 ``n`` strings to an ``(n, D)`` array of unit-norm rows (e.g.
@@ -26,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from r2f.language.parser import NounPhrase
+from r2f.language.targets import target_forms
 from r2f.language.wordnet_setup import ensure_wordnet
 
 logger = logging.getLogger(__name__)
@@ -59,6 +64,8 @@ class VariantConfig:
             (the medium) under noun.communication, so a physical-only filter
             loses tv -> television.
         cache_size: landmark phrases whose variants are memoised (0 disables).
+        spellings: keep the landmark's bare name and compound spellings as variants,
+            unfiltered (see the module docstring).
     """
 
     tau_syn: float = 0.60
@@ -67,6 +74,7 @@ class VariantConfig:
     keep_attributes: bool = True
     lexnames: frozenset[str] | None = None
     cache_size: int = 1024
+    spellings: bool = True
 
 
 @dataclass(frozen=True)
@@ -167,25 +175,27 @@ class VariantGenerator:
         """Variants of several landmarks with one embedder call for all uncached ones."""
         cfg = self.config
         keys: list[tuple[str, tuple[str, ...]]] = []
-        todo: dict[tuple[str, tuple[str, ...]], tuple[str, list[str]]] = {}
+        todo: dict[tuple[str, tuple[str, ...]], tuple[list[str], list[str]]] = {}
         for lm in landmarks:
             text = lm.text if isinstance(lm, NounPhrase) else _normalise(lm)
             attrs = lm.attributes if isinstance(lm, NounPhrase) else ()
             key = (text, attrs)
             keys.append(key)
             if key not in self._cache and key not in todo:
-                todo[key] = (text, wordnet_candidates(lm, cfg.max_synsets, cfg.keep_attributes, cfg.lexnames))
+                fixed = target_forms(lm) if cfg.spellings and text else [text]
+                cands = wordnet_candidates(lm, cfg.max_synsets, cfg.keep_attributes, cfg.lexnames)
+                todo[key] = (fixed, [c for c in cands if c not in fixed])
         if todo:
             texts: list[str] = []
-            spans: list[tuple[tuple[str, tuple[str, ...]], int, int]] = []
-            for key, (text, cands) in todo.items():
+            spans: list[tuple[tuple[str, tuple[str, ...]], int, int, int]] = []
+            for key, (fixed, cands) in todo.items():
                 start = len(texts)
-                texts.append(text)
+                texts.extend(fixed)
                 texts.extend(cands)
-                spans.append((key, start, len(texts)))
+                spans.append((key, start, len(fixed), len(texts)))
             emb = self._embed(texts)
-            for key, a, b in spans:
-                result = self._select(texts[a:b], emb[a:b])
+            for key, a, n_fixed, b in spans:
+                result = self._select(texts[a:b], emb[a:b], n_fixed)
                 if cfg.cache_size > 0:
                     if len(self._cache) >= cfg.cache_size:
                         self._cache.pop(next(iter(self._cache)))
@@ -197,14 +207,18 @@ class VariantGenerator:
             self._cache.clear()
         return out
 
-    def _select(self, texts: list[str], emb: NDArray[np.float32]) -> LandmarkVariants:
+    def _select(self, texts: list[str], emb: NDArray[np.float32], n_fixed: int = 1) -> LandmarkVariants:
+        """Keep ``texts[:n_fixed]`` (the landmark and its spellings) and the WordNet candidates
+        after them that pass ``tau_syn``, best first, up to ``k_syn`` in all."""
         cfg = self.config
+        n_fixed = min(max(n_fixed, 1), cfg.k_syn, len(texts))
         sims = emb[1:] @ emb[0] if len(texts) > 1 else np.zeros((0,), dtype=np.float32)
-        order = np.argsort(-sims, kind="stable")
+        cand = np.arange(n_fixed - 1, sims.size)
+        order = cand[np.argsort(-sims[cand], kind="stable")]
         candidates = [(texts[1 + int(j)], float(sims[j])) for j in order]
-        others = [1 + int(j) for j in order if sims[j] >= cfg.tau_syn][: cfg.k_syn - 1]
-        keep = [0, *others]
-        kept_sims = np.array([1.0, *(float(sims[i - 1]) for i in others)], dtype=np.float32)
+        others = [1 + int(j) for j in order if sims[j] >= cfg.tau_syn][: cfg.k_syn - n_fixed]
+        keep = [*range(n_fixed), *others]
+        kept_sims = np.array([1.0, *(float(sims[i - 1]) for i in keep[1:])], dtype=np.float32)
         logger.debug("variants of %r: %s", texts[0], [texts[i] for i in keep])
         return LandmarkVariants(
             landmark=texts[0],

@@ -41,6 +41,7 @@ from numpy.typing import NDArray
 from scipy import sparse
 
 from r2f.geometry import bin_center_direction, direction_bins, n_direction_bins, world_directions
+from r2f.similarity import query_matrix
 from r2f.types import FeatureMap, Observation
 
 log = logging.getLogger(__name__)
@@ -557,7 +558,8 @@ class SemanticRayFrontiers:
         """Score the current regions against a query.
 
         Args:
-            text_embedding: (D,) query embedding (normalised here).
+            text_embedding: (D,) query embedding, or (K, D) forms of it: a bin scores its best
+                form (normalised here).
 
         Returns:
             :class:`RegionScores` over the current regions (M,).
@@ -574,10 +576,7 @@ class SemanticRayFrontiers:
         )
         if m == 0 or self._n_rows == 0 or self._dim is None:
             return out
-        t = np.asarray(text_embedding, dtype=np.float64).reshape(-1)
-        if t.size != self._dim:
-            raise ValueError(f"query dimension {t.size} != feature dimension {self._dim}")
-        t = t / max(float(np.linalg.norm(t)), 1e-12)
+        t = query_matrix(text_embedding, self._dim)
         slots_cur = np.array([self._slot_of.get(int(i), -1) for i in self._ids], dtype=np.int64)
         valid = slots_cur >= 0
         if not np.any(valid):
@@ -594,7 +593,7 @@ class SemanticRayFrontiers:
             return out
         s = self._sums[rows]
         norms = np.linalg.norm(s, axis=1)
-        sim = (s @ t) / np.maximum(norms, 1e-12)
+        sim = (s @ t.T).max(axis=1) / np.maximum(norms, 1e-12)
         # Per-region max: sort by (region, -sim) and take the first of each region.
         order = np.lexsort((-sim, ri))
         first = order[np.r_[True, ri[order][1:] != ri[order][:-1]]]

@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from r2f.geometry import pixel_rays_camera, world_directions
+from r2f.similarity import max_similarity
 from r2f.types import CameraIntrinsics, FeatureMap, Observation
 
 log = logging.getLogger(__name__)
@@ -77,10 +78,9 @@ class ValueMapConfig:
 def image_score(
     feature_map: FeatureMap, text_embedding: NDArray[np.floating[Any]], mode: str = "max", top_k: int = 5
 ) -> float:
-    """Image-level similarity of a feature map (h, w, D) with a query (D,) (normalised here)."""
-    t = np.asarray(text_embedding, dtype=np.float32).reshape(-1)
-    t = t / max(float(np.linalg.norm(t)), 1e-12)
-    sim = (feature_map.features @ t).reshape(-1)
+    """Image-level similarity of a feature map (h, w, D) with a query (D,) or the best of its
+    forms (K, D) (normalised here)."""
+    sim = max_similarity(feature_map.features, text_embedding).reshape(-1)
     if mode == "max":
         return float(sim.max())
     k = min(int(top_k), sim.size)
@@ -239,7 +239,8 @@ class ValueMap:
     def update(
         self, obs: Observation, feature_map: FeatureMap, text_embedding: NDArray[np.floating[Any]]
     ) -> float:
-        """Paint this frame's image-level similarity (D,) query -> returns the score painted."""
+        """Paint this frame's image-level similarity with the query (D,) or its forms (K, D);
+        returns the score painted."""
         s = image_score(feature_map, text_embedding, self.config.score, self.config.top_k)
         self.paint(obs, s)
         return s

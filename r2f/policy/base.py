@@ -28,6 +28,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from r2f.language.targets import target_forms
+from r2f.language.wordnet_setup import WordNetUnavailableError
 from r2f.planning.backends import PlannerBackend
 from r2f.planning.config import ControllerConfig
 from r2f.planning.controller import StallDetector, WaypointController, heading_error, turn_actions_towards
@@ -136,9 +138,16 @@ class FrontierNavigationPolicy(abc.ABC):
             n = round(360.0 / self.controller_config.turn_angle_deg)
             self.queue.extend([Action.TURN_LEFT] * n)
 
-    def target_phrase(self, query: str) -> str:
-        """The text whose embedding scores frontiers and drives the detector (the query itself)."""
-        return query
+    def target_forms(self, query: str) -> list[str]:
+        """Texts whose best embedding scores frontiers and drives the detector: the query and,
+        with ``PolicyConfig.compound_spellings``, its other compound spelling."""
+        if not query.strip() or not self.config.compound_spellings:
+            return [query]
+        try:
+            return target_forms(query)
+        except WordNetUnavailableError as e:
+            log.warning("searching for %r only, without compound spellings: %s", query, e)
+            return [query]
 
     def act(self, obs: Observation, world: WorldModel) -> Action:
         """Next action given the current frame and the updated world model."""

@@ -63,6 +63,9 @@ class PolicyConfig:
     the agent is below the camera's field of view and stays unknown."""
     max_planning_candidates: int = 8
     """At most this many candidate goals are tried (projection + planning) per selection."""
+    compound_spellings: bool = True
+    """Also search for the other spelling of a compound-noun query ("armchair" / "arm chair",
+    :mod:`r2f.language.compounds`; needs WordNet); False searches for the query text only."""
 
 
 def authors_policy_config() -> PolicyConfig:

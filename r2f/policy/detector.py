@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from r2f.geometry import world_directions
+from r2f.similarity import max_similarity
 from r2f.types import FeatureMap, Observation
 
 log = logging.getLogger(__name__)
@@ -207,10 +208,9 @@ class GoalDetector:
     def similarity_map(
         feature_map: FeatureMap, text_embedding: NDArray[np.floating[Any]]
     ) -> NDArray[np.float32]:
-        """(h, w) cosine similarity of every patch with the (normalised) query (D,)."""
-        t = np.asarray(text_embedding, dtype=np.float32).reshape(-1)
-        t = t / max(float(np.linalg.norm(t)), 1e-12)
-        return np.asarray(feature_map.features @ t, dtype=np.float32)
+        """(h, w) cosine similarity of every patch with the query (D,), or with the best of its
+        forms (K, D) (normalised here)."""
+        return max_similarity(feature_map.features, text_embedding)
 
     def update(
         self, obs: Observation, feature_map: FeatureMap, text_embedding: NDArray[np.floating[Any]]
@@ -220,7 +220,7 @@ class GoalDetector:
         Args:
             obs: the frame (depth (H, W), pose, intrinsics).
             feature_map: its dense features (h, w, D).
-            text_embedding: (D,) query embedding.
+            text_embedding: (D,) query embedding, or (K, D) forms of it (the best form counts).
         """
         cfg = self.config
         sim = self.similarity_map(feature_map, text_embedding)

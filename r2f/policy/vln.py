@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from r2f.language.parser import ParsedInstruction, parse_instruction_or_fallback
+from r2f.language.targets import target_forms
 from r2f.language.variants import VariantConfig, VariantGenerator
 from r2f.perception.base import DenseEncoder
 from r2f.planning.backends import PlannerBackend
@@ -111,12 +112,15 @@ class R2FVLNPolicy(R2FPolicy):
                 [v.variants for v in variants],
             )
 
-    def target_phrase(self, query: str) -> str:
-        """The parsed target phrase (attributes + head noun) of the instruction."""
+    def target_forms(self, query: str) -> list[str]:
+        """Forms of the instruction's parsed target: the phrase (attributes + head noun), its
+        name without adjectives, and compound spellings (:func:`r2f.language.targets.target_forms`)."""
         parsed = self.parsed if self.parsed is not None and self.parsed.raw == query else None
         if parsed is None:
             parsed = parse_instruction_or_fallback(query)
-        return parsed.target.text
+        if not self.config.compound_spellings:
+            return list(dict.fromkeys([parsed.target.text, parsed.target.name]))
+        return target_forms(parsed.target)
 
     # -- frontier scoring -------------------------------------------------
     def region_bonus(self, world: WorldModel, region_ids: list[int]) -> NDArray[np.float64]:

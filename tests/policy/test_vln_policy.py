@@ -35,7 +35,7 @@ def _world_seeing(encoder: LabelEncoder, text: str) -> FakeWorld:
 def test_landmarks_are_verified_at_the_target(encoder: LabelEncoder, seen: str, confirmed: bool) -> None:
     policy = R2FVLNPolicy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False))
     policy.reset("the bed near the lamp")
-    assert policy.target_phrase("the bed near the lamp") == "bed"
+    assert policy.target_forms("the bed near the lamp") == ["bed"]
     assert policy.parsed is not None and policy.parsed.landmark_texts == ["lamp"]
     world = _world_seeing(encoder, seen)
     kin = Kinematics()
