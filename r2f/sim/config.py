@@ -58,7 +58,7 @@ class SceneConfig:
 
 @dataclass
 class RenderConfig:
-    """Camera and shading of the ray-cast renderer."""
+    """Camera, shading and backend of the renderer."""
 
     width: int = 640
     """Image width (pixels)."""
@@ -88,6 +88,22 @@ class RenderConfig:
 
     n_threads: int = 0
     """Threads of the Open3D ray caster; 0 uses every core (``os.cpu_count()``)."""
+
+    backend: str = "raster"
+    """How :meth:`Renderer.render` makes frames: ``"raster"``, the numba z-buffer
+    rasteriser (:mod:`r2f.sim.rasterizer`, several times faster on small scenes), or
+    ``"raycast"``, one Open3D ray cast per pixel (the reference). Both sample the
+    same pixel centres and agree except within rounding of triangle edges.
+    ``Renderer.cast`` (arbitrary rays) always uses Open3D."""
+
+    raster_near: float = 1e-3
+    """Near clipping plane (m along the optical axis) of the rasteriser: geometry
+    closer than this is not drawn (the ray caster would still see it)."""
+
+    raster_edge_tolerance: float = 1e-6
+    """Pixels whose centre lies within this many pixels outside a triangle edge are
+    still covered, so rounding never opens a crack between triangles that meet at
+    an edge or a T-junction (over-covering by 1e-6 px changes nothing visible)."""
 
 
 @dataclass
@@ -198,3 +214,6 @@ class SimConfig:
 
 PRESETS: tuple[str, ...] = ("paper", "authors_code", "habitat")
 """Names accepted by :meth:`SimConfig.preset`."""
+
+RENDER_BACKENDS: tuple[str, ...] = ("raster", "raycast")
+"""Values accepted by :attr:`RenderConfig.backend`."""

@@ -1,10 +1,17 @@
-"""CPU ray-cast renderer: one Open3D ray cast per frame gives RGB, depth and semantics.
+"""CPU renderer: RGB, depth and semantics of a triangle mesh, by rasterising or ray casting.
 
-Camera rays are precomputed once in the camera frame with z = 1, so the hit
-distance along a world ray ``R @ d_cam`` is directly the z-depth (metres along
-the optical axis). Shading is flat and view-independent: every triangle's
-colour is precomputed as ``base * (ambient + (1 - ambient) * |n . l|)``, so a
-frame costs the cast plus three table lookups.
+:meth:`Renderer.render` dispatches on ``RenderConfig.backend``:
+
+* ``"raster"``: the numba z-buffer rasteriser of :mod:`r2f.sim.rasterizer`.
+* ``"raycast"``: one Open3D ray cast per pixel. Camera rays are precomputed once
+  in the camera frame with z = 1, so the hit distance along a world ray
+  ``R @ d_cam`` is directly the z-depth (metres along the optical axis).
+
+Both sample the same pixel centres and give the same images except within
+rounding of triangle edges. Shading is flat and view-independent: every
+triangle's colour is precomputed as ``base * (ambient + (1 - ambient) * |n . l|)``,
+so a frame is the visibility pass plus table lookups. :meth:`Renderer.cast`
+(arbitrary rays) always uses Open3D.
 """
 
 from __future__ import annotations
@@ -18,7 +25,8 @@ import open3d as o3d
 from numpy.typing import ArrayLike, NDArray
 
 from r2f.geometry import pixel_rays_camera
-from r2f.sim.config import RenderConfig
+from r2f.sim.config import RENDER_BACKENDS, RenderConfig
+from r2f.sim.rasterizer import Rasterizer
 from r2f.sim.scene import Scene
 from r2f.types import CameraIntrinsics
 
@@ -68,10 +76,12 @@ class Renderer:
             raise ValueError(f"render.r_max must be positive, got {c.r_max}")
         if c.r_min < 0 or c.r_min >= c.r_max:
             raise ValueError(f"render.r_min must be in [0, r_max), got {c.r_min}")
+        if c.backend not in RENDER_BACKENDS:
+            raise ValueError(f"render.backend must be one of {RENDER_BACKENDS}, got {c.backend!r}")
         self.scene = scene
         self.intrinsics = CameraIntrinsics.from_hfov(c.width, c.height, c.hfov_deg)
         self._rays_cam = pixel_rays_camera(self.intrinsics).reshape(-1, 3)  # (HW, 3) z = 1
-        self._rays = np.empty((self._rays_cam.shape[0], 6), dtype=np.float32)
+        self._rays: NDArray[np.float32] | None = None  # (HW, 6) ray-cast scratch, made on first use
         self._nthreads = c.n_threads if c.n_threads > 0 else (os.cpu_count() or 1)
         self._raycaster = o3d.t.geometry.RaycastingScene(nthreads=self._nthreads)
         if len(scene.triangles):
@@ -86,6 +96,19 @@ class Renderer:
         self._rgb_table = np.concatenate(
             [shade_triangles(scene, c), np.asarray([c.sky_color], dtype=np.uint8)], axis=0
         )
+        self._rasterizer: Rasterizer | None = None
+        if c.backend == "raster":
+            self._rasterizer = Rasterizer(
+                scene.vertices,
+                scene.triangles,
+                self._rgb_table,
+                self._sem_table,
+                self.intrinsics,
+                near=c.raster_near,
+                edge_tolerance=c.raster_edge_tolerance,
+                r_min=c.r_min,
+                r_max=c.r_max,
+            )
 
     def cast(
         self, origins: ArrayLike, directions: ArrayLike
@@ -107,8 +130,17 @@ class Renderer:
         T = np.asarray(pose, dtype=np.float64)
         if T.shape != (4, 4) or not np.all(np.isfinite(T)):
             raise ValueError(f"pose must be a finite 4x4 camera-to-world matrix, got shape {T.shape}")
+        if self._rasterizer is not None:
+            rgb, depth, semantic = self._rasterizer.render(T)
+            return Frame(rgb=rgb, depth=depth, semantic=semantic)
+        return self._render_raycast(T)
+
+    def _render_raycast(self, T: NDArray[np.float64]) -> Frame:
+        """The ``"raycast"`` backend: one Open3D ray per pixel."""
         c = self.config
         h, w = c.height, c.width
+        if self._rays is None:
+            self._rays = np.empty((self._rays_cam.shape[0], 6), dtype=np.float32)
         rays = self._rays
         # einsum, not matmul: an (N, 3) @ (3, 3) float32 matmul goes through BLAS and costs
         # 10-20x more CPU (75 ms vs 5 ms per 640x480 frame on a 2-core machine).

@@ -1,0 +1,319 @@
+"""Numba z-buffer rasteriser: the fast path of :class:`r2f.sim.renderer.Renderer`.
+
+It produces the same images as the ray caster: pixel ``(u, v)`` samples the
+camera ray through ``((u - cx) / fx, (v - cy) / fy, 1)`` (the pixel centres of
+:func:`r2f.geometry.pixel_rays_camera`), every triangle is two-sided, and the
+nearest triangle along that ray wins. Results differ from a ray cast only for
+pixel centres within floating-point rounding of a triangle edge.
+
+Per frame, :func:`rasterize_frame` (one numba kernel, one signature):
+
+1. transforms the vertices into the camera frame (OpenCV axes: x right, y
+   down, z forward) with the inverse of the camera-to-world pose;
+2. clips each triangle against the near plane ``z = near`` (Sutherland-Hodgman:
+   a triangle becomes a convex polygon of at most 4 vertices), because walls
+   and floors pass behind the camera all the time and a vertex behind the
+   camera has no meaningful projection;
+3. fills the projected convex polygon row by row: on each pixel row the
+   covered pixel span is the intersection of the polygon's edge half-planes,
+   so no pixel outside the polygon is ever tested;
+4. keeps, per pixel, the largest inverse depth ``1 / z`` and the triangle that
+   gave it. ``1 / z`` of a planar triangle is an affine function of the pixel
+   coordinates, so it is evaluated exactly from the triangle's camera-frame
+   plane (perspective-correct interpolation, with no error from clipping);
+5. writes rgb, depth and semantics from the triangle index through the
+   renderer's lookup tables, with ``r_max`` / ``r_min`` applied to depth only.
+
+Shared edges are rasterised consistently: an edge's crossing with a pixel row
+is computed from its two end points in a canonical order (smaller ``(v, u)``
+first) and clipped vertices are interpolated from the vertex in front of the
+near plane, so two triangles sharing an edge compute bit-identical boundaries
+and, with inclusive bounds, leave no cracks.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+from numpy.typing import NDArray
+
+from r2f.types import CameraIntrinsics
+
+_jit = nb.njit(cache=True, nogil=True)
+_jit_inline = nb.njit(cache=True, nogil=True, inline="always")
+
+
+@_jit_inline
+def _fill_polygon(
+    pu: NDArray[np.float64],
+    pv: NDArray[np.float64],
+    n: int,
+    a_u: float,
+    a_v: float,
+    a_c: float,
+    tri: int,
+    tol: float,
+    inv_z: NDArray[np.float64],
+    tri_id: NDArray[np.int32],
+) -> None:
+    """Z-test and write every pixel centre inside the convex polygon ``(pu, pv)[:n]``.
+
+    ``1 / z = a_u * u + a_v * v + a_c`` over the polygon; a pixel takes the
+    triangle ``tri`` where that exceeds the stored inverse depth.
+    """
+    h, w = inv_z.shape
+    area2 = 0.0
+    vmin = math.inf
+    vmax = -math.inf
+    for i in range(n):
+        j = (i + 1) % n
+        area2 += pu[i] * pv[j] - pu[j] * pv[i]
+        vmin = min(vmin, pv[i])
+        vmax = max(vmax, pv[i])
+    if area2 == 0.0 or not (vmax >= -tol and vmin <= h - 1 + tol):
+        return
+    s = 1.0 if area2 > 0.0 else -1.0
+    r0 = max(math.ceil(vmin - tol), 0)
+    r1 = min(math.floor(vmax + tol), h - 1)
+    for v in range(r0, r1 + 1):
+        lo = 0.0
+        hi = float(w - 1)
+        for i in range(n):
+            j = (i + 1) % n
+            dv = pv[j] - pv[i]
+            if dv == 0.0:
+                continue  # horizontal edge: bounds the row range, not the span
+            # Canonical end-point order so both triangles sharing the edge get the same crossing.
+            if pv[i] < pv[j] or (pv[i] == pv[j] and pu[i] < pu[j]):
+                ou, ov, eu, ev = pu[i], pv[i], pu[j], pv[j]
+            else:
+                ou, ov, eu, ev = pu[j], pv[j], pu[i], pv[i]
+            x = ou + (v - ov) * ((eu - ou) / (ev - ov))
+            # Interior: s * cross(edge, p - start) >= 0; its u coefficient is -s * dv.
+            if s * dv < 0.0:
+                lo = max(lo, x - tol)
+            else:
+                hi = min(hi, x + tol)
+        if lo > hi:
+            continue
+        u0 = math.ceil(lo)
+        u1 = math.floor(hi)
+        row = a_v * v + a_c
+        for u in range(u0, u1 + 1):
+            iz = a_u * u + row
+            if iz > inv_z[v, u]:
+                inv_z[v, u] = iz
+                tri_id[v, u] = tri
+
+
+@_jit
+def rasterize_frame(
+    vertices: NDArray[np.float64],
+    triangles: NDArray[np.int32],
+    world_to_cam: NDArray[np.float64],
+    origin: NDArray[np.float64],
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    near: float,
+    edge_tol: float,
+    r_min: float,
+    r_max: float,
+    rgb_table: NDArray[np.uint8],
+    sem_table: NDArray[np.int32],
+    inv_z: NDArray[np.float64],
+    tri_id: NDArray[np.int32],
+    rgb: NDArray[np.uint8],
+    depth: NDArray[np.float32],
+    semantic: NDArray[np.int32],
+) -> None:
+    """Rasterise one frame into ``rgb``, ``depth`` and ``semantic`` (overwritten).
+
+    Args:
+        vertices: (V, 3) float64 world vertices.
+        triangles: (T, 3) int32 vertex indices.
+        world_to_cam: (3, 3) float64 inverse of the pose's rotation block.
+        origin: (3,) float64 camera centre in the world.
+        fx, fy, cx, cy: pinhole intrinsics (pixels).
+        near: near clipping plane (m, camera z), > 0.
+        edge_tol: pixels within this many pixels outside an edge still count as covered.
+        r_min, r_max: depth range; ``nan`` below ``r_min`` (when > 0), ``inf`` above ``r_max``.
+        rgb_table: (T + 1, 3) uint8 triangle colours; row T is the sky colour.
+        sem_table: (T + 1,) int32 triangle instance ids; row T is -1.
+        inv_z: (H, W) float64 scratch z-buffer (inverse depth).
+        tri_id: (H, W) int32 scratch triangle index per pixel.
+        rgb: (H, W, 3) uint8 output.
+        depth: (H, W) float32 output z-depth (m).
+        semantic: (H, W) int32 output instance ids.
+    """
+    h, w = inv_z.shape
+    n_tri = triangles.shape[0]
+    inv_z[:] = 0.0
+    tri_id[:] = n_tri
+    nv = vertices.shape[0]
+    cam = np.empty((nv, 3), np.float64)
+    for k in range(nv):
+        dx = vertices[k, 0] - origin[0]
+        dy = vertices[k, 1] - origin[1]
+        dz = vertices[k, 2] - origin[2]
+        for r in range(3):
+            cam[k, r] = world_to_cam[r, 0] * dx + world_to_cam[r, 1] * dy + world_to_cam[r, 2] * dz
+    px = np.empty(3, np.float64)
+    py = np.empty(3, np.float64)
+    pz = np.empty(3, np.float64)
+    pu = np.empty(4, np.float64)
+    pv = np.empty(4, np.float64)
+    for t in range(n_tri):
+        i0, i1, i2 = triangles[t, 0], triangles[t, 1], triangles[t, 2]
+        z0, z1, z2 = cam[i0, 2], cam[i1, 2], cam[i2, 2]
+        if z0 < near and z1 < near and z2 < near:
+            continue  # entirely behind the near plane
+        for k in range(3):
+            idx = triangles[t, k]
+            px[k] = cam[idx, 0]
+            py[k] = cam[idx, 1]
+            pz[k] = cam[idx, 2]
+        # Camera-frame plane n . p = d of the unclipped triangle: 1/z along the pixel
+        # ray r = ((u - cx)/fx, (v - cy)/fy, 1) is (n . r) / d, affine in (u, v).
+        ax, ay, az = px[1] - px[0], py[1] - py[0], pz[1] - pz[0]
+        bx, by, bz = px[2] - px[0], py[2] - py[0], pz[2] - pz[0]
+        nx = ay * bz - az * by
+        ny = az * bx - ax * bz
+        nz = ax * by - ay * bx
+        d = nx * px[0] + ny * py[0] + nz * pz[0]
+        if d == 0.0:
+            continue  # the plane contains the camera centre: seen edge-on, covers no pixel
+        a_u = nx / (fx * d)
+        a_v = ny / (fy * d)
+        a_c = (nz - nx * cx / fx - ny * cy / fy) / d
+        # Sutherland-Hodgman against z >= near, projecting the kept vertices.
+        n = 0
+        for k in range(3):
+            j = (k + 1) % 3
+            in_k = pz[k] >= near
+            in_j = pz[j] >= near
+            if in_k:
+                pu[n] = fx * px[k] / pz[k] + cx
+                pv[n] = fy * py[k] / pz[k] + cy
+                n += 1
+            if in_k != in_j:
+                # Interpolate from the vertex in front so a shared edge clips identically.
+                a, b = (k, j) if in_k else (j, k)
+                f = (near - pz[a]) / (pz[b] - pz[a])
+                xc = px[a] + f * (px[b] - px[a])
+                yc = py[a] + f * (py[b] - py[a])
+                pu[n] = fx * xc / near + cx
+                pv[n] = fy * yc / near + cy
+                n += 1
+        _fill_polygon(pu, pv, n, a_u, a_v, a_c, t, edge_tol, inv_z, tri_id)
+    for v in range(h):
+        for u in range(w):
+            k = tri_id[v, u]
+            semantic[v, u] = sem_table[k]
+            rgb[v, u, 0] = rgb_table[k, 0]
+            rgb[v, u, 1] = rgb_table[k, 1]
+            rgb[v, u, 2] = rgb_table[k, 2]
+            if k == n_tri:
+                depth[v, u] = np.inf
+                continue
+            z = 1.0 / inv_z[v, u]
+            if z > r_max:
+                depth[v, u] = np.inf
+            elif z < r_min:
+                depth[v, u] = np.nan
+            else:
+                depth[v, u] = z
+
+
+class Rasterizer:
+    """Renders one triangle mesh with :func:`rasterize_frame` (scratch buffers kept between frames).
+
+    Not thread-safe: one z-buffer is reused by every call.
+    """
+
+    def __init__(
+        self,
+        vertices: NDArray[np.floating],
+        triangles: NDArray[np.integer],
+        rgb_table: NDArray[np.uint8],
+        sem_table: NDArray[np.int32],
+        intrinsics: CameraIntrinsics,
+        near: float,
+        edge_tolerance: float,
+        r_min: float,
+        r_max: float,
+    ) -> None:
+        """
+        Args:
+            vertices: (V, 3) world vertices (m).
+            triangles: (T, 3) vertex indices.
+            rgb_table: (T + 1, 3) uint8 colour per triangle, then the sky colour.
+            sem_table: (T + 1,) int32 instance id per triangle, then -1.
+            intrinsics: the camera.
+            near: near clipping plane (m), > 0.
+            edge_tolerance: coverage tolerance (pixels) that closes rounding cracks, >= 0.
+            r_min, r_max: depth range (m), as in :class:`r2f.sim.config.RenderConfig`.
+        """
+        if not near > 0:
+            raise ValueError(f"raster near plane must be positive, got {near}")
+        if not edge_tolerance >= 0:
+            raise ValueError(f"raster edge tolerance must be >= 0, got {edge_tolerance}")
+        n_tri = len(triangles)
+        if rgb_table.shape != (n_tri + 1, 3) or sem_table.shape != (n_tri + 1,):
+            raise ValueError("rgb_table and sem_table need one row per triangle plus one for no hit")
+        self._vertices = np.ascontiguousarray(vertices, dtype=np.float64).reshape(-1, 3)
+        self._triangles = np.ascontiguousarray(triangles, dtype=np.int32).reshape(-1, 3)
+        self._rgb_table = np.ascontiguousarray(rgb_table, dtype=np.uint8)
+        self._sem_table = np.ascontiguousarray(sem_table, dtype=np.int32)
+        self.intrinsics = intrinsics
+        self._near = float(near)
+        self._tol = float(edge_tolerance)
+        # r_min = 0 keeps every return: no z can be below -inf.
+        self._r_min = float(r_min) if r_min > 0 else -math.inf
+        self._r_max = float(r_max)
+        h, w = intrinsics.height, intrinsics.width
+        self._inv_z = np.empty((h, w), np.float64)
+        self._tri_id = np.empty((h, w), np.int32)
+
+    def render(
+        self, pose: NDArray[np.float64]
+    ) -> tuple[NDArray[np.uint8], NDArray[np.float32], NDArray[np.int32]]:
+        """Render from a (4, 4) camera-to-world pose.
+
+        Returns:
+            rgb (H, W, 3) uint8, depth (H, W) float32 z-depth (m), semantic (H, W) int32.
+        """
+        k = self.intrinsics
+        h, w = k.height, k.width
+        rot = np.asarray(pose[:3, :3], dtype=np.float64)
+        # The inverse, not the transpose: matches the ray caster's world rays R @ d_cam for any R.
+        world_to_cam = np.ascontiguousarray(np.linalg.inv(rot))
+        origin = np.ascontiguousarray(pose[:3, 3], dtype=np.float64)
+        rgb = np.empty((h, w, 3), np.uint8)
+        depth = np.empty((h, w), np.float32)
+        semantic = np.empty((h, w), np.int32)
+        rasterize_frame(
+            self._vertices,
+            self._triangles,
+            world_to_cam,
+            origin,
+            float(k.fx),
+            float(k.fy),
+            float(k.cx),
+            float(k.cy),
+            self._near,
+            self._tol,
+            self._r_min,
+            self._r_max,
+            self._rgb_table,
+            self._sem_table,
+            self._inv_z,
+            self._tri_id,
+            rgb,
+            depth,
+            semantic,
+        )
+        return rgb, depth, semantic
