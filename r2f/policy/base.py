@@ -130,6 +130,7 @@ class FrontierNavigationPolicy(abc.ABC):
         self.precise_approach = False
         self.rejected: list[NDArray[np.float64]] = []
         self.floor_goals_tried: list[NDArray[np.float64]] = []
+        self.reached_goals: list[NDArray[np.float64]] = []
         self._last_action: Action | None = None
         self._last_position: NDArray[np.float64] | None = None
         self.trace = PolicyTrace()
@@ -211,6 +212,8 @@ class FrontierNavigationPolicy(abc.ABC):
                 continue
             if np.linalg.norm((target - obs.agent_position)[[0, 2]]) < self.config.min_goal_distance:
                 continue
+            if not relaxed and self._reached_before(target):
+                continue
             out.append(Candidate(int(rid), c, target))
         if out:
             lengths = self.planner.path_lengths(obs.agent_position, np.stack([c.target for c in out]))
@@ -219,6 +222,14 @@ class FrontierNavigationPolicy(abc.ABC):
             out = [c for c in out if math.isfinite(c.path_length)]
             out.sort(key=lambda c: c.path_length)
         return out
+
+    def _reached_before(self, target: NDArray[np.float64]) -> bool:
+        """Whether ``target`` (3,) is within ``revisit_radius`` of an exploration goal already reached."""
+        r = self.config.revisit_radius
+        if r <= 0.0 or not self.reached_goals:
+            return False
+        d = np.linalg.norm((np.asarray(self.reached_goals) - target)[:, [0, 2]], axis=1)
+        return bool(np.any(d < r))
 
     def _select_goal(self, obs: Observation, world: WorldModel) -> Action:
         cands = self.candidates(obs, world)
@@ -333,6 +344,7 @@ class FrontierNavigationPolicy(abc.ABC):
             goal.centroid if goal.centroid is not None else goal.target, self.config.invalidation_radius
         )
         world.mark_visited(obs.agent_position)
+        self.reached_goals.append(np.asarray(goal.target, dtype=np.float64).copy())
         self.goal = None
         self.mode = Mode.SELECT_GOAL
         if self.config.look_at_preferred_bin and goal.preferred_direction is not None:

@@ -31,6 +31,12 @@ class PolicyConfig:
     """Invalidate a goal after this many stalls on the way to it (authors' code: 2)."""
     invalidation_radius: float = 1.0
     """Frontier regions within this radius (m) of a reached goal are invalidated (paper: 1.0 m)."""
+    revisit_radius: float = 0.75
+    """A region whose navigable projection lies within this distance (m) of a goal already
+    reached is skipped: standing there again shows the same view. A frontier seen through a
+    window or over furniture regrows after invalidation (new voxels, new centroid) and would
+    otherwise pull the agent back to the same spot again and again. 0 disables; the relaxed
+    last-resort selection ignores it."""
     look_at_preferred_bin: bool = True
     """On arrival at a semantic goal, turn toward the direction of its best bin."""
     stop_distance: float = 0.5
