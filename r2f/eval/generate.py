@@ -151,6 +151,11 @@ class EpisodeGenConfig:
         max_instruction_landmarks: VLN: at most this many landmarks are named.
         size_attribute_ratio: VLN: footprint area ratio to all distractors above which
             the target is called "large" (below its inverse, "small").
+        min_geodesic_to_euclid_ratio: Habitat's filter of near-straight episodes: a start
+            whose L* over its straight-line distance to the success region is below this is
+            kept only with probability ``20 (ratio - 0.98)^2`` (0.008 at 1.0, 0.288 at 1.1),
+            so most episodes need a turn, a door or a detour; habitat-lab's episode
+            generators use 1.1. ``None`` keeps every start.
     """
 
     categories: Mapping[str, tuple[str, ...]] = field(default_factory=lambda: dict(DEFAULT_CATEGORIES))
@@ -164,6 +169,7 @@ class EpisodeGenConfig:
     min_distractor_separation: float = 3.0
     max_instruction_landmarks: int = 3
     size_attribute_ratio: float = 1.3
+    min_geodesic_to_euclid_ratio: float | None = 1.1
 
     def category_of(self, object_type: str) -> str | None:
         """Episode category of an object type (case-insensitive), if any."""
@@ -262,6 +268,8 @@ def _sample_start(
         d = geodesic_distance_to_points(world.nav, start, target.points)
         if not (cfg.min_geodesic <= d <= cfg.max_geodesic):
             continue
+        if not _keeps_ratio(start, d, target.points, rng, cfg.min_geodesic_to_euclid_ratio):
+            continue
         per = [geodesic_distance_to_points(world.nav, start, p) for p in target.per_goal_points]
         closest = target.goals[int(np.argmin(per))]
         info = {
@@ -271,6 +279,27 @@ def _sample_start(
         }
         return start, info
     return None
+
+
+def straight_episode_keep_probability(ratio: float) -> float:
+    """Probability of keeping a start whose geodesic-to-euclidean ratio is below the threshold
+    (Habitat's episode generators: ``20 (ratio - 0.98)^2``, capped at 1)."""
+    return min(1.0, 20.0 * (ratio - 0.98) ** 2)
+
+
+def _keeps_ratio(
+    start: NDArray[np.float64],
+    geodesic: float,
+    points: NDArray[np.float64],
+    rng: np.random.Generator,
+    threshold: float | None,
+) -> bool:
+    """Habitat's near-straight-episode filter (see ``EpisodeGenConfig.min_geodesic_to_euclid_ratio``)."""
+    if threshold is None:
+        return True
+    euclid = float(np.min(np.linalg.norm((points - start)[:, [0, 2]], axis=1)))
+    ratio = geodesic / max(euclid, 1e-9)
+    return ratio >= threshold or float(rng.random()) < straight_episode_keep_probability(ratio)
 
 
 def _scene_id_for(houses_file: Path, index: int, out_file: Path) -> str:

@@ -247,3 +247,22 @@ def test_make_refuses_bad_input(tmp_path: Path) -> None:
         make_vln_episodes(
             houses, tmp_path / "o.json", 1, world_loader=lambda ref: _world(_objnav_objects()[:1])
         )
+
+
+def test_straight_episodes_are_mostly_rejected_like_habitat() -> None:
+    from r2f.eval.generate import _keeps_ratio, straight_episode_keep_probability
+
+    assert straight_episode_keep_probability(1.0) == pytest.approx(0.008)
+    assert straight_episode_keep_probability(1.1) == pytest.approx(0.288)
+    rng = np.random.default_rng(0)
+    start, points = np.zeros(3), np.array([[4.0, 0.0, 0.0]])
+    kept = np.mean([_keeps_ratio(start, 4.0, points, rng, 1.1) for _ in range(20000)])
+    assert kept == pytest.approx(0.008, abs=0.003)  # ratio 1.0
+    assert _keeps_ratio(start, 4.8, points, rng, 1.1)  # ratio 1.2: always kept
+    assert _keeps_ratio(start, 4.0, points, rng, None)  # filter off
+    # In one open room every path is straight: with the filter few starts survive.
+    world = _world(_objnav_objects())
+    off = EpisodeGenConfig(min_geodesic_to_euclid_ratio=None, max_start_tries=5)
+    on = EpisodeGenConfig(max_start_tries=5)
+    assert len(objectnav_episodes_for_world(world, "h#0", 4, np.random.default_rng(0), off)) == 4
+    assert len(objectnav_episodes_for_world(world, "h#0", 4, np.random.default_rng(0), on)) < 4

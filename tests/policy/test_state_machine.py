@@ -288,13 +288,19 @@ def test_unmeasured_detection_is_not_moved_by_partial_depth_patches() -> None:
     kin = Kinematics()
     estimate = np.array([0.0, 1.5, -4.0])
     occluder = np.array([[0.5, 1.5, -2.5]])
-    world.detection = FakeDetection(score=0.9, fired=True, hit=True, depth_valid=False, point=estimate,
-                                    target_points=occluder)
+    world.detection = FakeDetection(
+        score=0.9, fired=True, hit=True, depth_valid=False, point=estimate, target_points=occluder
+    )
     run(policy, world, kin, 1)
     assert policy.target_point is not None and np.allclose(policy.target_point, estimate)
     measured = np.array([0.2, 1.5, -4.5])
-    world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=measured,
-                                    target_points=np.array([[0.2, 1.5, -4.5], [0.4, 1.5, -4.7]]))
+    world.detection = FakeDetection(
+        score=0.9,
+        fired=True,
+        hit=True,
+        point=measured,
+        target_points=np.array([[0.2, 1.5, -4.5], [0.4, 1.5, -4.7]]),
+    )
     run(policy, world, kin, 1)
     assert policy.target_measured
     assert np.allclose(policy.target_point[[0, 2]], [0.3, -4.6])  # the occluder point is > 2 m away
@@ -333,3 +339,26 @@ def test_r2f_ignores_score_differences_below_the_evidence_margin() -> None:
     policy.reset("toilet")
     policy.act(Kinematics().obs(), world)
     assert policy.trace.goals[0].region_id == 0 and policy.trace.goals[0].reason == "semantic"
+
+
+@pytest.mark.parametrize("revisit_radius", [0.75, 0.0])
+def test_regrown_frontier_at_a_reached_spot_is_not_revisited(revisit_radius: float) -> None:
+    """A frontier seen through a window regrows after invalidation with a new centroid; its
+    projection is where the agent already stood, so the far region is chosen instead."""
+    reached, far = np.array([3.0, 0.0, 0.0]), np.array([0.0, 0.0, -6.0])
+    world = FakeWorld({0: reached})
+    cfg = PolicyConfig(initial_spin=False, no_goal_turns=4, revisit_radius=revisit_radius)
+    policy = NearestFrontierPolicy(StraightLinePlanner(), cfg)
+    policy.reset("chair")
+    kin = Kinematics()
+    for _ in range(80):
+        a = policy.act(kin.obs(), world)
+        kin.apply(a)
+        if world.visited and 1 not in world.regions and len(policy.trace.goals) == 1:
+            # after the arrival: the frontier regrows 0.4 m away, and a far region appears
+            world.regions.update({1: reached + np.array([0.3, 0.0, 0.25]), 2: far})
+        if len(policy.trace.goals) >= 2:
+            break
+    assert len(policy.trace.goals) == 2
+    expected = 2 if revisit_radius > 0 else 1
+    assert policy.trace.goals[1].region_id == expected
