@@ -251,13 +251,37 @@ def bench_step(
     as_json: Annotated[bool, typer.Option("--json", help="Last line is one JSON object.")] = False,
     seed: Annotated[int, typer.Option(help="Demo seed of the episode.")] = 0,
     max_steps: Annotated[int, typer.Option(help="Step budget.")] = 500,
+    episodes: Annotated[
+        Path | None, typer.Option(help="Time an episode of this file instead of the demo episode.")
+    ] = None,
+    episode_id: Annotated[str | None, typer.Option(help="The episode of --episodes to time.")] = None,
+    policy: Annotated[str, typer.Option(help="Policy of the timed episode.")] = "r2f",
 ) -> None:
-    """Median ms per step for each phase over a real R2F episode."""
-    from r2f.demo import run_demo
+    """Median ms per step for each phase over a real episode (the demo's, or one of a file).
 
+    ``episode_s`` is the episode's wall time from reset (scene load included) to STOP or the
+    budget, with the models already loaded; ``total_s`` adds house generation and model loading.
+    """
     t0 = time.perf_counter()
-    record = run_demo(seed=seed, policy="r2f", max_steps=max_steps, out_dir=None, gif=False, progress=False)
-    result: dict[str, Any] = {"steps": record["steps"], "episode_s": round(time.perf_counter() - t0, 3)}
+    if episodes is None:
+        from r2f.demo import run_demo
+
+        record = run_demo(
+            seed=seed, policy=policy, max_steps=max_steps, out_dir=None, gif=False, progress=False
+        )
+    else:
+        if episode_id is None:
+            _fail("--episodes needs --episode-id")
+        chosen = [e for e in _load_episodes(episodes) if e.episode_id == episode_id]
+        if not chosen:
+            _fail(f"no episode {episode_id!r} in {episodes}")
+        run = _runner_factory(episodes, None, policy=policy, max_steps=max_steps)()
+        record = run(chosen[0])
+    result: dict[str, Any] = {
+        "steps": record["steps"],
+        "episode_s": round(float(record["wall_s"]), 3),
+        "total_s": round(time.perf_counter() - t0, 3),
+    }
     result.update({f"{k}_ms": round(v, 3) for k, v in record["step_ms"].items()})
     for k, v in result.items():
         typer.echo(f"{k:>20}: {v}")

@@ -43,7 +43,7 @@ class ReplayHook:
         if rec.wants_map(step):
             classes, origin, res, _ = world.navigability_grid()
             ids = world.region_ids()
-            scores = world.ray_frontiers.scores(world.query_embedding)
+            scores = world.region_scores()
             by_id = dict(zip(scores.ids.tolist(), scores.score.tolist(), strict=True))
             selected = -1
             if policy.goal is not None and policy.goal.region_id is not None:

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from r2f.mapping.config import MappingConfig
 from r2f.mapping.frontiers import FrontierExtractor
 from r2f.mapping.occupancy import OccupancyMap, VoxelClass
-from r2f.mapping.ray_frontiers import RayFrontierConfig, SemanticRayFrontiers
+from r2f.mapping.ray_frontiers import RayFrontierConfig, RegionScores, SemanticRayFrontiers
 from r2f.mapping.regions import FrontierRegions
 from r2f.mapping.value_map import ValueMap, ValueMapConfig
 from r2f.perception.base import DenseEncoder
@@ -48,6 +48,11 @@ class WorldConfig:
     """Detection threshold; None takes the encoder's calibrated ``tau_g`` (0.14 is a SigLIP value)."""
     value_map: ValueMapConfig = field(default_factory=ValueMapConfig)
     """Value-map settings (only used by the ``value-map`` baseline)."""
+    canonical_phrases: tuple[str, ...] = ()
+    """Region scores as relevancy against these phrases (:meth:`SemanticRayFrontiers.scores`);
+    empty = the paper's plain cosine similarity. Measured with the label encoder on 60 ProcTHOR
+    episodes (benchmarks/RESULTS.md): ("wall", "floor", "ceiling", "door", "nothing") lowered
+    R2F's SPL from 0.528 to 0.510, so it is off by default."""
 
 
 @dataclass
@@ -73,6 +78,7 @@ class WorldModel:
         self.query = ""
         self.query_forms: list[str] = []
         self.query_embedding = np.zeros((1, encoder.dim), dtype=np.float32)
+        self.canonical_embedding: NDArray[np.float32] | None = None
         self.floor_y = 0.0
         self.steps = 0
         self.features: FeatureMap | None = None
@@ -100,6 +106,8 @@ class WorldModel:
         self.query = forms[0]
         self.query_forms = forms
         self.query_embedding = self.encoder.encode_text(forms)  # (K, D)
+        phrases = list(self.config.canonical_phrases)
+        self.canonical_embedding = self.encoder.encode_text(phrases) if phrases else None
         self.floor_y = float(first_obs.agent_position[1])
         self.steps = 0
         self.features = None
@@ -141,6 +149,10 @@ class WorldModel:
         self.regions_changed = True
 
     # -- queries for policies ---------------------------------------------
+    def region_scores(self) -> RegionScores:
+        """Semantic Ray Frontier scores of the current regions for the episode's query."""
+        return self.ray_frontiers.scores(self.query_embedding, self.canonical_embedding)
+
     def region_ids(self) -> NDArray[np.int64]:
         """Ids (M,) of the current valid frontier regions."""
         return self.regions.ids()

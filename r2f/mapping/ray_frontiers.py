@@ -554,12 +554,20 @@ class SemanticRayFrontiers:
         wts = self._weights[rows]
         return bins, self._sums[rows] / wts[:, None], wts.copy()
 
-    def scores(self, text_embedding: NDArray[np.floating[Any]]) -> RegionScores:
+    def scores(
+        self,
+        text_embedding: NDArray[np.floating[Any]],
+        canonical: NDArray[np.floating[Any]] | None = None,
+    ) -> RegionScores:
         """Score the current regions against a query.
 
         Args:
             text_embedding: (D,) query embedding, or (K, D) forms of it: a bin scores its best
                 form (normalised here).
+            canonical: optional (C, D) embeddings of canonical phrases: a bin then scores its
+                relevancy, its query similarity minus its best canonical similarity (LERF's
+                relevancy is a monotone function of this margin), so bins that merely look like
+                "wall" or "floor" to every query stop outscoring bins with objects in them.
 
         Returns:
             :class:`RegionScores` over the current regions (M,).
@@ -594,6 +602,9 @@ class SemanticRayFrontiers:
         s = self._sums[rows]
         norms = np.linalg.norm(s, axis=1)
         sim = (s @ t.T).max(axis=1) / np.maximum(norms, 1e-12)
+        if canonical is not None and len(canonical):
+            c = query_matrix(canonical, self._dim)
+            sim = sim - (s @ c.T).max(axis=1) / np.maximum(norms, 1e-12)
         # Per-region max: sort by (region, -sim) and take the first of each region.
         order = np.lexsort((-sim, ri))
         first = order[np.r_[True, ri[order][1:] != ri[order][:-1]]]

@@ -69,6 +69,11 @@ class PolicyConfig:
     the agent is below the camera's field of view and stays unknown."""
     max_planning_candidates: int = 8
     """At most this many candidate goals are tried (projection + planning) per selection."""
+    distance_weight: float = 0.0
+    """R2F: a region's utility is ``S_m - distance_weight * path_length`` (similarity units per
+    metre); 0 is the paper's pure score ranking (ties to the nearer region). Measured with the
+    label encoder on 60 ProcTHOR episodes (benchmarks/RESULTS.md): 0.02 gave SPL 0.532 against
+    0.528, within noise, so the paper's rule stays the default."""
     compound_spellings: bool = True
     """Also search for the other spelling of a compound-noun query ("armchair" / "arm chair",
     :mod:`r2f.language.compounds`; needs WordNet); False searches for the query text only."""

@@ -41,7 +41,7 @@ class R2FPolicy(FrontierNavigationPolicy):
     ) -> ExplorationGoal | None:
         if not candidates:
             return None
-        scores = world.ray_frontiers.scores(world.query_embedding).as_dict()
+        scores = world.region_scores().as_dict()
         margin = self.config.evidence_margin
         if margin is not None and len(scores) >= 2:  # a lone region is the only choice anyway
             floor = float(np.median([v[0] for v in scores.values()])) + margin
@@ -52,7 +52,7 @@ class R2FPolicy(FrontierNavigationPolicy):
             s = scores.get(cand.region_id)
             if s is None:
                 continue
-            total = s[0] + float(b)
+            total = s[0] + float(b) - self.config.distance_weight * cand.path_length
             # Strictly greater: ties go to the nearer region (candidates are nearest first).
             if best is None or total > best[0]:
                 best = (total, cand)

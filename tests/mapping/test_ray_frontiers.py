@@ -221,6 +221,18 @@ def test_running_average_equals_direct_weighted_mean(weighting: str) -> None:
         np.testing.assert_allclose(sc.direction[i], _unit(ref[(int(rid), b_best)][2]), atol=1e-6)
     ranked = sc.ranked()
     assert np.all(np.diff([sc.as_dict()[int(r)][0] for r in ranked]) <= 0)
+    # Several query forms and canonical phrases: best form minus best canonical, per bin.
+    forms, canon = _unit(rng.normal(size=(3, dim))), _unit(rng.normal(size=(2, dim)))
+    sc = srf.scores(forms, canon)
+    for i, rid in enumerate(ids):
+        cand = {
+            b: float((forms @ _unit(s)).max() - (canon @ _unit(s)).max())
+            for (r, b), (s, _, _) in ref.items()
+            if r == rid
+        }
+        if cand:
+            b_best = max(cand, key=lambda b: cand[b])
+            assert sc.best_bin[i] == b_best and sc.score[i] == pytest.approx(cand[b_best], abs=1e-6)
 
 
 def test_ray_budget_and_determinism() -> None:

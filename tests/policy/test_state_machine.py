@@ -79,6 +79,9 @@ class FakeWorld:
         self.query_embedding = np.zeros(4)
         self.features = None
 
+    def region_scores(self) -> FakeScores:
+        return self.ray_frontiers.scores(self.query_embedding)
+
     def region_ids(self) -> np.ndarray:
         return np.array(sorted(self.regions), dtype=np.int64)
 
