@@ -181,6 +181,20 @@ def test_r2f_prefers_semantic_evidence_over_distance() -> None:
     assert policy.trace.goals[0].region_id == 1 and policy.trace.goals[0].reason == "nearest"
 
 
+@pytest.mark.parametrize(("weight", "chosen"), [(0.05, 0), (0.3, 1)])
+def test_distance_weight_trades_score_for_path_length(weight: float, chosen: int) -> None:
+    # far: 0.8 at 6 m, near: 0.2 at 3 m; utility 0.8 - 6w vs 0.2 - 3w flips at w = 0.2
+    far, near = np.array([0.0, 0.0, -6.0]), np.array([3.0, 0.0, 0.0])
+    world = FakeWorld({0: far, 1: near})
+    world.ray_frontiers.table = {0: (0.8, 5, np.array([0.0, 0.0, -1.0])), 1: (0.2, 3, np.array([1.0, 0, 0]))}
+    policy = R2FPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False, distance_weight=weight))
+    policy.reset("chair")
+    policy.act(Kinematics().obs(), world)
+    goal = policy.trace.goals[0]
+    assert goal.region_id == chosen
+    assert goal.score == pytest.approx((0.8 - 6 * weight) if chosen == 0 else (0.2 - 3 * weight))
+
+
 def test_arrival_turns_towards_preferred_bin() -> None:
     region = np.array([0.0, 0.0, -2.0])
     world = FakeWorld({0: region})
