@@ -408,7 +408,8 @@ class FrontierNavigationPolicy(abc.ABC):
             return
         # Mid-range of the visible extent: nearer parts of an object cover more patches, so a
         # median would sit on the near side of a bed or sofa; the robust extent is centred.
-        lo, hi = np.percentile(near, [10.0, 90.0], axis=0)
+        q = self.config.target_extent_percentile
+        lo, hi = np.percentile(near, [q, 100.0 - q], axis=0)
         self.target_point = (lo + hi) / 2.0
 
     def on_candidate(

@@ -51,6 +51,11 @@ class PolicyConfig:
     """Target patches seen during the approach within this planar distance (m) of the anchor
     (the last measured argmax patch) refine the target to the centre of their extent: large
     objects are approached at their centre rather than at the edge the first detection saw."""
+    target_extent_percentile: float = 2.0
+    """The visible extent of the target points runs from this percentile to ``100 -`` it, per
+    axis; the approach target is its middle. Small: the hidden far side of a large object
+    already makes the visible extent an underestimate (10 stopped beds and sofas 1.5-1.8 m from
+    their centres); not 0, so stray boundary patches do not stretch it."""
     max_target_points: int = 4000
     """The refinement keeps at most this many most recent target points."""
     max_approach_steps: int = 60
