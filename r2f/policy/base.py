@@ -34,7 +34,7 @@ from r2f.planning.backends import PlannerBackend
 from r2f.planning.config import ControllerConfig
 from r2f.planning.controller import StallDetector, WaypointController, heading_error, turn_actions_towards
 from r2f.policy.config import PolicyConfig
-from r2f.policy.detector import Detection
+from r2f.policy.detector import Detection, connected_blob
 from r2f.types import Action, Observation
 from r2f.world import WorldModel
 
@@ -401,8 +401,12 @@ class FrontierNavigationPolicy(abc.ABC):
         if not self.target_measured or self.target_cloud is None:
             self.target_point = anchor
             return
-        r = self.config.target_cluster_radius
+        cfg = self.config
+        r = cfg.target_cluster_radius
         near = self.target_cloud[np.linalg.norm((self.target_cloud - anchor)[:, [0, 2]], axis=1) <= r]
+        if len(near) and cfg.target_link_distance > 0:
+            # Only the object the anchor is on: neighbouring instances (dining chairs) are other blobs.
+            near = connected_blob(near, anchor, cfg.target_link_distance, cfg.target_cell)
         if len(near) == 0:
             self.target_point = anchor
             return

@@ -51,6 +51,12 @@ class PolicyConfig:
     """Target patches seen during the approach within this planar distance (m) of the anchor
     (the last measured argmax patch) refine the target to the centre of their extent: large
     objects are approached at their centre rather than at the edge the first detection saw."""
+    target_link_distance: float = 0.3
+    """Target points within ``target_cluster_radius`` are further restricted to the planar blob
+    connected to the anchor at this linkage (m): two chairs 0.5 m apart are two objects, a bed
+    is one. 0 keeps every point within the radius."""
+    target_cell: float = 0.1
+    """Planar cell size (m) the target points are binned into for the blob linkage."""
     target_extent_percentile: float = 2.0
     """The visible extent of the target points runs from this percentile to ``100 -`` it, per
     axis; the approach target is its middle. Small: the hidden far side of a large object

@@ -125,6 +125,39 @@ class Detection:
         return self.camera_position + self.distance * self.direction
 
 
+def connected_blob(
+    points: NDArray[np.float64], seed: NDArray[np.float64], link: float, cell: float
+) -> NDArray[np.float64]:
+    """The points (K, 3) of ``points`` (N, 3) connected to ``seed`` (3,) in the floor plane.
+
+    Points are binned into ``cell``-sized planar cells; cells closer than ``link`` (m, centre to
+    centre) are linked; the component of the cell nearest ``seed`` is kept. Two chairs 0.5 m
+    apart are two blobs at ``link`` 0.3 m; one bed stays one blob. Empty input gives empty output.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(p) == 0:
+        return p
+    ij = np.floor(p[:, [0, 2]] / cell).astype(np.int64)
+    cells, inverse = np.unique(ij, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    centres = (cells + 0.5) * cell
+    pairs = cKDTree(centres).query_pairs(link + 1e-9, output_type="ndarray")
+    n = len(cells)
+    graph = (
+        coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n)) if len(pairs) else None
+    )
+    labels = (
+        connected_components(graph, directed=False)[1] if graph is not None else np.arange(n, dtype=np.int64)
+    )
+    s = np.asarray(seed, dtype=np.float64).reshape(3)[[0, 2]]
+    start = int(np.argmin(np.linalg.norm(centres - s, axis=1)))
+    return p[labels[inverse] == labels[start]]
+
+
 def patch_depth(
     depth: NDArray[np.floating[Any]], feature_map: FeatureMap, row: int, col: int, r_max: float
 ) -> tuple[float, float]:

@@ -284,16 +284,20 @@ def test_approach_goes_to_the_centre_of_the_target_patches() -> None:
     policy.reset("bed")
     kin = Kinematics()
     edge = np.array([0.0, 0.5, -2.0])
-    top = np.array([[x, 0.5, z] for x in (-0.5, 0.0, 0.5) for z in (-2.0, -2.5, -3.0, -3.5)])
-    world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=edge, target_points=top)
+    top = np.array([[x, 0.5, z] for x in np.linspace(-0.5, 0.5, 11) for z in np.linspace(-3.5, -2.0, 16)])
+    # a second instance 0.6 m to the side (a neighbouring chair-like object): another blob
+    beside = np.array([[x, 0.5, z] for x in np.linspace(1.1, 1.5, 5) for z in np.linspace(-3.5, -2.0, 16)])
+    world.detection = FakeDetection(
+        score=0.9, fired=True, hit=True, point=edge, target_points=np.vstack([top, beside])
+    )
     run(policy, world, kin, 1)
     assert policy.mode is Mode.APPROACH
     assert policy.target_point is not None
-    assert np.allclose(policy.target_point[[0, 2]], [0.0, -2.75])
+    assert np.allclose(policy.target_point[[0, 2]], [0.0, -2.75], atol=0.02)
     far_away = np.array([[5.0, 0.5, 5.0]])  # another instance: outside the cluster radius, ignored
     world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=edge, target_points=far_away)
     run(policy, world, kin, 1)
-    assert np.allclose(policy.target_point[[0, 2]], [0.0, -2.75])
+    assert np.allclose(policy.target_point[[0, 2]], [0.0, -2.75], atol=0.02)
 
 
 def test_unmeasured_detection_is_not_moved_by_partial_depth_patches() -> None:
