@@ -11,8 +11,14 @@ from r2f.types import CameraIntrinsics, FeatureMap, Observation
 
 def _obs(depth: np.ndarray, intr: CameraIntrinsics) -> Observation:
     h, w = depth.shape
-    return Observation(np.zeros((h, w, 3), np.uint8), depth.astype(np.float32),
-                       camera_pose([1.0, 0.0, 2.0], 0.7, 1.25), intr, np.array([1.0, 0.0, 2.0]), 0.7)
+    return Observation(
+        np.zeros((h, w, 3), np.uint8),
+        depth.astype(np.float32),
+        camera_pose([1.0, 0.0, 2.0], 0.7, 1.25),
+        intr,
+        np.array([1.0, 0.0, 2.0]),
+        0.7,
+    )
 
 
 def test_patch_points_equal_a_per_patch_reference() -> None:
@@ -27,7 +33,7 @@ def test_patch_points_equal_a_per_patch_reference() -> None:
     got = patch_points(obs, fmap, mask, r_max=3.5, min_valid_fraction=0.1)
     expected = []
     for r, c in zip(*np.nonzero(mask), strict=True):
-        block = obs.depth[r * 16:(r + 1) * 16, c * 16:(c + 1) * 16].astype(np.float64)
+        block = obs.depth[r * 16 : (r + 1) * 16, c * 16 : (c + 1) * 16].astype(np.float64)
         ok = np.isfinite(block) & (block < 3.5)
         if ok.mean() < 0.1:
             continue
@@ -51,3 +57,30 @@ def test_detector_reports_target_points_only_on_hits() -> None:
     np.testing.assert_allclose(det.target_points[0], det.goal_point)
     miss = GoalDetector(DetectorConfig(tau_g=0.5)).update(obs, fmap, np.array([-1.0, 0.0]))
     assert miss.target_points.shape == (0, 3)
+
+
+def test_connected_blob_matches_a_brute_force_flood_fill() -> None:
+    """The blob equals a flood fill over cell centres linked closer than ``link``."""
+    from r2f.policy.detector import connected_blob
+
+    rng = np.random.default_rng(3)
+    bed = np.c_[rng.uniform(0.0, 2.0, 300), np.full(300, 0.5), rng.uniform(0.0, 1.6, 300)]
+    chair = np.c_[rng.uniform(2.5, 3.0, 60), np.full(60, 0.5), rng.uniform(0.0, 0.5, 60)]  # 0.5 m gap
+    pts = np.vstack([bed, chair])
+    got = connected_blob(pts, np.array([0.1, 0.5, 0.1]), link=0.3, cell=0.1)
+    # brute force: flood fill on the distinct cells
+    cells = {tuple(c) for c in np.floor(pts[:, [0, 2]] / 0.1).astype(int)}
+    start = min(cells, key=lambda c: np.hypot((c[0] + 0.5) * 0.1 - 0.1, (c[1] + 0.5) * 0.1 - 0.1))
+    seen, todo = {start}, [start]
+    while todo:
+        c = todo.pop()
+        for d in cells:
+            if d not in seen and np.hypot(d[0] - c[0], d[1] - c[1]) * 0.1 <= 0.3 + 1e-9:
+                seen.add(d)
+                todo.append(d)
+    keep = np.array([tuple(c) in seen for c in np.floor(pts[:, [0, 2]] / 0.1).astype(int)])
+    np.testing.assert_array_equal(got, pts[keep])
+    assert len(got) == len(bed)  # the chair 0.5 m away is another object
+    assert len(connected_blob(np.zeros((0, 3)), np.zeros(3), 0.3, 0.1)) == 0
+    single = connected_blob(pts[:1], np.zeros(3), 0.3, 0.1)  # one cell, no pairs
+    np.testing.assert_array_equal(single, pts[:1])
