@@ -50,11 +50,11 @@ def _hypernym_names(word: str, depth: int) -> list[str]:
     return names
 
 
-def _is_a(compound: str, tail: str, depth: int) -> bool:
-    """Whether some hypernym of ``compound`` is named ``tail``, or is itself a closed compound
-    ending in it ("tabletop" = "table" + "top" for "countertop"; "coating" does not make
+def _is_a(hypernyms: list[str], tail: str) -> bool:
+    """Whether one of a compound's ``hypernyms`` (lemma names) is ``tail``, or is itself a closed
+    compound ending in it ("tabletop" = "table" + "top" for "countertop"; "coating" does not make
     "painting" a kind of "ting")."""
-    for name in _hypernym_names(compound, depth):
+    for name in hypernyms:
         if name == tail:
             return True
         if "_" not in name and name.endswith(tail) and _is_word(name[: -len(tail)]):
@@ -66,12 +66,15 @@ def _is_a(compound: str, tail: str, depth: int) -> bool:
 def _split(word: str, config: CompoundConfig) -> str | None:
     """The open spelling ``"a b"`` of a closed compound noun ``word``, or None."""
     k = config.min_part_length
-    if len(word) < 2 * k or not word.isalpha() or not ensure_wordnet().synsets(word, pos="n"):
+    if len(word) < 2 * k or not word.isalpha():
+        return None
+    hypernyms = _hypernym_names(word, config.hypernym_depth)  # empty unless a noun
+    if not hypernyms:
         return None
     # Longest tail first: "armchair" tries "chair" before "hair".
     for i in range(k, len(word) - k + 1):
         head, tail = word[:i], word[i:]
-        if _is_word(head) and _is_word(tail) and _is_a(word, tail, config.hypernym_depth):
+        if _is_word(head) and _is_word(tail) and _is_a(hypernyms, tail):
             return f"{head} {tail}"
     return None
 
@@ -80,9 +83,9 @@ def _split(word: str, config: CompoundConfig) -> str | None:
 def _join(first: str, second: str, config: CompoundConfig) -> str | None:
     """The closed spelling ``"ab"`` of ``"a b"`` when WordNet knows it as a kind of ``b``, or None."""
     joined = first + second
-    if not (first.isalpha() and second.isalpha()) or not ensure_wordnet().synsets(joined, pos="n"):
+    if not (first.isalpha() and second.isalpha()):
         return None
-    return joined if _is_a(joined, second, config.hypernym_depth) else None
+    return joined if _is_a(_hypernym_names(joined, config.hypernym_depth), second) else None
 
 
 def compound_spellings(phrase: str, config: CompoundConfig | None = None) -> list[str]:

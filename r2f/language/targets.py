@@ -24,11 +24,14 @@ from r2f.language.compounds import CompoundConfig, compound_spellings
 from r2f.language.parser import NounPhrase
 
 
-def target_forms(target: NounPhrase | str, config: CompoundConfig | None = None) -> list[str]:
+def target_forms(
+    target: NounPhrase | str, config: CompoundConfig | None = None, spellings: bool = True
+) -> list[str]:
     """Unique lower-case forms of a target (see the module docstring), the phrase first.
 
     A plain string (an ObjectNav category) has no parse: its forms are the string and its
-    compound spellings. Raises ``ValueError`` for an empty target.
+    compound spellings. ``spellings=False`` leaves out the compound spellings (and needs no
+    WordNet). Raises ``ValueError`` for an empty target.
     """
     if isinstance(target, NounPhrase):
         bases = [target.text, target.name]
@@ -38,7 +41,7 @@ def target_forms(target: NounPhrase | str, config: CompoundConfig | None = None)
         raise ValueError("empty target phrase")
     out: list[str] = []
     for base in bases:
-        for form in (base, *compound_spellings(base, config)):
+        for form in (base, *(compound_spellings(base, config) if spellings else ())):
             if form and form not in out:
                 out.append(form)
     return out

@@ -600,11 +600,10 @@ class SemanticRayFrontiers:
         if rows.size == 0:
             return out
         s = self._sums[rows]
-        norms = np.linalg.norm(s, axis=1)
-        sim = (s @ t.T).max(axis=1) / np.maximum(norms, 1e-12)
+        norms = np.maximum(np.linalg.norm(s, axis=1), 1e-12)
+        sim = (s @ t.T).max(axis=1) / norms
         if canonical is not None and len(canonical):
-            c = query_matrix(canonical, self._dim)
-            sim = sim - (s @ c.T).max(axis=1) / np.maximum(norms, 1e-12)
+            sim = sim - (s @ query_matrix(canonical, self._dim).T).max(axis=1) / norms
         # Per-region max: sort by (region, -sim) and take the first of each region.
         order = np.lexsort((-sim, ri))
         first = order[np.r_[True, ri[order][1:] != ri[order][:-1]]]

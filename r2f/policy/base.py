@@ -412,7 +412,7 @@ class FrontierNavigationPolicy(abc.ABC):
             return
         # Mid-range of the visible extent: nearer parts of an object cover more patches, so a
         # median would sit on the near side of a bed or sofa; the robust extent is centred.
-        q = self.config.target_extent_percentile
+        q = cfg.target_extent_percentile
         lo, hi = np.percentile(near, [q, 100.0 - q], axis=0)
         self.target_point = (lo + hi) / 2.0
 

@@ -25,6 +25,9 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
 from r2f.geometry import world_directions
 from r2f.similarity import max_similarity
@@ -134,10 +137,6 @@ def connected_blob(
     centre) are linked; the component of the cell nearest ``seed`` is kept. Two chairs 0.5 m
     apart are two blobs at ``link`` 0.3 m; one bed stays one blob. Empty input gives empty output.
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
-
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if len(p) == 0:
         return p
@@ -147,12 +146,8 @@ def connected_blob(
     centres = (cells + 0.5) * cell
     pairs = cKDTree(centres).query_pairs(link + 1e-9, output_type="ndarray")
     n = len(cells)
-    graph = (
-        coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n)) if len(pairs) else None
-    )
-    labels = (
-        connected_components(graph, directed=False)[1] if graph is not None else np.arange(n, dtype=np.int64)
-    )
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    labels = connected_components(graph, directed=False)[1]
     s = np.asarray(seed, dtype=np.float64).reshape(3)[[0, 2]]
     start = int(np.argmin(np.linalg.norm(centres - s, axis=1)))
     return p[labels[inverse] == labels[start]]

@@ -118,9 +118,7 @@ class R2FVLNPolicy(R2FPolicy):
         parsed = self.parsed if self.parsed is not None and self.parsed.raw == query else None
         if parsed is None:
             parsed = parse_instruction_or_fallback(query)
-        if not self.config.compound_spellings:
-            return list(dict.fromkeys([parsed.target.text, parsed.target.name]))
-        return target_forms(parsed.target)
+        return target_forms(parsed.target, spellings=self.config.compound_spellings)
 
     # -- frontier scoring -------------------------------------------------
     def region_bonus(self, world: WorldModel, region_ids: list[int]) -> NDArray[np.float64]:
