@@ -112,3 +112,11 @@ def test_bad_embedder_output_is_reported() -> None:
         g.variants("sofa")
     with pytest.raises(ValueError, match="k_syn"):
         VariantGenerator(minilm_embedder(), VariantConfig(k_syn=0))
+
+
+def test_landmark_variants_keep_compound_spellings() -> None:
+    with_spellings = VariantGenerator(minilm_embedder(), VariantConfig()).variants("armchair")
+    # "arm chair" scores 0.635 against "armchair", below tau_syn, but is the same word
+    assert with_spellings.variants[:2] == ["armchair", "arm chair"]
+    without = VariantGenerator(minilm_embedder(), VariantConfig(spellings=False)).variants("armchair")
+    assert "arm chair" not in without.variants

@@ -383,3 +383,23 @@ def test_regrown_frontier_at_a_reached_spot_is_not_revisited(revisit_radius: flo
     assert len(policy.trace.goals) == 2
     expected = 2 if revisit_radius > 0 else 1
     assert policy.trace.goals[1].region_id == expected
+
+
+def test_approach_target_spans_the_sparsely_seen_far_side() -> None:
+    """The far half of a bed is seen by few patches: the 2-98 percentile extent still reaches it
+    (its middle is the bed's centre), where the 10-90 extent would stop at the dense near half."""
+    world = FakeWorld({0: np.array([0.0, 0.0, -8.0])})
+    policy = R2FPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False))
+    policy.reset("bed")
+    near = np.array([[x, 0.5, z] for x in np.linspace(-0.5, 0.5, 11) for z in np.linspace(-2.5, -2.0, 26)])
+    far = np.array([[x, 0.5, z] for x in np.linspace(-0.5, 0.5, 11) for z in np.linspace(-3.5, -2.55, 6)])
+    world.detection = FakeDetection(
+        score=0.9,
+        fired=True,
+        hit=True,
+        point=np.array([0.0, 0.5, -2.0]),
+        target_points=np.vstack([near, far]),
+    )
+    run(policy, world, Kinematics(), 1)
+    assert policy.target_point is not None
+    assert np.allclose(policy.target_point[[0, 2]], [0.0, -2.75], atol=0.02)
