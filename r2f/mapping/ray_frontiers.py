@@ -26,7 +26,13 @@ looked up through a dense ``(slots, n_bins)`` table, where a slot is an
 internal index given to a region id the first time it is seen. Region ids are
 the mapping module's stable ids; :meth:`SemanticRayFrontiers.sync` keeps the
 memory of surviving ids, folds vanished ids into the ids named by
-``merged_into`` and drops the rest.
+``merged_into`` and drops the rest (or, with ``handover``, passes each of their
+bins on to the region its rays reach next).
+
+Beyond the paper, ``pooling="max"`` scores a bin by its single most query-like
+ray (each ray scored on arrival against the episode's query, optionally as a
+relevancy against canonical phrases), and ``min_score`` gates what counts as
+evidence, so a policy can fall back to geometry where no bin stands out.
 """
 
 from __future__ import annotations
@@ -104,10 +110,44 @@ class RayFrontierConfig:
     """A (region, bin) counts as evidence when its weight sum is ``> min_evidence_weight``
     (0 = any associated ray)."""
 
+    pooling: Literal["mean", "max"] = "mean"
+    """How a bin's rays become its score. ``mean`` (paper): the cosine of the normalised bin
+    mean with the query, so a few rays that saw the target are averaged away by the walls and
+    floors around them. ``max``: the score of the bin's single most query-like ray (each ray
+    scored when it arrives, against the query given to :meth:`SemanticRayFrontiers.set_query`),
+    so one glimpse of the target beyond the depth range is remembered at full strength."""
+
+    handover: bool = False
+    """When a region vanishes without merging into another (its frontier was explored, or it
+    moved on as the map grew), hand each of its bins to the current region that the bin's rays
+    reach next: the best-cost region (same association rule) lying farther along the bin's mean
+    ray, from the bin's mean camera position. What those rays saw lies beyond the known map, so it
+    is still ahead along them; without this, a glimpse at the end of a corridor is forgotten as
+    soon as the corridor's frontier advances. False: the paper (the memory is dropped)."""
+
+    relevancy: Literal["ray", "query"] = "ray"
+    """How canonical phrases turn a ray's query similarity into a relevancy (``max`` pooling).
+    ``ray`` (LERF): minus the ray's own best canonical similarity, so a ray counts only where it
+    looks more like the query than like a wall or a floor (scale-free for any encoder, but a
+    "bathroom floor" ray never counts for "toilet"). ``query``: minus the query's best similarity
+    to the canonical phrases, so a ray counts where it is more query-like than plain structure
+    would be; room context ("bathroom floor") then counts. Only meaningful where image features
+    live in the text space (the ``label`` encoder)."""
+
+    min_score: float | None = None
+    """A (region, bin) counts as evidence only when its score exceeds this (None: any bin with
+    rays, the paper). With canonical phrases the score is a relevancy (query similarity minus the
+    best canonical similarity), and 0 means "more like the query than like any canonical phrase",
+    a threshold that needs no calibration per encoder."""
+
     seed: int = 0
     """Seed of the ray-subset generator when none is given to the constructor."""
 
     def __post_init__(self) -> None:
+        if self.relevancy not in ("ray", "query"):
+            raise ValueError(f"unknown relevancy {self.relevancy!r}; choose ray or query")
+        if self.pooling not in ("mean", "max"):
+            raise ValueError(f"unknown pooling {self.pooling!r}; choose mean or max")
         if self.r_max <= 0 or self.tau_perp <= 0 or self.tau_r <= 0:
             raise ValueError("r_max, tau_perp and tau_r must be positive")
         if self.erosion_px < 0 or self.max_rays < 0:
@@ -279,7 +319,44 @@ class SemanticRayFrontiers:
         else:
             self._rng = np.random.default_rng(self.config.seed if rng is None else rng)
         self.n_bins = n_direction_bins(self.config.bin_deg)
+        self._query: NDArray[np.float64] | None = None
+        self._canonical: NDArray[np.float64] | None = None
         self._clear()
+
+    def set_query(
+        self,
+        text_embedding: NDArray[np.floating[Any]],
+        canonical: NDArray[np.floating[Any]] | None = None,
+    ) -> None:
+        """The query (D,) or forms (K, D), and optional canonical phrases (C, D), that rays are
+        scored against as they arrive (``max`` pooling); :meth:`scores` must then be asked for
+        the same query. Setting a different query forgets the ray scores gathered so far."""
+        q = query_matrix(text_embedding)
+        c = query_matrix(canonical) if canonical is not None and len(canonical) else None
+        same = (
+            self._query is not None
+            and np.array_equal(q, self._query)
+            and (
+                (c is None and self._canonical is None)
+                or (c is not None and self._canonical is not None and np.array_equal(c, self._canonical))
+            )
+        )
+        if not same:
+            self._best[:] = -np.inf
+        self._query, self._canonical = q, c
+
+    def _ray_scores(self, feats: NDArray[np.float32]) -> NDArray[np.float64]:
+        """(N,) score of each ray feature (N, D): best query form, minus the best canonical
+        phrase when there are canonical phrases (LERF-style relevancy)."""
+        assert self._query is not None
+        f = np.asarray(feats, dtype=np.float64)
+        q = query_matrix(self._query, f.shape[1])
+        if self._canonical is None:
+            return (f @ q.T).max(axis=1)
+        c = query_matrix(self._canonical, f.shape[1])
+        if self.config.relevancy == "query":
+            return (f @ q.T - (q @ c.T).max(axis=1)[None, :]).max(axis=1)
+        return (f @ q.T).max(axis=1) - (f @ c.T).max(axis=1)
 
     def _clear(self) -> None:
         self._dim: int | None = None
@@ -297,6 +374,8 @@ class SemanticRayFrontiers:
         self._sums = np.zeros((0, 0), dtype=np.float64)  # (K, D)
         self._weights = np.zeros(0, dtype=np.float64)  # (K,)
         self._dir_sums = np.zeros((0, 3), dtype=np.float64)  # (K, 3)
+        self._best = np.zeros(0, dtype=np.float64)  # (K,) best ray score (``max`` pooling)
+        self._origin_sums = np.zeros((0, 3), dtype=np.float64)  # (K, 3) weighted camera positions
         self._n_dead = 0
 
     # ------------------------------------------------------------------ regions
@@ -368,15 +447,22 @@ class SemanticRayFrontiers:
         The memory of ids present in ``region_ids`` is kept unchanged; the memory of
         every other id is dropped (after folding, when ``merged_into`` says so).
         """
+        before = dict(zip(self._ids.tolist(), self._centroids, strict=True))
         self._set_regions(region_ids, centroids)
         keep = set(self._ids.tolist())
         vanished = [i for i in self._slot_of if i not in keep]
+        folded = set()
         if merged_into:
             for old in vanished:
                 new = merged_into.get(old)
                 if new is None or int(new) not in keep:
                     continue
                 self._fold(old, int(new))
+                folded.add(old)
+        if self.config.handover and self._ids.size:
+            for old in vanished:
+                if old not in folded and old in before:
+                    self._hand_over(old, before[old])
         for old in vanished:
             self._release(old)
         if self._n_dead > 64 and self._n_dead * 2 > self._n_rows:
@@ -398,11 +484,51 @@ class SemanticRayFrontiers:
         self._sums[a] += self._sums[b]
         self._weights[a] += self._weights[b]
         self._dir_sums[a] += self._dir_sums[b]
+        self._origin_sums[a] += self._origin_sums[b]
+        self._best[a] = np.maximum(self._best[a], self._best[b])
         # Bins the target lacks: hand the row over.
         moved = src_rows[~have]
         self._row_of[sn, bins[~have]] = moved
         self._row_slot[moved] = sn
         self._row_of[so, bins[~have]] = -1
+
+    def _hand_over(self, old: int, old_centroid: NDArray[np.float64]) -> None:
+        """Move each bin of vanished region ``old`` to the region its mean ray reaches next
+        (:attr:`RayFrontierConfig.handover`); bins with no such region stay for release."""
+        so = self._slot_of[old]
+        bins = np.flatnonzero(self._row_of[so] >= 0)
+        rows = self._row_of[so, bins]
+        wts = self._weights[rows]
+        live = wts > 0
+        bins, rows, wts = bins[live], rows[live], wts[live]
+        if rows.size == 0:
+            return
+        cfg = self.config
+        origins = self._origin_sums[rows] / wts[:, None]  # (R, 3)
+        dirs = self._dir_sums[rows]
+        dirs = dirs / np.maximum(np.linalg.norm(dirs, axis=1, keepdims=True), 1e-12)
+        v = self._centroids[None, :, :] - origins[:, None, :]  # (R, M, 3)
+        proj = np.einsum("rmi,ri->rm", v, dirs)
+        r = np.linalg.norm(v, axis=2)
+        perp = np.sqrt(np.maximum(r * r - proj * proj, 0.0))
+        past = np.einsum("ri,ri->r", old_centroid[None, :] - origins, dirs)  # old region along the ray
+        ok = (proj > past[:, None]) & (perp <= cfg.tau_perp) & (r <= cfg.tau_r)
+        cost = np.where(ok, cfg.w_perp * perp / cfg.tau_perp + cfg.w_r * r / cfg.tau_r, np.inf)
+        target = np.argmin(cost, axis=1)
+        found = np.isfinite(cost[np.arange(rows.size), target])
+        for b, row, m in zip(bins[found].tolist(), rows[found].tolist(), target[found].tolist(), strict=True):
+            sn = self._slot(int(self._ids[m]))
+            dst = int(self._row_of[sn, b])
+            if dst >= 0:
+                self._sums[dst] += self._sums[row]
+                self._weights[dst] += self._weights[row]
+                self._dir_sums[dst] += self._dir_sums[row]
+                self._origin_sums[dst] += self._origin_sums[row]
+                self._best[dst] = max(self._best[dst], self._best[row])
+            else:
+                self._row_of[sn, b] = row
+                self._row_slot[row] = sn
+                self._row_of[so, b] = -1
 
     def _compact(self) -> None:
         live = np.flatnonzero(self._row_slot[: self._n_rows] >= 0)
@@ -410,6 +536,8 @@ class SemanticRayFrontiers:
         self._sums[:k] = self._sums[live]
         self._weights[:k] = self._weights[live]
         self._dir_sums[:k] = self._dir_sums[live]
+        self._best[:k] = self._best[live]
+        self._origin_sums[:k] = self._origin_sums[live]
         self._row_slot[:k] = self._row_slot[live]
         self._row_bin[:k] = self._row_bin[live]
         self._weights[k : self._n_rows] = 0.0
@@ -435,6 +563,8 @@ class SemanticRayFrontiers:
         self._sums = grow(self._sums, (new_cap, d), 0.0)
         self._weights = grow(self._weights, (new_cap,), 0.0)
         self._dir_sums = grow(self._dir_sums, (new_cap, 3), 0.0)
+        self._best = grow(self._best, (new_cap,), -np.inf)
+        self._origin_sums = grow(self._origin_sums, (new_cap, 3), 0.0)
         self._row_slot = grow(self._row_slot, (new_cap,), -1)
         self._row_bin = grow(self._row_bin, (new_cap,), 0)
 
@@ -518,16 +648,23 @@ class SemanticRayFrontiers:
             self._sums[fresh] = 0.0
             self._weights[fresh] = 0.0
             self._dir_sums[fresh] = 0.0
+            self._best[fresh] = -np.inf
+            self._origin_sums[fresh] = 0.0
         # Per-frame group sums: a (U, n_a) sparse one-hot of weights times the features
         # (float32 within one frame, added into the float64 running sums).
         n_a = sel.size
-        onehot = sparse.csr_matrix(
-            (w.astype(np.float32), (inv, np.arange(n_a))), shape=(ukeys.size, n_a)
-        )
+        onehot = sparse.csr_matrix((w.astype(np.float32), (inv, np.arange(n_a))), shape=(ukeys.size, n_a))
         self._sums[rows] += onehot @ feats
         self._weights[rows] += np.bincount(inv, weights=w, minlength=ukeys.size)
         for k in range(3):
             self._dir_sums[rows, k] += np.bincount(inv, weights=w * d_sel[:, k], minlength=ukeys.size)
+        self._origin_sums[rows] += (
+            np.bincount(inv, weights=w, minlength=ukeys.size)[:, None] * obs.pose[:3, 3]
+        )
+        if cfg.pooling == "max":
+            if self._query is None:
+                raise RuntimeError("max pooling scores rays as they arrive: call set_query first")
+            np.maximum.at(self._best, rows[inv], self._ray_scores(feats))
         return AccumulateStats(n_oor, n_er, n, int(sel.size), n_new, (time.perf_counter() - t0) * 1e3)
 
     # ------------------------------------------------------------------ queries
@@ -599,11 +736,20 @@ class SemanticRayFrontiers:
         ri, bi, rows = ri[ev], bi[ev], rows[ev]
         if rows.size == 0:
             return out
-        s = self._sums[rows]
-        norms = np.maximum(np.linalg.norm(s, axis=1), 1e-12)
-        sim = (s @ t.T).max(axis=1) / norms
-        if canonical is not None and len(canonical):
-            sim = sim - (s @ query_matrix(canonical, self._dim).T).max(axis=1) / norms
+        if self.config.pooling == "max":
+            self._check_scored_query(t, canonical)
+            sim = self._best[rows].copy()
+        else:
+            s = self._sums[rows]
+            norms = np.maximum(np.linalg.norm(s, axis=1), 1e-12)
+            sim = (s @ t.T).max(axis=1) / norms
+            if canonical is not None and len(canonical):
+                sim = sim - (s @ query_matrix(canonical, self._dim).T).max(axis=1) / norms
+        if self.config.min_score is not None:
+            keep = sim > self.config.min_score
+            ri, bi, rows, sim = ri[keep], bi[keep], rows[keep], sim[keep]
+            if rows.size == 0:
+                return out
         # Per-region max: sort by (region, -sim) and take the first of each region.
         order = np.lexsort((-sim, ri))
         first = order[np.r_[True, ri[order][1:] != ri[order][:-1]]]
@@ -616,8 +762,34 @@ class SemanticRayFrontiers:
         out.has_evidence[reg] = True
         return out
 
+    def _check_scored_query(
+        self, t: NDArray[np.float64], canonical: NDArray[np.floating[Any]] | None
+    ) -> None:
+        """``max`` pooling holds ray scores for the query of :meth:`set_query` only."""
+        c = query_matrix(canonical) if canonical is not None and len(canonical) else None
+        ok = (
+            self._query is not None
+            and self._query.shape == t.shape
+            and np.allclose(self._query, t)
+            and ((c is None) == (self._canonical is None))
+            and (
+                c is None
+                or (
+                    self._canonical is not None
+                    and c.shape == self._canonical.shape
+                    and np.allclose(c, self._canonical)
+                )
+            )
+        )
+        if not ok:
+            raise ValueError(
+                "max pooling scores only the query (and canonical phrases) given to set_query; "
+                "call set_query with this query first (its ray scores start empty)"
+            )
+
     def reset(self) -> None:
-        """Forget everything (new episode); the random generator keeps its state."""
+        """Forget everything (new episode); the random generator keeps its state and the query
+        set by :meth:`set_query` stays."""
         self._clear()
 
     def __repr__(self) -> str:

@@ -112,6 +112,7 @@ class WorldModel:
         self.features = None
         self.detection = None
         self._reset_state()
+        self.ray_frontiers.set_query(self.query_embedding, self.canonical_embedding)
 
     # -- per step ---------------------------------------------------------
     def update(self, obs: Observation) -> None:

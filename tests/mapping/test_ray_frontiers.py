@@ -362,3 +362,147 @@ def test_two_vanished_regions_fold_into_a_new_id() -> None:
         assert w == pytest.approx(ww)
         np.testing.assert_allclose(mu, s / ww, atol=1e-9)
     assert not srf.has_evidence(a) and not srf.has_evidence(b)
+
+
+# ----------------------------------------------------------------------------- max pooling
+
+
+def _reference_ray_scores(srf_cfg, obs_list, fm_list, ids, cents, forms, canon, seed):
+    """Per-ray reference of ``max`` pooling: {(region id, bin): best ray relevancy}."""
+    sampler = SemanticRayFrontiers(srf_cfg, rng=seed)
+    ref: dict[tuple[int, int], float] = {}
+    for obs, fm in zip(obs_list, fm_list, strict=True):
+        u, v, _, _ = sampler.sample_rays(obs)
+        for uu, vv in zip(u, v, strict=True):
+            d = world_directions(np.array([float(uu)]), np.array([float(vv)]), obs.intrinsics, obs.pose)
+            m, _ = _brute_associate(obs.pose[:3, 3], d, cents, srf_cfg.tau_perp, srf_cfg.tau_r)
+            if m[0] < 0:
+                continue
+            f = fm.features[(vv * 6) // 48, (uu * 8) // 64].astype(np.float64)
+            s = float((forms @ f).max() - ((canon @ f).max() if canon is not None else 0.0))
+            key = (int(ids[m[0]]), int(direction_bins(d, 30.0)[0]))
+            ref[key] = max(ref.get(key, -math.inf), s)
+    return ref
+
+
+@pytest.mark.parametrize("with_canonical", [False, True])
+def test_max_pooling_equals_best_ray_reference(with_canonical: bool) -> None:
+    rng = np.random.default_rng(21)
+    dim = 16
+    obs_list, fm_list, ids, cents = _random_scene(rng, dim)
+    forms = _unit(rng.normal(size=(2, dim)))
+    canon = _unit(rng.normal(size=(3, dim))) if with_canonical else None
+    cfg = RayFrontierConfig(max_rays=60, tau_perp=1.5, pooling="max")
+    srf = SemanticRayFrontiers(cfg, rng=5)
+    srf.set_query(forms, canon)
+    for obs, fm in zip(obs_list, fm_list, strict=True):
+        srf.accumulate(obs, fm, ids, cents)
+    ref = _reference_ray_scores(cfg, obs_list, fm_list, ids, cents, forms, canon, seed=5)
+    assert len(ref) >= 3
+    sc = srf.scores(forms, canon)
+    for i, rid in enumerate(ids):
+        cand = {b: s for (r, b), s in ref.items() if r == rid}
+        if not cand:
+            assert not sc.has_evidence[i]
+            continue
+        top = max(cand.values())
+        assert sc.score[i] == pytest.approx(top, abs=1e-5)
+        # Rays of one feature cell can fall into two bins with the same score: any of those.
+        assert cand[int(sc.best_bin[i])] == pytest.approx(top, abs=1e-5)
+    # The evidence gate keeps exactly the regions whose best ray beats min_score.
+    gate = float(np.median(list(ref.values())))
+    gated = SemanticRayFrontiers(
+        RayFrontierConfig(max_rays=60, tau_perp=1.5, pooling="max", min_score=gate), rng=5
+    )
+    gated.set_query(forms, canon)
+    for obs, fm in zip(obs_list, fm_list, strict=True):
+        gated.accumulate(obs, fm, ids, cents)
+    sg = gated.scores(forms, canon)
+    for i, rid in enumerate(ids):
+        best = max((s for (r, _), s in ref.items() if r == rid), default=-math.inf)
+        assert bool(sg.has_evidence[i]) == (best > gate)
+
+
+def test_one_glimpse_survives_max_pooling_but_not_the_mean() -> None:
+    """A region whose bin holds 2 target rays among 60 wall rays: the mean scores like a wall, the
+    best ray like the target; with canonical "wall" and min_score 0 only max pooling has evidence."""
+    intr = CameraIntrinsics.from_hfov(64, 48, 60.0)
+    pose = camera_pose(np.zeros(3), 0.0, 1.25)
+    depth = np.full((48, 64), np.inf, dtype=np.float32)
+    dim = 8
+    target, wall = np.eye(dim)[0], _unit(np.eye(dim)[1] + 0.3 * np.eye(dim)[0])
+    feats = np.tile(wall.astype(np.float32), (6, 8, 1))
+    feats[3, 4] = target  # one feature cell of 8 x 8 px: the far target
+    fm = FeatureMap(feats, 48, 64)
+    obs = _obs(depth, pose, intr)
+    forward = world_directions(np.array([31.5]), np.array([23.5]), intr, pose)[0]
+    cents = (pose[:3, 3] + 4.0 * forward)[None, :]
+    results = {}
+    for pooling in ("mean", "max"):
+        cfg = RayFrontierConfig(max_rays=10_000, erosion_px=0, tau_perp=50.0, pooling=pooling, min_score=0.0)
+        srf = SemanticRayFrontiers(cfg, rng=0)
+        srf.set_query(target, wall[None, :])
+        srf.accumulate(obs, fm, np.array([7]), cents)
+        results[pooling] = srf.scores(target, wall[None, :])
+    assert not results["mean"].has_evidence[0]
+    assert results["max"].has_evidence[0]
+    assert results["max"].score[0] == pytest.approx(1.0 - float(wall @ target), abs=1e-6)
+
+
+def test_max_pooling_needs_its_query_and_folds_keep_the_best() -> None:
+    rng = np.random.default_rng(3)
+    dim = 8
+    obs_list, fm_list, ids, cents = _random_scene(rng, dim, n_regions=6)
+    q = _unit(rng.normal(size=dim))
+    srf = SemanticRayFrontiers(RayFrontierConfig(max_rays=200, tau_perp=2.0, pooling="max"), rng=1)
+    with pytest.raises(RuntimeError, match="set_query"):
+        srf.accumulate(obs_list[0], fm_list[0], ids, cents)
+    srf.set_query(q)
+    for o, f in zip(obs_list, fm_list, strict=True):
+        srf.accumulate(o, f, ids, cents)
+    with pytest.raises(ValueError, match="set_query"):
+        srf.scores(_unit(rng.normal(size=dim)))
+    sc = srf.scores(q)
+    have = [int(i) for i, e in zip(sc.ids, sc.has_evidence, strict=True) if e]
+    assert len(have) >= 2
+    a, b = have[0], have[1]
+    best = {int(i): float(s) for i, s in zip(sc.ids, sc.score, strict=True)}
+    keep = [int(i) for i in ids if int(i) != a]
+    srf.sync(np.array(keep), cents[[list(ids).index(i) for i in keep]], merged_into={a: b})
+    assert srf.scores(q).as_dict()[b][0] == pytest.approx(max(best[a], best[b]))
+    # A new query forgets the ray scores: no bin beats -inf until rays arrive again.
+    srf.set_query(-q)
+    assert not np.any(np.isfinite(srf.scores(-q).score[srf.scores(-q).has_evidence]))
+
+
+@pytest.mark.parametrize("handover", [False, True])
+def test_handover_moves_a_vanished_bin_to_the_region_farther_along_its_rays(handover: bool) -> None:
+    """Rays straight ahead fill region 1 (4 m ahead). Region 1 vanishes without a merge; the new
+    regions are 2 (7 m ahead: farther along the rays), 3 (2 m ahead: behind region 1, cheaper)
+    and 4 (off to the side). With handover the bin goes to region 2 with its memory intact."""
+    intr = CameraIntrinsics.from_hfov(64, 48, 20.0)
+    pose = camera_pose(np.zeros(3), 0.0, 1.25)
+    depth = np.full((48, 64), np.inf, dtype=np.float32)
+    dim = 8
+    fm = FeatureMap(np.tile(np.eye(dim, dtype=np.float32)[0], (6, 8, 1)), 48, 64)
+    obs = _obs(depth, pose, intr)
+    o = pose[:3, 3]
+    fwd = world_directions(np.array([31.5]), np.array([23.5]), intr, pose)[0]
+    side = np.cross(fwd, [0.0, 1.0, 0.0])
+    srf = SemanticRayFrontiers(RayFrontierConfig(max_rays=500, erosion_px=0, handover=handover), rng=0)
+    srf.accumulate(obs, fm, np.array([1]), (o + 4.0 * fwd)[None, :])
+    bins, means, wts = srf.bin_means(1)
+    assert bins.size >= 1
+    new_ids = np.array([2, 3, 4])
+    new_cents = np.stack([o + 7.0 * fwd, o + 2.0 * fwd, o + 4.0 * fwd + 3.0 * side])
+    srf.sync(new_ids, new_cents)
+    assert not srf.has_evidence(1)
+    assert not srf.has_evidence(3) and not srf.has_evidence(4)
+    if not handover:
+        assert not srf.has_evidence(2)
+        return
+    b2, m2, w2 = srf.bin_means(2)
+    assert b2.tolist() == bins.tolist()
+    np.testing.assert_allclose(m2, means)
+    np.testing.assert_allclose(w2, wts)
+    assert srf.scores(np.eye(dim)[0]).as_dict()[2][0] == pytest.approx(1.0)
