@@ -81,7 +81,7 @@ log = logging.getLogger("r2f")
 
 PresetOption = Annotated[
     str | None,
-    typer.Option("--preset", help="Configuration preset: paper (default), authors_code or habitat."),
+    typer.Option("--preset", help="Configuration preset: paper (default), authors_code, habitat or ours."),
 ]
 ConfigOption = Annotated[
     Path | None,

@@ -132,9 +132,23 @@ def _habitat() -> ExperimentConfig:
     return cfg
 
 
-PRESETS = {"paper": _paper, "authors_code": _authors_code, "habitat": _habitat}
+def _ours() -> ExperimentConfig:
+    # Semantic Ray Frontiers scored by their most query-like ray, as a relevancy against plain
+    # structure, and only where that relevancy is positive (elsewhere R2F falls back to the
+    # nearest frontier). Measured on the tuning split: benchmarks/RESULTS.md, issue 11.
+    cfg = ExperimentConfig(preset="ours")
+    a = cfg.agent
+    a.world.ray_frontiers = dataclasses.replace(
+        a.world.ray_frontiers, pooling="max", relevancy="auto", min_score=0.0
+    )
+    a.world.canonical_phrases = ("floor", "wall", "ceiling", "door", "window")
+    return cfg
+
+
+PRESETS = {"paper": _paper, "authors_code": _authors_code, "habitat": _habitat, "ours": _ours}
 """Named presets, each a composition of the leaf presets of its groups: ``paper`` (the paper's
-values), ``authors_code`` (the authors' released code), ``habitat`` (habitat-lab ObjectNav)."""
+values), ``authors_code`` (the authors' released code), ``habitat`` (habitat-lab ObjectNav),
+``ours`` (the paper plus this project's measured changes to the semantic prior)."""
 
 
 def preset(name: str) -> ExperimentConfig:

@@ -46,3 +46,42 @@ def test_r2f_episode_succeeds_deterministically(episode_file: Path) -> None:
     assert all(0.0 < r["spl"] <= 1.0 for r in first)
     second = _run(episode_file, "r2f")
     assert [_outcome(r) for r in first] == [_outcome(r) for r in second]
+
+
+@pytest.fixture(scope="module")
+def four_room_bed_episode(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Generated house seed 7 (4 rooms), episode 0-2: find a bed, two rooms away from the start."""
+    folder = tmp_path_factory.mktemp("e2e_rooms")
+    houses = write_houses(folder / "houses.jsonl.gz", [7], n_rooms=4)
+    out = folder / "episodes.json.gz"
+    make_objectnav_episodes(houses, out, 3, 7)
+    return out
+
+
+def _run_one(episode_file: Path, policy: str, preset: str, overrides: list[str], episode_id: str) -> dict:
+    cfg = experiment_config(
+        preset,
+        overrides=["sim.render.width=320", "sim.render.height=240", *overrides],
+        episodes=episode_file,
+        policy=policy,
+        max_steps=300,
+        seed=0,
+    )
+    run = EpisodeRunnerFactory(cfg)()
+    (episode,) = [e for e in load_episodes(episode_file) if e.episode_id == episode_id]
+    return run(episode)
+
+
+def test_room_context_takes_r2f_to_the_bed_on_a_shorter_path_than_nearest_frontier(
+    four_room_bed_episode: Path,
+) -> None:
+    """Issue 11: rays into the bedroom carry "bedroom floor/wall", which scores above plain structure
+    for "bed", so R2F (preset ``ours``) heads for the bedroom while nearest-frontier explores the
+    closer rooms first; without room context R2F has no such evidence and wanders."""
+    nf = _run_one(four_room_bed_episode, "nearest-frontier", "paper", [], "0-2")
+    with_rooms = _run_one(four_room_bed_episode, "r2f", "ours", ["agent.encoder.room_context=true"], "0-2")
+    without = _run_one(four_room_bed_episode, "r2f", "ours", ["agent.encoder.room_context=false"], "0-2")
+    assert nf["object_category"] == "bed"
+    assert with_rooms["success"] and nf["success"]
+    assert with_rooms["path_length"] < nf["path_length"] - 1.0, (with_rooms["path_length"], nf["path_length"])
+    assert with_rooms["path_length"] < without["path_length"], (with_rooms["path_length"], without["path_length"])

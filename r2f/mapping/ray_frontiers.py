@@ -125,14 +125,15 @@ class RayFrontierConfig:
     is still ahead along them; without this, a glimpse at the end of a corridor is forgotten as
     soon as the corridor's frontier advances. False: the paper (the memory is dropped)."""
 
-    relevancy: Literal["ray", "query"] = "ray"
+    relevancy: Literal["ray", "query", "auto"] = "ray"
     """How canonical phrases turn a ray's query similarity into a relevancy (``max`` pooling).
     ``ray`` (LERF): minus the ray's own best canonical similarity, so a ray counts only where it
     looks more like the query than like a wall or a floor (scale-free for any encoder, but a
     "bathroom floor" ray never counts for "toilet"). ``query``: minus the query's best similarity
     to the canonical phrases, so a ray counts where it is more query-like than plain structure
     would be; room context ("bathroom floor") then counts. Only meaningful where image features
-    live in the text space (the ``label`` encoder)."""
+    live in the text space (the ``label`` encoder). ``auto``: ``query`` for such encoders, else
+    ``ray`` (resolved by the world model from the encoder)."""
 
     min_score: float | None = None
     """A (region, bin) counts as evidence only when its score exceeds this (None: any bin with
@@ -144,8 +145,8 @@ class RayFrontierConfig:
     """Seed of the ray-subset generator when none is given to the constructor."""
 
     def __post_init__(self) -> None:
-        if self.relevancy not in ("ray", "query"):
-            raise ValueError(f"unknown relevancy {self.relevancy!r}; choose ray or query")
+        if self.relevancy not in ("ray", "query", "auto"):
+            raise ValueError(f"unknown relevancy {self.relevancy!r}; choose ray, query or auto")
         if self.pooling not in ("mean", "max"):
             raise ValueError(f"unknown pooling {self.pooling!r}; choose mean or max")
         if self.r_max <= 0 or self.tau_perp <= 0 or self.tau_r <= 0:
@@ -353,6 +354,8 @@ class SemanticRayFrontiers:
         q = query_matrix(self._query, f.shape[1])
         if self._canonical is None:
             return (f @ q.T).max(axis=1)
+        if self.config.relevancy == "auto":
+            raise ValueError("relevancy 'auto' is resolved from the encoder (WorldModel); pass ray or query")
         c = query_matrix(self._canonical, f.shape[1])
         if self.config.relevancy == "query":
             return (f @ q.T - (q @ c.T).max(axis=1)[None, :]).max(axis=1)

@@ -62,6 +62,10 @@ class DenseEncoder(abc.ABC):
     :meth:`encode_text` adds a per-text cache.
     """
 
+    image_features_are_text: bool = False
+    """Whether image features are text embeddings (the ``label`` encoder), so that image-text and
+    text-text similarities share one scale (ray-frontier relevancy ``auto`` reads this)."""
+
     def __init__(self) -> None:
         self._text_cache: dict[str, NDArray[np.float32]] = {}
 

@@ -158,6 +158,8 @@ class LabelEncoder(DenseEncoder):
         self._rng = np.random.default_rng(self.config.seed)
         self._background_row = self._row_for_text(self.config.background_text)
 
+    image_features_are_text = True  # patch features are means of category-text embeddings
+
     @property
     def name(self) -> str:
         return "label"

@@ -10,6 +10,7 @@ encoder's business (see :mod:`r2f.perception.label`).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections.abc import Sequence
@@ -90,7 +91,11 @@ class WorldModel:
         self.occupancy = OccupancyMap(cfg.mapping.occupancy)
         self.frontier_extractor = FrontierExtractor(cfg.mapping.frontier)
         self.regions = FrontierRegions(cfg.mapping.region, voxel_size=cfg.mapping.occupancy.voxel_size)
-        self.ray_frontiers = SemanticRayFrontiers(cfg.ray_frontiers)
+        rays = cfg.ray_frontiers
+        if rays.relevancy == "auto":
+            text_space = self.encoder.image_features_are_text
+            rays = dataclasses.replace(rays, relevancy="query" if text_space else "ray")
+        self.ray_frontiers = SemanticRayFrontiers(rays)
         tau_g = cfg.detector_tau_g if cfg.detector_tau_g is not None else self.encoder.thresholds.tau_g
         self.detector = GoalDetector(cfg.detector, tau_g=tau_g)
         self.value_map = ValueMap(cfg.value_map) if self.use_value_map else None
