@@ -84,4 +84,7 @@ def test_room_context_takes_r2f_to_the_bed_on_a_shorter_path_than_nearest_fronti
     assert nf["object_category"] == "bed"
     assert with_rooms["success"] and nf["success"]
     assert with_rooms["path_length"] < nf["path_length"] - 1.0, (with_rooms["path_length"], nf["path_length"])
-    assert with_rooms["path_length"] < without["path_length"], (with_rooms["path_length"], without["path_length"])
+    assert with_rooms["path_length"] < without["path_length"], (
+        with_rooms["path_length"],
+        without["path_length"],
+    )
