@@ -73,14 +73,25 @@ def scan_depth(depth):
 
 
 @_jit
-def _hits(depth, fx, fy, cx, cy, rot, t, inv_voxel, max_range, stride, vol, lo):
+def _hits(depth, fx, fy, cx, cy, rot, t, inv_voxel, max_range, z_inside, stride, vol, lo, ev, shift):
     """Mark the voxels holding the surface points of every ``stride``-th pixel with 1 in
-    the frame volume ``vol`` (voxel ``lo + (i, j, k)`` at ``vol[i, j, k]``).
+    the frame volume ``vol`` (voxel ``lo + (i, j, k)`` at ``vol[i, j, k]``), and their
+    blocks with 1 in ``ev`` (see :func:`evidence_shape`).
 
-    Returns (number of negative or -inf pixels, number of hits outside the volume)."""
+    ``z_inside``: the depth the volume was built for (:func:`frame_bounds`); a surface point
+    at depth ``d <= z_inside`` lies in the convex hull of the camera centre and the image
+    corners at that depth, at least one voxel inside the volume's faces, so only deeper
+    returns need the bounds test.
+
+    Returns (number of negative or -inf pixels, number of hits outside the volume,
+    largest finite depth of the pixels visited, 0 if none)."""
     h, w = depth.shape
     nx, ny, nz = vol.shape
     flat = vol.reshape(-1)
+    b0x = lo[0] >> shift
+    b0y = lo[1] >> shift
+    b0z = lo[2] >> shift
+    dmax = 0.0
     m2 = max_range * max_range
     check_range = max_range < np.inf
     xs = np.empty(w)
@@ -112,6 +123,8 @@ def _hits(depth, fx, fy, cx, cy, rot, t, inv_voxel, max_range, stride, vol, lo):
                 if d < 0.0:
                     neg += 1
                 continue
+            if d > dmax:
+                dmax = d
             xc = xs[u]
             if check_range and (xc * xc + yc * yc + 1.0) * d * d > m2:
                 continue
@@ -119,14 +132,21 @@ def _hits(depth, fx, fy, cx, cy, rot, t, inv_voxel, max_range, stride, vol, lo):
             fj = (r1 * xc + b1) * d + o1
             fk = (r2 * xc + b2) * d + o2
             # Bounds on the floats (int() of a huge value is undefined): 1 <= f < n + 1.
-            if fi >= 1.0 and fi < fnx and fj >= 1.0 and fj < fny and fk >= 1.0 and fk < fnz:
-                key = ((int(fi) - 1) * ny + int(fj) - 1) * nz + int(fk) - 1
+            if d <= z_inside or (
+                fi >= 1.0 and fi < fnx and fj >= 1.0 and fj < fny and fk >= 1.0 and fk < fnz
+            ):
+                ii = int(fi) - 1
+                jj = int(fj) - 1
+                kk = int(fk) - 1
+                key = (ii * ny + jj) * nz + kk
                 if key != last:  # neighbouring pixels mostly share a voxel
                     flat[key] = 1
+                    ev[((lo[0] + ii) >> shift) - b0x, ((lo[1] + jj) >> shift) - b0y,
+                       ((lo[2] + kk) >> shift) - b0z] = 1
                     last = key
             else:
                 outside += 1
-    return neg, outside
+    return neg, outside, dmax
 
 
 @_jit_inline
@@ -142,11 +162,21 @@ def _clip(lo_k, hi_k, g0, gk):
 
 
 @_jit
-def _projective_free(depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, vol, lo):
+def _projective_free(depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_far, vol, lo, ev, shift):
     """Mark with 2 the not-hit voxels of the frame volume whose centre lies in front of
-    the surface of the pixel it projects to (or within r_max of an out-of-range pixel)."""
+    the surface of the pixel it projects to (or within r_max of an out-of-range pixel),
+    and their blocks with 1 in ``ev``.
+
+    ``z_far`` bounds the camera depth of a free voxel centre (the largest finite depth or
+    ``r_max``, whichever is larger; ``inf`` when unknown): a voxel is free only in front
+    of a finite return, or within ``r_max`` (so ``z <= r_max``) of an out-of-range pixel,
+    so the columns are clipped there before any projection."""
     h, w = depth.shape
     nx, ny, nz = vol.shape
+    b0x = lo[0] >> shift
+    b0y = lo[1] >> shift
+    b0z = lo[2] >> shift
+    clip_far = z_far < np.inf
     r2max = r_max * r_max
     m2max = max_range * max_range
     c0 = (lo[2] + 0.5) * voxel - t[2]
@@ -167,6 +197,10 @@ def _projective_free(depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, vol
             k0, k1 = _clip(k0, k1, -(fx * x0 + (cx + 0.5 - w) * z0), -(fx * xk + (cx + 0.5 - w) * zk))
             k0, k1 = _clip(k0, k1, fy * y0 + (cy + 0.5) * z0, fy * yk + (cy + 0.5) * zk)
             k0, k1 = _clip(k0, k1, -(fy * y0 + (cy + 0.5 - h) * z0), -(fy * yk + (cy + 0.5 - h) * zk))
+            if clip_far:
+                k0, k1 = _clip(k0, k1, z_far - z0, -zk)  # z0 + zk * k <= z_far
+            bi = ((lo[0] + i) >> shift) - b0x
+            bj = ((lo[1] + j) >> shift) - b0y
             for k in range(max(k0, 0), min(k1, nz - 1) + 1):
                 z = z0 + zk * k
                 if z <= 1e-6:
@@ -190,6 +224,7 @@ def _projective_free(depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, vol
                     continue  # out-of-range ray: free only up to r_max
                 if vol[i, j, k] == 0:
                     vol[i, j, k] = 2
+                    ev[bi, bj, ((lo[2] + k) >> shift) - b0z] = 1
 
 
 @_jit
@@ -322,26 +357,147 @@ def apply_frame(vol, lo, fslots, logodds, stamp, stamp_value, shift, l_hit, l_mi
 
 
 @_jit
-def frame_projective(depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, hit_stride, vol, lo):
-    """Projective inverse sensor model of one frame into the frame volume.
+def frame_projective(
+    depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_inside, hit_stride, vol, lo, ev, shift
+):
+    """Projective inverse sensor model of one frame into the frame volume, and the
+    volume's blocks with evidence into ``ev`` (:func:`evidence_shape`, zeros on entry).
 
     Returns (negative pixels, hits outside the volume); when either is non-zero the
     volume is incomplete and must be discarded."""
-    neg, outside = _hits(depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, max_range, hit_stride, vol, lo)
+    neg, outside, dmax = _hits(
+        depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, max_range, z_inside, hit_stride, vol, lo, ev, shift
+    )
     if neg == 0 and outside == 0:
-        _projective_free(depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, vol, lo)
+        # dmax covers every pixel only with stride 1; otherwise no far clip.
+        z_far = max(dmax, r_max) if hit_stride == 1 else np.inf
+        _projective_free(depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_far, vol, lo, ev, shift)
     return neg, outside
 
 
 @_jit
-def frame_raycast(depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, stride, vol, lo):
-    """3D-DDA ray traversal of every ``stride``-th pixel of one frame into the frame volume.
+def frame_raycast(
+    depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_inside, stride, vol, lo, ev, shift
+):
+    """3D-DDA ray traversal of every ``stride``-th pixel of one frame into the frame volume,
+    and the blocks with evidence into ``ev`` as :func:`frame_projective`.
 
     Returns (negative pixels, hits outside the volume) as :func:`frame_projective`."""
-    neg, outside = _hits(depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, max_range, stride, vol, lo)
+    neg, outside, _ = _hits(
+        depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, max_range, z_inside, stride, vol, lo, ev, shift
+    )
     if neg == 0 and outside == 0:
         _raycast_free(depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, r_max, max_range, stride, vol, lo)
+        ev[:] = evidence_blocks(vol, lo, shift)
     return neg, outside
+
+
+@_jit
+def pose_defects(pose):
+    """(all finite, max |R^T R - I|, det R, max |last row - (0, 0, 0, 1)|) of a (4, 4) pose."""
+    for a in range(4):
+        for b in range(4):
+            if not math.isfinite(pose[a, b]):
+                return False, np.inf, 0.0, np.inf
+    ortho = 0.0
+    for a in range(3):
+        for b in range(3):
+            g = pose[0, a] * pose[0, b] + pose[1, a] * pose[1, b] + pose[2, a] * pose[2, b]
+            ortho = max(ortho, abs(g - (1.0 if a == b else 0.0)))
+    det = (
+        pose[0, 0] * (pose[1, 1] * pose[2, 2] - pose[1, 2] * pose[2, 1])
+        - pose[0, 1] * (pose[1, 0] * pose[2, 2] - pose[1, 2] * pose[2, 0])
+        + pose[0, 2] * (pose[1, 0] * pose[2, 1] - pose[1, 1] * pose[2, 0])
+    )
+    last = max(abs(pose[3, 0]), abs(pose[3, 1]), abs(pose[3, 2]), abs(pose[3, 3] - 1.0))
+    return True, ortho, det, last
+
+
+@_jit
+def frame_bounds(corner_rays, rot, t, zmax, voxel):
+    """Inclusive voxel-index AABB (lo, hi) of the view frustum truncated at depth ``zmax``:
+    the camera centre and the four image corners ``corner_rays`` (4, 2) (camera x / z,
+    y / z) at depth ``zmax``, widened by one voxel on every side."""
+    lo = np.empty(3, dtype=np.int64)
+    hi = np.empty(3, dtype=np.int64)
+    for a in range(3):
+        pmin = t[a]
+        pmax = t[a]
+        for c in range(4):
+            x = corner_rays[c, 0] * zmax
+            y = corner_rays[c, 1] * zmax
+            p = x * rot[a, 0] + y * rot[a, 1] + zmax * rot[a, 2] + t[a]
+            pmin = min(pmin, p)
+            pmax = max(pmax, p)
+        lo[a] = math.floor(pmin / voxel) - 1
+        hi[a] = math.floor(pmax / voxel) + 1
+    return lo, hi
+
+
+def evidence_shape(lo, hi, shift):
+    """Shape of the per-block evidence array of a frame volume over voxels [lo, hi]."""
+    return tuple(int((b >> shift) - (a >> shift) + 1) for a, b in zip(lo, hi, strict=True))
+
+
+@_jit
+def frame_slots(ev, b0, codes, cslots):
+    """Pool slots (ev.shape) of the frame's blocks: -1 without evidence, -2 with evidence
+    but not allocated yet; block (i, j, k) of ``ev`` is block ``b0 + (i, j, k)``.
+    Returns (slots, number of -2 entries)."""
+    out = np.full(ev.shape, -1, dtype=np.int64)
+    n_missing = 0
+    for i in range(ev.shape[0]):
+        for j in range(ev.shape[1]):
+            for k in range(ev.shape[2]):
+                if ev[i, j, k]:
+                    s = _find_slot(codes, cslots, b0[0] + i, b0[1] + j, b0[2] + k)
+                    if s < 0:
+                        s = -2
+                        n_missing += 1
+                    out[i, j, k] = s
+    return out, n_missing
+
+
+@_jit
+def apply_frame_blocks(vol, lo, fslots, logodds, stamp, stamp_value, shift, l_hit, l_miss, lmin, lmax):
+    """:func:`apply_frame` visiting only the blocks with a slot in ``fslots`` (the blocks
+    with evidence; -1 elsewhere). Returns the number of voxels updated (-1 if a slot is
+    invalid)."""
+    b = 1 << shift
+    mask = b - 1
+    nx, ny, nz = vol.shape
+    n = 0
+    for bi in range(fslots.shape[0]):
+        i0 = max((((lo[0] >> shift) + bi) << shift) - lo[0], 0)
+        i1 = min((((lo[0] >> shift) + bi + 1) << shift) - lo[0], nx)
+        for bj in range(fslots.shape[1]):
+            j0 = max((((lo[1] >> shift) + bj) << shift) - lo[1], 0)
+            j1 = min((((lo[1] >> shift) + bj + 1) << shift) - lo[1], ny)
+            for bk in range(fslots.shape[2]):
+                s = fslots[bi, bj, bk]
+                if s == -1:
+                    continue
+                if s < 0:
+                    return -1
+                k0 = max((((lo[2] >> shift) + bk) << shift) - lo[2], 0)
+                k1 = min((((lo[2] >> shift) + bk + 1) << shift) - lo[2], nz)
+                touched = False
+                for i in range(i0, i1):
+                    ix = lo[0] + i
+                    for j in range(j0, j1):
+                        iy = lo[1] + j
+                        for k in range(k0, k1):
+                            f = vol[i, j, k]
+                            if f == 0:
+                                continue
+                            loc = _local(ix, iy, lo[2] + k, shift, mask)
+                            lv = logodds[s, loc] + (l_hit if f == 1 else l_miss)
+                            logodds[s, loc] = min(max(lv, lmin), lmax)
+                            n += 1
+                            touched = True
+                if touched:
+                    stamp[s] = stamp_value
+    return n
 
 
 @_jit

@@ -99,6 +99,8 @@ class OccupancyMap:
         self.config = config if config is not None else OccupancyConfig()
         self._shift = int(self.config.block_size).bit_length() - 1
         self._b3 = self.config.block_size**3
+        self._corner_key: tuple[float, ...] | None = None
+        self._corner_rays = np.zeros((4, 2))
         self.clear()
 
     # ----------------------------------------------------------------- state
@@ -155,20 +157,24 @@ class OccupancyMap:
         """Slots (N,) of blocks (N, 3), allocating the missing ones (N unique blocks)."""
         slots = self.block_slots(bcoords)
         miss = slots < 0
-        n_new = int(miss.sum())
-        if n_new:
-            cap = self._logodds.shape[0]
-            if self._n + n_new > cap:
-                self._grow_pool(max(self._n + n_new, int(cap * 1.5) + 64))
-            new = np.arange(self._n, self._n + n_new, dtype=np.int64)
-            self._coords[new] = bcoords[miss]
-            slots[miss] = new
-            self._n += n_new
-            codes = np.concatenate([self._codes, _codes(bcoords[miss])])
-            cs = np.concatenate([self._cslots, new])
-            order = np.argsort(codes, kind="stable")
-            self._codes, self._cslots = codes[order], cs[order]
+        if miss.any():
+            slots[miss] = self._allocate_new(bcoords[miss])
         return slots
+
+    def _allocate_new(self, bcoords: NDArray[np.int64]) -> NDArray[np.int64]:
+        """Slots (N,) of new blocks (N, 3), none of them allocated yet, in the given order."""
+        n_new = len(bcoords)
+        cap = self._logodds.shape[0]
+        if self._n + n_new > cap:
+            self._grow_pool(max(self._n + n_new, int(cap * 1.5) + 64))
+        new = np.arange(self._n, self._n + n_new, dtype=np.int64)
+        self._coords[new] = bcoords
+        self._n += n_new
+        codes = np.concatenate([self._codes, _codes(bcoords)])
+        cs = np.concatenate([self._cslots, new])
+        order = np.argsort(codes, kind="stable")
+        self._codes, self._cslots = codes[order], cs[order]
+        return new
 
     def observed_voxel_count(self) -> int:
         """Number of voxels with any evidence (log-odds not exactly 0)."""
@@ -286,20 +292,26 @@ class OccupancyMap:
         )
         frame = K.frame_projective if c.method == "projective" else K.frame_raycast
         stride = int(c.hit_stride if c.method == "projective" else c.ray_stride)
+        shift = self._shift
         # Out-of-range rays reach z <= free_range; finite returns usually do too (a
         # simulator writes inf beyond r_max). If some land deeper, redo with the deepest.
         zmax = free_range
         for _attempt in range(2):
             lo, hi = self._frustum_voxel_bounds(intrinsics, rot, t, zmax)
-            _codes(np.stack([lo, hi]) >> self._shift)  # range check before any change
-            n_vox = int(np.prod(hi - lo + 1))
+            if (lo.min() >> shift) < -K.CODE_OFFSET or (hi.max() >> shift) >= K.CODE_OFFSET:
+                raise ValueError(
+                    "position too far from the origin for the block index (beyond +-2**20 blocks)"
+                )
+            shape = (int(hi[0] - lo[0] + 1), int(hi[1] - lo[1] + 1), int(hi[2] - lo[2] + 1))
+            n_vox = shape[0] * shape[1] * shape[2]
             if n_vox > self._MAX_FRAME_VOXELS:
                 raise ValueError(
                     f"depth returns reach {zmax:.1f} m: the frame would span {n_vox} voxels; "
                     "set OccupancyConfig.max_integration_range to bound it"
                 )
-            vol = np.zeros(tuple(int(v) for v in hi - lo + 1), dtype=np.uint8)
-            neg, outside = frame(*geo, stride, vol, lo)
+            vol = np.zeros(shape, dtype=np.uint8)
+            ev = np.zeros(K.evidence_shape(lo, hi, shift), dtype=np.uint8)
+            neg, outside = frame(*geo, float(zmax), stride, vol, lo, ev, shift)
             if neg:
                 raise ValueError(
                     f"depth has {neg} negative (or -inf) pixels; depth must be >= 0, inf or nan"
@@ -310,15 +322,17 @@ class OccupancyMap:
             zmax = max(free_range, min(dmax, max_range)) * (1.0 + 1e-6) + c.voxel_size
         else:  # pragma: no cover - the second volume holds every return by construction
             raise RuntimeError("occupancy map: returns outside the frame volume (bug)")
-        ev = K.evidence_blocks(vol, lo, self._shift)
-        nz = np.argwhere(ev)
-        if len(nz) == 0:
+        b0 = lo >> shift
+        fslots, n_missing = K.frame_slots(ev, b0, self._codes, self._cslots)
+        if n_missing:
+            # New blocks get slots in C order of the frame's block grid.
+            new = np.argwhere(fslots == -2)
+            fslots[new[:, 0], new[:, 1], new[:, 2]] = self._allocate_new(new + b0)
+        elif not ev.any():
             return 0
-        fslots = np.full(ev.shape, -1, dtype=np.int64)
-        fslots[nz[:, 0], nz[:, 1], nz[:, 2]] = self._allocate(nz + (lo >> self._shift))
         stamp_value = self.update_count + 1
-        n = K.apply_frame(
-            vol, lo, fslots, self._logodds, self._stamp, stamp_value, self._shift,
+        n = K.apply_frame_blocks(
+            vol, lo, fslots, self._logodds, self._stamp, stamp_value, shift,
             np.float32(c.log_odds_hit), np.float32(c.log_odds_miss),
             np.float32(c.log_odds_min), np.float32(c.log_odds_max),
         )
@@ -349,29 +363,28 @@ class OccupancyMap:
         p = np.asarray(pose, dtype=np.float64)
         if p.shape != (4, 4):
             raise ValueError(f"pose must be a 4x4 camera-to-world matrix, got shape {p.shape}")
-        if not np.all(np.isfinite(p)):
+        finite, ortho, det, last_row = K.pose_defects(p)
+        if not finite:
             raise ValueError("pose contains non-finite values")
-        rot = np.ascontiguousarray(p[:3, :3])
-        ortho = float(np.abs(rot.T @ rot - np.eye(3)).max())
-        if ortho > 1e-4 or np.linalg.det(rot) < 0 or np.abs(p[3] - (0.0, 0.0, 0.0, 1.0)).max() > 1e-9:
+        if ortho > 1e-4 or det < 0 or last_row > 1e-9:
             raise ValueError("pose is not a rigid transform (rotation not orthonormal or bad last row)")
+        rot = np.ascontiguousarray(p[:3, :3])
         return np.ascontiguousarray(d, dtype=np.float32), rot, np.ascontiguousarray(p[:3, 3])
 
     def _frustum_voxel_bounds(
         self, intr: CameraIntrinsics, rot: NDArray[np.float64], t: NDArray[np.float64], zmax: float
     ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         """Inclusive voxel-index AABB of the view frustum truncated at depth ``zmax``."""
-        us = np.array([-0.5, intr.width - 0.5])
-        vs = np.array([-0.5, intr.height - 0.5])
-        uu, vv = np.meshgrid(us, vs)
-        x = (uu.ravel() - intr.cx) / intr.fx * zmax
-        y = (vv.ravel() - intr.cy) / intr.fy * zmax
-        corners = np.stack([x, y, np.full(4, zmax)], axis=-1) @ rot.T + t
-        pts = np.vstack([corners, t[None]])
-        s = self.voxel_size
-        lo = np.floor(pts.min(axis=0) / s).astype(np.int64) - 1
-        hi = np.floor(pts.max(axis=0) / s).astype(np.int64) + 1
-        return lo, hi
+        key = (intr.width, intr.height, intr.fx, intr.fy, intr.cx, intr.cy)
+        if self._corner_key != key:
+            us = np.array([-0.5, intr.width - 0.5])
+            vs = np.array([-0.5, intr.height - 0.5])
+            uu, vv = np.meshgrid(us, vs)
+            self._corner_rays = np.stack(
+                [(uu.ravel() - intr.cx) / intr.fx, (vv.ravel() - intr.cy) / intr.fy], axis=-1
+            )
+            self._corner_key = key
+        return K.frame_bounds(self._corner_rays, rot, t, float(zmax), float(self.voxel_size))
 
     def _grow_pool(self, cap: int) -> None:
         n = self.n_blocks
