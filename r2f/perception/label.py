@@ -40,6 +40,7 @@ import logging
 import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numba as nb
 import numpy as np
@@ -88,21 +89,51 @@ class LabelEncoderConfig:
 
 
 @nb.njit(cache=True, nogil=True)
-def _patch_row_counts(sem, lut, cells, n_cells, n_rows):
-    """(n_cells, n_rows) int64 pixel counts of each embedding-table row in each patch cell, the
-    row of pixel ``p`` being ``lut[sem[p] + 1]``; None when a pixel's id is outside the table
-    or not resolved yet (the caller resolves it and calls again)."""
-    counts = np.zeros((n_cells, n_rows), dtype=np.int64)
+def _patch_row_weights(sem, lut, cell_rows, cell_cols, gw, n_cells, n_rows):
+    """Pixel counts of the embedding-table rows used by an (H, W) id image, per patch cell.
+
+    The row of pixel ``(v, u)`` is ``lut[sem[v, u] + 1]``; its cell is
+    ``cell_rows[v] * gw + cell_cols[u]``. Returns (ok, counts, used): ``used`` the rows that
+    occur, increasing, and ``counts`` (n_cells, len(used)) float32 (exact integers), i.e.
+    ``full_counts[:, used]``; ``ok`` is False when a pixel's id is outside the table or not
+    resolved yet (the caller resolves it and takes the general path)."""
+    h, w = sem.shape
+    full = np.zeros((n_cells, n_rows), dtype=np.int32)
     n_lut = lut.shape[0]
-    for p in range(sem.shape[0]):
-        i = sem[p] + 1
-        if i < 0 or i >= n_lut:
-            return None
-        r = lut[i]
-        if r < 0:
-            return None
-        counts[cells[p], r] += 1
-    return counts
+    for v in range(h):
+        base = cell_rows[v] * gw
+        for u in range(w):
+            i = sem[v, u] + 1
+            if i < 0 or i >= n_lut:
+                return False, np.zeros((0, 0), dtype=np.float32), np.zeros(0, dtype=np.int64)
+            r = lut[i]
+            if r < 0:
+                return False, np.zeros((0, 0), dtype=np.float32), np.zeros(0, dtype=np.int64)
+            full[base + cell_cols[u], r] += 1
+    seen = np.zeros(n_rows, dtype=np.bool_)
+    for c in range(n_cells):
+        for r in range(n_rows):
+            if full[c, r]:
+                seen[r] = True
+    used = np.flatnonzero(seen)
+    out = np.empty((n_cells, used.shape[0]), dtype=np.float32)
+    for c in range(n_cells):
+        for k in range(used.shape[0]):
+            out[c, k] = full[c, used[k]]
+    return True, out, used
+
+
+_BLAS_CONTROLLER: Any = None
+
+
+def _one_blas_thread() -> Any:
+    """Context that runs BLAS calls on one thread (the previous limits are restored after)."""
+    global _BLAS_CONTROLLER
+    if _BLAS_CONTROLLER is None:
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS_CONTROLLER = ThreadpoolController().select(user_api="blas")
+    return _BLAS_CONTROLLER.limit(limits=1)
 
 
 _CAMEL = re.compile(r"[A-Z]+(?=[A-Z][a-z])|[A-Z]?[a-z]+|[A-Z]+|\d+")
@@ -154,7 +185,7 @@ class LabelEncoder(DenseEncoder):
         self._lut = np.full(1, -1, dtype=np.int64)  # instance id + 1 -> row (-1: unresolved)
         self._table = np.zeros((0, self.dim), dtype=np.float32)
         self._text_rows: dict[str, int] = {}
-        self._cells: dict[tuple[int, int], tuple[int, int, NDArray[np.int64]]] = {}
+        self._cells: dict[tuple[int, int], tuple[int, int, NDArray[np.int64], NDArray[np.int64]]] = {}
         self._rng = np.random.default_rng(self.config.seed)
         self._background_row = self._row_for_text(self.config.background_text)
 
@@ -241,14 +272,15 @@ class LabelEncoder(DenseEncoder):
             self._id_rows[inst] = row
         return row
 
-    def _cell_index(self, h_img: int, w_img: int) -> tuple[int, int, NDArray[np.int64]]:
+    def _cell_index(self, h_img: int, w_img: int) -> tuple[int, int, NDArray[np.int64], NDArray[np.int64]]:
+        """(gh, gw, patch-grid row of each image row, patch-grid column of each image column)."""
         key = (h_img, w_img)
         if key not in self._cells:
             p = self.config.patch_size
             gh, gw = max(1, round(h_img / p)), max(1, round(w_img / p))
             rows = (np.arange(h_img, dtype=np.int64) * gh) // h_img
             cols = (np.arange(w_img, dtype=np.int64) * gw) // w_img
-            self._cells[key] = (gh, gw, (rows[:, None] * gw + cols[None, :]).reshape(-1))
+            self._cells[key] = (gh, gw, rows, cols)
         return self._cells[key]
 
     # -- encoding ----------------------------------------------------------
@@ -288,17 +320,24 @@ class LabelEncoder(DenseEncoder):
         if semantic.ndim != 2:
             raise ValueError(f"semantic must be (H, W), got {semantic.shape}")
         hi, wi = semantic.shape
-        gh, gw, cells = self._cell_index(hi, wi)
-        flat = np.ascontiguousarray(semantic.reshape(-1), dtype=np.int64)
+        gh, gw, cell_rows, cell_cols = self._cell_index(hi, wi)
+        sem = semantic if semantic.dtype in (np.int32, np.int64) else semantic.astype(np.int64)
         # One pass over the pixels when every id is already in the lookup table (the usual
         # case after the first frames); otherwise resolve the new ids first.
-        counts = _patch_row_counts(flat, self._lut, cells, gh * gw, len(self._table))
-        if counts is None:
+        ok, weights, used = _patch_row_weights(
+            np.ascontiguousarray(sem), self._lut, cell_rows, cell_cols, gw, gh * gw, len(self._table)
+        )
+        if not ok:
             rows = self._pixel_rows(semantic)
             n_rows = len(self._table)
+            cells = (cell_rows[:, None] * gw + cell_cols[None, :]).reshape(-1)
             counts = np.bincount(cells * n_rows + rows, minlength=gh * gw * n_rows).reshape(gh * gw, n_rows)
-        used = np.flatnonzero(counts.any(axis=0))
-        feats = counts[:, used].astype(np.float32) @ self._table[used]  # (cells, D)
+            used = np.flatnonzero(counts.any(axis=0))
+            weights = counts[:, used].astype(np.float32)
+        # The product is small (cells x used rows x 384): BLAS threads only add hand-off and
+        # spinning (measured 10x the single-thread CPU time), and give the same result.
+        with _one_blas_thread():
+            feats = weights @ self._table[used]  # (cells, D)
         if self.config.noise_std > 0:
             feats = l2_normalize(feats)
             sd = self.config.noise_std / np.sqrt(self.dim)

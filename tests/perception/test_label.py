@@ -210,3 +210,23 @@ def test_known_id_fast_path_matches_the_bincount_path_and_a_brute_force_mean(
             m = np.mean(emb, axis=0)
             ref[r, c] = m / np.linalg.norm(m)
     np.testing.assert_allclose(again, ref, atol=1e-5)
+
+
+def test_id_image_dtype_and_layout_do_not_change_features(text_model: MiniLMTextModel) -> None:
+    """int32 (the renderer's), int64, int16 and non-contiguous id images give the same features,
+    and the one-thread BLAS section leaves the process's BLAS thread limit as it was."""
+    from threadpoolctl import threadpool_info
+
+    rng = np.random.default_rng(5)
+    cats = {i: name for i, name in enumerate(["Wall", "Floor", "Sofa", "Bed"])}
+    sem64 = np.kron(rng.integers(-1, len(cats), size=(15, 20)), np.ones((16, 16), dtype=np.int64))
+    enc = LabelEncoder(category_of=cats, text_model=text_model)
+    enc.encode_semantic(sem64)  # resolve every id
+    before = [(i["filepath"], i["num_threads"]) for i in threadpool_info() if i["user_api"] == "blas"]
+    ref = enc.encode_semantic(sem64)
+    wide = np.zeros((240, 640), dtype=np.int32)
+    wide[:, ::2] = sem64
+    for sem in (sem64.astype(np.int32), wide[:, ::2], sem64.astype(np.int16)):
+        np.testing.assert_array_equal(enc.encode_semantic(np.asarray(sem)), ref)
+    after = [(i["filepath"], i["num_threads"]) for i in threadpool_info() if i["user_api"] == "blas"]
+    assert after == before
