@@ -57,11 +57,13 @@ def _fill_polygon(
     tol: float,
     inv_z: NDArray[np.float64],
     tri_id: NDArray[np.int32],
+    edges: NDArray[np.float64],
 ) -> None:
     """Z-test and write every pixel centre inside the convex polygon ``(pu, pv)[:n]``.
 
     ``1 / z = a_u * u + a_v * v + a_c`` over the polygon; a pixel takes the
-    triangle ``tri`` where that exceeds the stored inverse depth.
+    triangle ``tri`` where that exceeds the stored inverse depth. ``edges`` is (4, 4)
+    scratch for the polygon's non-horizontal edges.
     """
     h, w = inv_z.shape
     area2 = 0.0
@@ -77,22 +79,31 @@ def _fill_polygon(
     s = 1.0 if area2 > 0.0 else -1.0
     r0 = max(math.ceil(vmin - tol), 0)
     r1 = min(math.floor(vmax + tol), h - 1)
+    # Per edge, once per polygon (not per row): start point, slope and side. Horizontal
+    # edges bound the row range, not the span, and are left out.
+    m = 0
+    for i in range(n):
+        j = (i + 1) % n
+        dv = pv[j] - pv[i]
+        if dv == 0.0:
+            continue
+        # Canonical end-point order so both triangles sharing the edge get the same crossing.
+        if pv[i] < pv[j] or (pv[i] == pv[j] and pu[i] < pu[j]):
+            ou, ov, eu, ev = pu[i], pv[i], pu[j], pv[j]
+        else:
+            ou, ov, eu, ev = pu[j], pv[j], pu[i], pv[i]
+        edges[m, 0] = ou
+        edges[m, 1] = ov
+        edges[m, 2] = (eu - ou) / (ev - ov)
+        # Interior: s * cross(edge, p - start) >= 0; its u coefficient is -s * dv.
+        edges[m, 3] = 1.0 if s * dv < 0.0 else 0.0
+        m += 1
     for v in range(r0, r1 + 1):
         lo = 0.0
         hi = float(w - 1)
-        for i in range(n):
-            j = (i + 1) % n
-            dv = pv[j] - pv[i]
-            if dv == 0.0:
-                continue  # horizontal edge: bounds the row range, not the span
-            # Canonical end-point order so both triangles sharing the edge get the same crossing.
-            if pv[i] < pv[j] or (pv[i] == pv[j] and pu[i] < pu[j]):
-                ou, ov, eu, ev = pu[i], pv[i], pu[j], pv[j]
-            else:
-                ou, ov, eu, ev = pu[j], pv[j], pu[i], pv[i]
-            x = ou + (v - ov) * ((eu - ou) / (ev - ov))
-            # Interior: s * cross(edge, p - start) >= 0; its u coefficient is -s * dv.
-            if s * dv < 0.0:
+        for e in range(m):
+            x = edges[e, 0] + (v - edges[e, 1]) * edges[e, 2]
+            if edges[e, 3] != 0.0:
                 lo = max(lo, x - tol)
             else:
                 hi = min(hi, x + tol)
@@ -166,6 +177,7 @@ def rasterize_frame(
     pz = np.empty(3, np.float64)
     pu = np.empty(4, np.float64)
     pv = np.empty(4, np.float64)
+    edges = np.empty((4, 4), np.float64)
     for t in range(n_tri):
         i0, i1, i2 = triangles[t, 0], triangles[t, 1], triangles[t, 2]
         z0, z1, z2 = cam[i0, 2], cam[i1, 2], cam[i2, 2]
@@ -208,7 +220,7 @@ def rasterize_frame(
                 pu[n] = fx * xc / near + cx
                 pv[n] = fy * yc / near + cy
                 n += 1
-        _fill_polygon(pu, pv, n, a_u, a_v, a_c, t, edge_tol, inv_z, tri_id)
+        _fill_polygon(pu, pv, n, a_u, a_v, a_c, t, edge_tol, inv_z, tri_id, edges)
     for v in range(h):
         for u in range(w):
             k = tri_id[v, u]
