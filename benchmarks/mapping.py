@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from threadpoolctl import ThreadpoolController
 
 from r2f.mapping.config import MappingConfig
 from r2f.mapping.frontiers import FrontierExtractor
@@ -177,6 +178,11 @@ def run_mapping_benchmark(
     fe = FrontierExtractor(cfg.frontier)
     fr = FrontierRegions(cfg.region, voxel_size=oc.voxel_size)
     t_r2f, t_oct, t_front, c_r2f, c_oct = [], [], [], [], []
+    # One BLAS thread for the whole loop: OctoMap's point transforms are (N, 3) @ (3, 3)
+    # products, and with more threads OpenBLAS's workers keep spinning after each one,
+    # through the next r2f frame (measured: r2f CPU time twice its wall time, the spin
+    # competing with it for the second core). Neither side uses BLAS threads for work here.
+    blas_one = ThreadpoolController().select(user_api="blas").limit(limits=1)
     for k, (depth, pose) in enumerate(stream):
         c0, t0 = time.process_time(), time.perf_counter()
         omap.integrate(depth, intr, pose)
@@ -191,6 +197,7 @@ def run_mapping_benchmark(
             t3 = time.perf_counter()
             fr.update(fe.update(omap, floor_y), agent_position=pose[:3, 3] - np.array([0.0, 1.25, 0.0]))
             t_front.append(time.perf_counter() - t3)
+    blas_one.restore_original_limits()
     # Agreement on voxels observed by both maps.
     idx, lo = omap.observed_voxels()
     ours = omap.classify_log_odds(lo)
@@ -236,6 +243,7 @@ def run_mapping_benchmark(
         "octomap_cpu_ms_per_frame": round(1e3 * float(np.mean(c_oct)), 3),
         "speedup_cpu": round(float(np.sum(c_oct)) / max(float(np.sum(c_r2f)), 1e-9), 2),
         "octomap_discretize": octomap_discretize,
+        "blas_threads": 1,
         "speedup": round(oct_ms / r2f_ms, 2),
         "speedup_median": round(float(np.median(t_oct)) / float(np.median(t_r2f)), 2),
         "agreement": round(agreement, 4),
