@@ -26,6 +26,7 @@ import numpy as np
 
 _jit = nb.njit(cache=True, nogil=True)
 _jit_inline = nb.njit(cache=True, nogil=True, inline="always")
+_jit_parallel = nb.njit(cache=True, nogil=True, parallel=True)
 
 CODE_BITS = 21
 CODE_OFFSET = 1 << (CODE_BITS - 1)
@@ -73,7 +74,9 @@ def scan_depth(depth):
 
 
 @_jit
-def _hits(depth, fx, fy, cx, cy, rot, t, inv_voxel, max_range, z_inside, stride, vol, lo, ev, shift):
+def _hits(
+    depth, fx, fy, cx, cy, rot, t, inv_voxel, max_range, z_inside, stride, vol, lo, ev, shift, v_first, v_stop
+):
     """Mark the voxels holding the surface points of every ``stride``-th pixel with 1 in
     the frame volume ``vol`` (voxel ``lo + (i, j, k)`` at ``vol[i, j, k]``), and their
     blocks with 1 in ``ev`` (see :func:`evidence_shape`).
@@ -81,11 +84,11 @@ def _hits(depth, fx, fy, cx, cy, rot, t, inv_voxel, max_range, z_inside, stride,
     ``z_inside``: the depth the volume was built for (:func:`frame_bounds`); a surface point
     at depth ``d <= z_inside`` lies in the convex hull of the camera centre and the image
     corners at that depth, at least one voxel inside the volume's faces, so only deeper
-    returns need the bounds test.
+    returns need the bounds test. Only rows ``range(v_first, v_stop, stride)`` are visited.
 
     Returns (number of negative or -inf pixels, number of hits outside the volume,
     largest finite depth of the pixels visited, 0 if none)."""
-    h, w = depth.shape
+    w = depth.shape[1]
     nx, ny, nz = vol.shape
     flat = vol.reshape(-1)
     b0x = lo[0] >> shift
@@ -110,7 +113,7 @@ def _hits(depth, fx, fy, cx, cy, rot, t, inv_voxel, max_range, z_inside, stride,
     fnz = nz + 1.0
     neg = 0
     outside = 0
-    for v in range(0, h, stride):
+    for v in range(v_first, v_stop, stride):
         yc = (v - cy) / fy
         # World direction of pixel (u, v) is rot[:, 0] * xc + b (camera z = 1).
         b0 = (rot[0, 1] * yc + rot[0, 2]) * inv_voxel
@@ -162,7 +165,9 @@ def _clip(lo_k, hi_k, g0, gk):
 
 
 @_jit
-def _projective_free(depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_far, vol, lo, ev, shift):
+def _projective_free(
+    depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_far, vol, lo, ev, shift, i_first, i_stop
+):
     """Mark with 2 the not-hit voxels of the frame volume whose centre lies in front of
     the surface of the pixel it projects to (or within r_max of an out-of-range pixel),
     and their blocks with 1 in ``ev``.
@@ -170,9 +175,10 @@ def _projective_free(depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_f
     ``z_far`` bounds the camera depth of a free voxel centre (the largest finite depth or
     ``r_max``, whichever is larger; ``inf`` when unknown): a voxel is free only in front
     of a finite return, or within ``r_max`` (so ``z <= r_max``) of an out-of-range pixel,
-    so the columns are clipped there before any projection."""
+    so the columns are clipped there before any projection. Only the volume's slabs
+    ``vol[i_first:i_stop]`` are visited."""
     h, w = depth.shape
-    nx, ny, nz = vol.shape
+    ny, nz = vol.shape[1], vol.shape[2]
     b0x = lo[0] >> shift
     b0y = lo[1] >> shift
     b0z = lo[2] >> shift
@@ -183,7 +189,7 @@ def _projective_free(depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_f
     xk = rot[2, 0] * voxel
     yk = rot[2, 1] * voxel
     zk = rot[2, 2] * voxel
-    for i in range(nx):
+    for i in range(i_first, i_stop):
         cxw = (lo[0] + i + 0.5) * voxel - t[0]
         for j in range(ny):
             cyw = (lo[1] + j + 0.5) * voxel - t[1]
@@ -366,12 +372,49 @@ def frame_projective(
     Returns (negative pixels, hits outside the volume); when either is non-zero the
     volume is incomplete and must be discarded."""
     neg, outside, dmax = _hits(
-        depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, max_range, z_inside, hit_stride, vol, lo, ev, shift
+        depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, max_range, z_inside, hit_stride, vol, lo, ev, shift,
+        0, depth.shape[0],
     )
     if neg == 0 and outside == 0:
         # dmax covers every pixel only with stride 1; otherwise no far clip.
         z_far = max(dmax, r_max) if hit_stride == 1 else np.inf
-        _projective_free(depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_far, vol, lo, ev, shift)
+        _projective_free(
+            depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_far, vol, lo, ev, shift, 0, vol.shape[0]
+        )
+    return neg, outside
+
+
+@_jit_parallel
+def frame_projective_threads(
+    depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_inside, hit_stride, vol, lo, ev, shift, n_chunks
+):
+    """:func:`frame_projective` with the pixel rows and then the volume's slabs split into
+    ``n_chunks`` parts run on numba's threads. Every write stores a constant (1 or 2)
+    into a voxel or block flag, each thread's slabs are its own in the second pass, and the
+    second pass starts after the first has finished, so the volume is the serial one."""
+    h = depth.shape[0]
+    n_rows = (h + hit_stride - 1) // hit_stride
+    res = np.zeros((n_chunks, 3))
+    for c in nb.prange(n_chunks):
+        v_first = (c * n_rows // n_chunks) * hit_stride
+        v_stop = min(((c + 1) * n_rows // n_chunks) * hit_stride, h)
+        neg_c, out_c, dmax_c = _hits(
+            depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, max_range, z_inside, hit_stride, vol, lo, ev, shift,
+            v_first, v_stop,
+        )
+        res[c, 0] = neg_c
+        res[c, 1] = out_c
+        res[c, 2] = dmax_c
+    neg = int(res[:, 0].sum())
+    outside = int(res[:, 1].sum())
+    if neg == 0 and outside == 0:
+        z_far = max(res[:, 2].max(), r_max) if hit_stride == 1 else np.inf
+        nx = vol.shape[0]
+        for c in nb.prange(n_chunks):
+            _projective_free(
+                depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_far, vol, lo, ev, shift,
+                c * nx // n_chunks, (c + 1) * nx // n_chunks,
+            )
     return neg, outside
 
 
@@ -384,7 +427,8 @@ def frame_raycast(
 
     Returns (negative pixels, hits outside the volume) as :func:`frame_projective`."""
     neg, outside, _ = _hits(
-        depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, max_range, z_inside, stride, vol, lo, ev, shift
+        depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, max_range, z_inside, stride, vol, lo, ev, shift,
+        0, depth.shape[0],
     )
     if neg == 0 and outside == 0:
         _raycast_free(depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, r_max, max_range, stride, vol, lo)

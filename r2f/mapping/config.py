@@ -83,6 +83,12 @@ class OccupancyConfig:
     """``raycast``: traverse the rays of every ``ray_stride``-th pixel (in both
     directions). 4 at 640x480 is 4.4 cm pixel spacing at 3.5 m, under one voxel."""
 
+    parallel: bool = False
+    """``projective``: split the pixel rows and the frustum volume over numba's threads
+    (``numba.get_num_threads()``; evaluation workers get ``cores // workers``). The map is
+    the same either way. Off by default: on the shared 2-core development machine two
+    threads were not faster than one (benchmarks/RESULTS.md, issue 16)."""
+
     def __post_init__(self) -> None:
         if not (self.voxel_size > 0.0 and math.isfinite(self.voxel_size)):
             raise ValueError(f"voxel_size must be positive and finite, got {self.voxel_size}")

@@ -33,6 +33,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -290,7 +291,13 @@ class OccupancyMap:
             d, float(intrinsics.fx), float(intrinsics.fy), float(intrinsics.cx), float(intrinsics.cy),
             rot, t, float(c.voxel_size), float(free_range), float(max_range),
         )
-        frame = K.frame_projective if c.method == "projective" else K.frame_raycast
+        if c.method == "projective" and c.parallel:
+            n_chunks = numba.get_num_threads()
+
+            def frame(*args: Any) -> tuple[int, int]:
+                return K.frame_projective_threads(*args, n_chunks)  # type: ignore[call-arg]
+        else:
+            frame = K.frame_projective if c.method == "projective" else K.frame_raycast
         stride = int(c.hit_stride if c.method == "projective" else c.ray_stride)
         shift = self._shift
         # Out-of-range rays reach z <= free_range; finite returns usually do too (a

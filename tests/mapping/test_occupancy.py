@@ -135,9 +135,10 @@ def small_scene(n_frames: int = 2):
     return intr, frames
 
 
+@pytest.mark.parametrize("parallel", [False, True])
 @pytest.mark.parametrize("n_frames", [1, 3])
-def test_projective_matches_plain_python_reference(n_frames):
-    cfg = OccupancyConfig(r_max=1.5)
+def test_projective_matches_plain_python_reference(n_frames, parallel):
+    cfg = OccupancyConfig(r_max=1.5, parallel=parallel)
     intr, frames = small_scene(n_frames)
     m = OccupancyMap(cfg)
     for d, p in frames:
@@ -374,3 +375,32 @@ def test_set_log_odds_and_classify():
     assert m.observed_voxel_count() == 2
     with pytest.raises(ValueError):
         m.set_log_odds(idx, [1.0])
+
+
+@pytest.mark.parametrize("hit_stride", [1, 3])
+def test_threaded_integration_builds_the_serial_map(hit_stride):
+    """The threaded kernel (rows, then volume slabs, over numba's threads) gives the serial
+    map exactly: values, block slot order, change stamps and update counts; also with a hit
+    stride that does not divide the image height, and with returns beyond r_max (the
+    enlarged second volume)."""
+    import numba
+
+    intr = CameraIntrinsics.from_hfov(64, 47, 80.0)
+    cfgs = {p: OccupancyConfig(r_max=1.5, hit_stride=hit_stride, parallel=p) for p in (False, True)}
+    maps = {p: OccupancyMap(c) for p, c in cfgs.items()}
+    threads = numba.get_num_threads()
+    numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+    try:
+        for k in range(6):
+            pose = _pose([0.05 + 0.2 * k, 1.1, -0.1 * k], yaw=0.4 * k, pitch=0.1, roll=0.02)
+            d = render_box_room(intr, pose, (-1.9, 0.0, -2.3), (2.1, 2.4, 1.7), r_max=1.5 if k % 2 else 10.0,
+                                obstacles=[((0.2, 0.0, -0.9), (0.6, 0.7, -0.5))])
+            counts = [maps[p].integrate(d, intr, pose) for p in (False, True)]
+            assert counts[0] == counts[1] > 0
+    finally:
+        numba.set_num_threads(threads)
+    a, b = maps[False], maps[True]
+    assert a.update_count == b.update_count
+    np.testing.assert_array_equal(a.block_coords(), b.block_coords())
+    np.testing.assert_array_equal(a.block_log_odds(), b.block_log_odds())
+    np.testing.assert_array_equal(a.changed_blocks(2), b.changed_blocks(2))
