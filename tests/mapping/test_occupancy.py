@@ -404,3 +404,26 @@ def test_threaded_integration_builds_the_serial_map(hit_stride):
     np.testing.assert_array_equal(a.block_coords(), b.block_coords())
     np.testing.assert_array_equal(a.block_log_odds(), b.block_log_odds())
     np.testing.assert_array_equal(a.changed_blocks(2), b.changed_blocks(2))
+
+
+def test_frame_bounds_equal_the_numpy_frustum_corners():
+    """The numba frustum AABB equals the plain numpy one (camera centre and the four image
+    corners at depth zmax, floored, widened by one voxel) on random poses and depths."""
+    from scipy.spatial.transform import Rotation
+
+    intr = CameraIntrinsics.from_hfov(640, 480, 79.0)
+    m = OccupancyMap()
+    rng = np.random.default_rng(11)
+    for k in range(300):
+        rot = Rotation.random(random_state=k).as_matrix()
+        t = rng.normal(0.0, 30.0, 3)
+        zmax = float(rng.uniform(0.2, 12.0))
+        uu, vv = np.meshgrid([-0.5, intr.width - 0.5], [-0.5, intr.height - 0.5])
+        x = (uu.ravel() - intr.cx) / intr.fx * zmax
+        y = (vv.ravel() - intr.cy) / intr.fy * zmax
+        pts = np.vstack([np.stack([x, y, np.full(4, zmax)], axis=-1) @ rot.T + t, t[None]])
+        lo = np.floor(pts.min(axis=0) / S).astype(np.int64) - 1
+        hi = np.floor(pts.max(axis=0) / S).astype(np.int64) + 1
+        got_lo, got_hi = m._frustum_voxel_bounds(intr, np.ascontiguousarray(rot), t, zmax)
+        np.testing.assert_array_equal(got_lo, lo)
+        np.testing.assert_array_equal(got_hi, hi)
