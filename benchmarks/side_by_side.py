@@ -6,7 +6,9 @@ this tree's; each round alternates which side runs first, so both see the same m
 
 * ``mapping``: :meth:`OccupancyMap.integrate` on the mapping benchmark's frames
   (:func:`benchmarks.mapping.render_stream`), frame by frame; asserts identical maps (values,
-  block slot order, change stamps, update counts) after every round.
+  block slot order, change stamps, update counts) after every round. ``--parallel``: this
+  tree's threaded kernel (``OccupancyConfig.parallel``) as "new" against this tree's serial
+  one as "old" (CPU times then count the calling thread only).
 * ``label``: :meth:`LabelEncoder.encode_semantic` on the semantic frames of the demo episode
   (the frames ``r2f bench step`` sees); asserts identical features.
 * ``raster``: :meth:`Rasterizer.render` on that episode's camera poses; asserts identical rgb,
@@ -85,7 +87,7 @@ def _ratio(res: dict[str, dict[str, float]]) -> dict[str, float]:
     }
 
 
-def bench_mapping(old_tree: Path, rounds: int, frames: int) -> dict[str, Any]:
+def bench_mapping(old_tree: Path, rounds: int, frames: int, parallel: bool = False) -> dict[str, Any]:
     from benchmarks.mapping import render_stream
     from r2f.mapping.config import OccupancyConfig
     from r2f.mapping.occupancy import OccupancyMap
@@ -99,11 +101,14 @@ def bench_mapping(old_tree: Path, rounds: int, frames: int) -> dict[str, Any]:
     )
     intr, stream, _ = render_stream(frames)
     cfg = OccupancyConfig()
-    for cls in (old.OccupancyMap, OccupancyMap):  # compile / load the numba caches
-        cls(cfg).integrate(stream[0][0], intr, stream[0][1])
+    new_cfg = OccupancyConfig(parallel=parallel)
+    # --parallel: this tree's threaded kernel against this tree's serial one.
+    old_cls = OccupancyMap if parallel else old.OccupancyMap
+    for m in (old_cls(cfg), OccupancyMap(new_cfg)):  # compile / load the numba caches
+        m.integrate(stream[0][0], intr, stream[0][1])
     timings: dict[str, dict[str, list[float]]] = {"old": {"w": [], "c": []}, "new": {"w": [], "c": []}}
     for r in range(rounds):
-        maps = {"old": old.OccupancyMap(cfg), "new": OccupancyMap(cfg)}
+        maps = {"old": old_cls(cfg), "new": OccupancyMap(new_cfg)}
         calls = {k: (lambda i, m=m: m.integrate(stream[i][0], intr, stream[i][1])) for k, m in maps.items()}
         if r % 2:
             calls = dict(reversed(list(calls.items())))
@@ -212,6 +217,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--rounds", type=int, default=4)
     ap.add_argument("--frames", type=int, default=120)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--parallel", action="store_true", help="new side: OccupancyConfig(parallel=True)")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, stream=sys.stderr)
     what = [w for w in a.what.split(",") if w]
@@ -220,7 +226,7 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"--what takes mapping,label,raster (got {sorted(bad)}); --rounds >= 1")
     out: dict[str, Any] = {"load_start": os.getloadavg()[0]}
     if "mapping" in what:
-        out["mapping"] = bench_mapping(a.old_tree, a.rounds, a.frames)
+        out["mapping"] = bench_mapping(a.old_tree, a.rounds, a.frames, a.parallel)
     if "label" in what or "raster" in what:
         sems, poses, enc, ren = _demo_frames()
         if "label" in what:
