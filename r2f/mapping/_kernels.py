@@ -13,7 +13,7 @@ Storage layout shared by the kernels:
 
 Integration first writes one frame's evidence into a dense uint8 scratch volume
 over the frustum's bounding box (1 = hit, 2 = passed; hit wins), the caller then
-allocates the blocks that received evidence, and :func:`apply_frame` adds it
+allocates the blocks that received evidence, and :func:`apply_frame_blocks` adds it
 block by block, so the hot loops never touch the hash table.
 """
 
@@ -330,39 +330,6 @@ def evidence_blocks(vol, lo, shift):
 
 
 @_jit
-def apply_frame(vol, lo, fslots, logodds, stamp, stamp_value, shift, l_hit, l_miss, lmin, lmax):
-    """Add the frame volume's evidence (1 = hit, 2 = miss) to the pool; ``fslots`` holds the
-    slot of every block of the volume (-1 only for blocks without evidence).
-    Returns the number of voxels updated (-1 if a block with evidence had no slot)."""
-    mask = (1 << shift) - 1
-    nx, ny, nz = vol.shape
-    b0x = lo[0] >> shift
-    b0y = lo[1] >> shift
-    b0z = lo[2] >> shift
-    n = 0
-    for i in range(nx):
-        ix = lo[0] + i
-        bi = (ix >> shift) - b0x
-        for j in range(ny):
-            iy = lo[1] + j
-            bj = (iy >> shift) - b0y
-            for k in range(nz):
-                f = vol[i, j, k]
-                if f == 0:
-                    continue
-                iz = lo[2] + k
-                s = fslots[bi, bj, (iz >> shift) - b0z]
-                if s < 0:
-                    return -1
-                loc = _local(ix, iy, iz, shift, mask)
-                lv = logodds[s, loc] + (l_hit if f == 1 else l_miss)
-                logodds[s, loc] = min(max(lv, lmin), lmax)
-                stamp[s] = stamp_value
-                n += 1
-    return n
-
-
-@_jit
 def frame_projective(
     depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_inside, hit_stride, vol, lo, ev, shift
 ):
@@ -504,9 +471,9 @@ def frame_slots(ev, b0, codes, cslots):
 
 @_jit
 def apply_frame_blocks(vol, lo, fslots, logodds, stamp, stamp_value, shift, l_hit, l_miss, lmin, lmax):
-    """:func:`apply_frame` visiting only the blocks with a slot in ``fslots`` (the blocks
-    with evidence; -1 elsewhere). Returns the number of voxels updated (-1 if a slot is
-    invalid)."""
+    """Add the frame volume's evidence (1 = hit, 2 = miss) to the pool, visiting only the
+    blocks with a slot in ``fslots`` (the blocks with evidence; -1 elsewhere), and stamp them.
+    Returns the number of voxels updated (-1 if a slot is invalid)."""
     b = 1 << shift
     mask = b - 1
     nx, ny, nz = vol.shape
