@@ -105,7 +105,8 @@ class Observation:
             raise ValueError("pose must be a finite 4x4 camera-to-world matrix")
         if self.semantic is not None and self.semantic.shape != (h, w):
             raise ValueError(f"semantic shape {self.semantic.shape} does not match {(h, w)}")
-        if np.any(np.isneginf(self.depth)) or np.any(self.depth[np.isfinite(self.depth)] < 0):
+        # One comparison pass: -inf and negative values are < 0, nan and +inf are not.
+        if np.any(self.depth < 0):
             raise ValueError("depth has negative values")
 
 
