@@ -578,9 +578,13 @@ def compare(
     json_out: Annotated[bool, typer.Option("--json", help="Print the comparison as JSON.")] = False,
     resamples: Annotated[int, typer.Option(help="Bootstrap resamples.")] = 2000,
     seed: Annotated[int, typer.Option(help="Bootstrap seed.")] = 0,
+    common: Annotated[
+        bool, typer.Option("--common", help="Compare only the episodes both folders hold.")
+    ] = False,
 ) -> None:
     """Run B against run A on the same episodes: SR, SPL, paired 95% intervals of B - A, wins /
-    losses / ties, outcome transitions and the most different episodes with their replay commands."""
+    losses / ties, outcome transitions and the most different episodes with their replay commands.
+    Different episode sets are refused unless --common."""
     import json
 
     from r2f.report.compare import CompareConfig, compare_folders, format_comparison
@@ -588,7 +592,9 @@ def compare(
 
     _check(lambda: _check_dir(dir_a, "DIR_A"), lambda: _check_dir(dir_b, "DIR_B"))
     try:
-        config = CompareConfig(bootstrap=BootstrapConfig(n_resamples=resamples, seed=seed))
+        config = CompareConfig(
+            bootstrap=BootstrapConfig(n_resamples=resamples, seed=seed), common_only=common
+        )
         result = compare_folders(dir_a, dir_b, config)
     except (OSError, ValueError) as e:
         _fail(str(e))

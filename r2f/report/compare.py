@@ -43,6 +43,9 @@ class CompareConfig:
     """How many of the most different episodes are listed."""
     examples_in_error: int = 5
     """Episode keys named in a mismatch error, per side."""
+    common_only: bool = False
+    """Compare only the episodes both runs hold (e.g. a ``--limit`` run against a full run)
+    instead of refusing different episode sets; SR and SPL of each side are then over those."""
 
 
 def _keys(run: RunData) -> set[tuple[str, str]]:
@@ -114,6 +117,14 @@ def compare_folders(dir_a: Path, dir_b: Path, config: CompareConfig = CompareCon
         ValueError: when a folder is not an evaluation folder.
     """
     a, b = load_run(Path(dir_a)), load_run(Path(dir_b))
+    if config.common_only:
+        common = _keys(a) & _keys(b)
+        if not common:
+            raise EpisodeSetMismatch(f"{a.folder} and {b.folder} have no episode in common")
+        for run in (a, b):
+            run.records = [
+                r for r in run.records if (str(r.get("scene_id")), str(r.get("episode_id"))) in common
+            ]
     _check_same_episodes(a, b, config)
     paired: PairedComparison = compare_runs(a.records, b.records, config.bootstrap)
 

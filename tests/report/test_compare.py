@@ -126,3 +126,21 @@ def test_mismatched_episode_sets_are_refused(tmp_path: Path) -> None:
     assert "different episode sets (8 vs 7 episodes)" in r.output
     r = CliRunner().invoke(app, ["compare", str(a), str(tmp_path / "nothing")])
     assert r.exit_code == 2 and "not an existing folder" in r.output
+
+
+def test_common_only_pairs_the_shared_episodes(tmp_path: Path) -> None:
+    """``--common``: a run of the first 6 episodes against a run of all 8 pairs those 6 only."""
+    spl_a = [0.5, 0.4, 0.3, 0.2, 0.1, 0.0, 0.9, 0.9]
+    spl_b = [0.6, 0.5, 0.4, 0.3, 0.2, 0.1]
+    a = _write(tmp_path / "a", _records(spl_a, ["success"] * 8))
+    b = _write(tmp_path / "b", _records(spl_b, ["success"] * 6))
+    res = compare_folders(a, b, CompareConfig(common_only=True))
+    assert res["a"]["episodes"] == 6 and res["b"]["episodes"] == 6
+    assert res["a"]["spl"] == pytest.approx(np.mean(spl_a[:6]))
+    assert res["difference"]["spl"]["difference"]["estimate"] == pytest.approx(0.1)
+    r = CliRunner().invoke(app, ["compare", str(a), str(b), "--common"])
+    assert r.exit_code == 0 and "(6 episodes)" in r.output
+    disjoint = [dict(r, episode_id="x" + r["episode_id"]) for r in _records(spl_b, ["success"] * 6)]
+    c = _write(tmp_path / "c", disjoint)
+    with pytest.raises(EpisodeSetMismatch, match="no episode in common"):
+        compare_folders(a, c, CompareConfig(common_only=True))
