@@ -20,7 +20,7 @@ import numpy as np
 from r2f.agent import Agent
 from r2f.config import ExperimentConfig
 from r2f.eval.episodes import resolve_scene_ref
-from r2f.eval.metrics import EpisodeMetrics, MetricsConfig
+from r2f.eval.metrics import EpisodeMetrics, MetricsConfig, phase_steps
 from r2f.eval.outcomes import GoalVisibility, classify_outcome, goal_semantic_ids, recent_travel
 from r2f.eval.report import STEP_PHASES, STEP_TOTALS
 from r2f.eval.validation import PlausibilityConfig, check_episode_geodesic, load_plausible_scene
@@ -190,6 +190,7 @@ def run_episode(
         goal_seen=visibility.seen,
         recent_travel_m=recent_travel(metrics.positions, outcome_cfg.stuck_window),
     )
+    record.update(phase_steps(agent.policy.trace.modes))
     record["outcome"] = classify_outcome(record, metrics_config.success_radius, outcome_cfg)
     if not math.isfinite(record.get("episode_s") or 0.0):
         record["episode_s"] = None

@@ -16,7 +16,13 @@ VLN: the target is one instance that has at least one *distractor* (an
 instance of the same category elsewhere in the house) and at least one
 *distinctive landmark*: an object type within ``landmark_radius`` of the
 target that no distractor has within the same radius. The instruction names
-the target and up to three distinctive landmarks in one of several phrasings.
+the target and 1-4 distinctive landmarks. ``EpisodeGenConfig.phrasing`` picks how:
+``"natural"`` (default) composes people's phrasings from parts: a leading verb or none,
+a / an / the / no article, a relation ("near", "located close to", "by", "beside",
+"in front of", ...) on its own or in a relative clause ("that is next to"), and
+comma lists with "and"; small objects (down to ``min_landmark_size``) count as
+landmarks, and a landmark type with several instances near the target is named in
+the plural ("the chairs"). ``"templates"`` uses the fixed :data:`INSTRUCTION_TEMPLATES`.
 """
 
 from __future__ import annotations
@@ -132,6 +138,84 @@ INSTRUCTION_TEMPLATES: tuple[_Template, ...] = (
 )
 """VLN instruction phrasings; ``{l_list}`` takes 1-3 landmarks, ``{l1}``/``{l2}`` exactly those."""
 
+NATURAL_VERBS: tuple[str, ...] = (
+    "",
+    "go to",
+    "find",
+    "walk to",
+    "navigate to",
+    "head to",
+    "take me to",
+    "move to",
+    "search for",
+    "locate",
+    "I want to go to",
+    "can you find",
+)
+"""Leading verbs of ``"natural"`` phrasings ("" = none: a bare noun phrase)."""
+
+NATURAL_RELATIONS: tuple[str, ...] = (
+    "near",
+    "close to",
+    "next to",
+    "by",
+    "beside",
+    "in front of",
+    "located near",
+    "located close to",
+    "located next to",
+    "located by",
+    "located beside",
+    "that is near",
+    "that is next to",
+    "that is close to",
+    "which is beside",
+    "which is by",
+    "that's near",
+    "that is located near",
+    "that is in front of",
+    "sitting next to",
+)
+"""Relations of ``"natural"`` phrasings, on their own or in a relative clause."""
+
+_IRREGULAR_PLURALS: Mapping[str, str] = {"shelf": "shelves", "knife": "knives", "person": "people"}
+
+
+def pluralize(phrase: str) -> str:
+    """The plural of a noun phrase's last word (``"floor lamp"`` -> ``"floor lamps"``)."""
+    *head, last = phrase.split()
+    if last in _IRREGULAR_PLURALS:
+        plural = _IRREGULAR_PLURALS[last]
+    elif re.search(r"(s|x|z|ch|sh)$", last):
+        plural = last + "es"
+    elif re.search(r"[^aeiou]y$", last):
+        plural = last[:-1] + "ies"
+    else:
+        plural = last + "s"
+    return " ".join([*head, plural])
+
+
+def _natural_join(items: Sequence[str], rng: np.random.Generator) -> str:
+    """Comma list with "and", with or without the serial comma."""
+    if len(items) == 1:
+        return items[0]
+    if len(items) == 2:
+        return f"{items[0]} and {items[1]}"
+    serial = "," if rng.random() < 0.5 else ""
+    return ", ".join(items[:-1]) + f"{serial} and {items[-1]}"
+
+
+def _noun_phrase(word: str, rng: np.random.Generator, plural: bool = False) -> str:
+    """``word`` with "the" (half the time), "a"/"an" (singular) or no article."""
+    r = float(rng.random())
+    if plural:
+        return f"the {word}" if r < 0.6 else word
+    if r < 0.5:
+        return f"the {word}"
+    if r < 0.85:
+        return f"{_article(word)} {word}"
+    return word
+
 
 @dataclass(frozen=True)
 class EpisodeGenConfig:
@@ -145,10 +229,18 @@ class EpisodeGenConfig:
         success_point_spacing: grid spacing (m) of the success-region sampling.
         max_start_tries: start samples tried per episode before giving up on it.
         landmark_radius: VLN: planar centre distance (m) within which an object is a landmark.
-        min_landmark_size: VLN: smallest largest-box-side (m) of a landmark (drops small items).
+        min_landmark_size: VLN: smallest largest-box-side (m) of a landmark: 0.15 keeps small
+            objects people name (a remote control, a laptop, a vase) and drops pens and forks.
+            An object whose centre lies inside another object's box (an egg in the fridge, a
+            spoon in a drawer) is never a landmark: nobody can see it.
         min_distractor_separation: VLN: a same-category instance closer than this (m)
-            to the target is "the same place", not a distractor.
+            to the target is "the same place", not a distractor (a target needs a distractor).
+            A named landmark must also be absent around every same-category instance farther
+            than ``success_radius`` from the target (a neighbour in a dining set counts), so
+            the instruction names one place.
         max_instruction_landmarks: VLN: at most this many landmarks are named.
+        phrasing: VLN: ``"natural"`` composes people's phrasings (module docstring),
+            ``"templates"`` the fixed :data:`INSTRUCTION_TEMPLATES` (the earlier generator).
         size_attribute_ratio: VLN: footprint area ratio to all distractors above which
             the target is called "large" (below its inverse, "small").
         min_geodesic_to_euclid_ratio: Habitat's filter of near-straight episodes: a start
@@ -165,9 +257,10 @@ class EpisodeGenConfig:
     success_point_spacing: float = 0.1
     max_start_tries: int = 200
     landmark_radius: float = 2.0
-    min_landmark_size: float = 0.4
+    min_landmark_size: float = 0.15
     min_distractor_separation: float = 3.0
-    max_instruction_landmarks: int = 3
+    max_instruction_landmarks: int = 4
+    phrasing: Literal["natural", "templates"] = "natural"
     size_attribute_ratio: float = 1.3
     min_geodesic_to_euclid_ratio: float | None = 1.1
 
@@ -366,26 +459,72 @@ def objectnav_episodes_for_world(
 # --------------------------------------------------------------------------- vln
 
 
-def _landmarks(
-    o: ObjectLike, objects: Sequence[ObjectLike], cfg: EpisodeGenConfig, category: str
-) -> set[str]:
-    """Landmark types within ``landmark_radius`` of ``o`` (not of ``category``, large enough)."""
+def _inside_box(point: NDArray[np.float64], o: ObjectLike) -> bool:
+    """Whether ``point`` (3,) lies inside ``o``'s box (oriented by its ``yaw`` when it has one)."""
     c = np.asarray(o.center, dtype=np.float64)
-    out = set()
+    half = 0.5 * np.asarray(o.size, dtype=np.float64).reshape(-1)
+    if half.size < 3:
+        return False
+    d = point - c
+    yaw = float(getattr(o, "yaw", 0.0) or 0.0)
+    cs, sn = math.cos(yaw), math.sin(yaw)
+    local = np.array([cs * d[0] - sn * d[2], d[1], sn * d[0] + cs * d[2]])
+    return bool(np.all(np.abs(local) < half))
+
+
+def _hidden(p: ObjectLike, objects: Sequence[ObjectLike]) -> bool:
+    """Whether ``p``'s centre lies inside a larger object's box (in a fridge, a drawer)."""
+    c = np.asarray(p.center, dtype=np.float64)
+    vol = float(np.prod(np.asarray(p.size, dtype=np.float64)))
+    return any(
+        q is not p and float(np.prod(np.asarray(q.size, dtype=np.float64))) > vol and _inside_box(c, q)
+        for q in objects
+    )
+
+
+def _landmark_counts(
+    o: ObjectLike, objects: Sequence[ObjectLike], cfg: EpisodeGenConfig, category: str
+) -> dict[str, int]:
+    """Landmark type -> instances within ``landmark_radius`` of ``o`` (not of ``category``,
+    large enough, not hidden inside another object)."""
+    c = np.asarray(o.center, dtype=np.float64)
+    out: dict[str, int] = {}
     for p in objects:
         if p is o or p.category.lower() in _NON_LANDMARKS or cfg.category_of(p.category) == category:
             continue
         size = np.asarray(p.size, dtype=np.float64)
         if size.size and float(size.max()) < cfg.min_landmark_size:
             continue
-        if _planar(c, np.asarray(p.center, dtype=np.float64)) <= cfg.landmark_radius:
-            out.add(p.category)
+        if _planar(c, np.asarray(p.center, dtype=np.float64)) > cfg.landmark_radius:
+            continue
+        if _hidden(p, objects):
+            continue
+        out[p.category] = out.get(p.category, 0) + 1
     return out
+
+
+def _landmarks(
+    o: ObjectLike, objects: Sequence[ObjectLike], cfg: EpisodeGenConfig, category: str
+) -> set[str]:
+    """Landmark types within ``landmark_radius`` of ``o`` (see :func:`_landmark_counts`)."""
+    return set(_landmark_counts(o, objects, cfg, category))
 
 
 def _footprint_area(o: ObjectLike) -> float:
     s = np.asarray(o.size, dtype=np.float64).reshape(-1)
     return float(s[0] * s[2]) if s.size >= 3 else 0.0
+
+
+def _size_attribute(target: ObjectLike, distractors: Sequence[ObjectLike], cfg: EpisodeGenConfig) -> str:
+    """ "large " / "small " when the target's footprint stands out from every distractor's, else ""."""
+    area = _footprint_area(target)
+    others = [_footprint_area(d) for d in distractors]
+    if area > 0 and others and all(a > 0 for a in others):
+        if area >= cfg.size_attribute_ratio * max(others):
+            return "large "
+        if area * cfg.size_attribute_ratio <= min(others):
+            return "small "
+    return ""
 
 
 def _instruction(
@@ -395,8 +534,14 @@ def _instruction(
     room: str | None,
     rng: np.random.Generator,
     cfg: EpisodeGenConfig,
-) -> tuple[str, str, list[str]]:
-    """(instruction, template name, landmark words used)."""
+    counts: Mapping[str, int] | None = None,
+) -> tuple[str, str, list[str], list[str], str, list[str]]:
+    """(instruction, phrasing name, landmark types used, their words, the target phrase and the
+    landmark phrases as written without articles: what a correct parse returns)."""
+    if cfg.phrasing == "natural":
+        return _natural_instruction(target, distractors, landmarks, rng, cfg, counts or {})
+    if cfg.phrasing != "templates":
+        raise ValueError(f"phrasing must be 'natural' or 'templates', got {cfg.phrasing!r}")
     most = min(cfg.max_instruction_landmarks, len(landmarks))
     usable = [
         t for t in INSTRUCTION_TEMPLATES if t.n_landmarks <= most and (room is not None or not t.needs_room)
@@ -405,14 +550,7 @@ def _instruction(
     n_lm = tpl.n_landmarks or int(rng.integers(1, most + 1))
     chosen = [landmarks[i] for i in sorted(rng.choice(len(landmarks), size=n_lm, replace=False))]
     words = [humanize(t, rng) for t in chosen]
-    attrs = ""
-    area = _footprint_area(target)
-    others = [_footprint_area(d) for d in distractors]
-    if area > 0 and others and all(a > 0 for a in others):
-        if area >= cfg.size_attribute_ratio * max(others):
-            attrs = "large "
-        elif area * cfg.size_attribute_ratio <= min(others):
-            attrs = "small "
+    attrs = _size_attribute(target, distractors, cfg)
     target_word = humanize(target.category, rng)
     text = tpl.text.format(
         attrs=attrs,
@@ -423,7 +561,38 @@ def _instruction(
         a_l1=_article(words[0]),
         room=room or "",
     )
-    return text, tpl.name, chosen
+    return text, tpl.name, chosen, words, attrs + target_word, words
+
+
+def _natural_instruction(
+    target: ObjectLike,
+    distractors: Sequence[ObjectLike],
+    landmarks: list[str],
+    rng: np.random.Generator,
+    cfg: EpisodeGenConfig,
+    counts: Mapping[str, int],
+) -> tuple[str, str, list[str], list[str], str, list[str]]:
+    """A people-like phrasing composed of parts (module docstring); the name says which parts."""
+    most = min(cfg.max_instruction_landmarks, len(landmarks))
+    n_lm = int(rng.integers(1, most + 1))
+    chosen = [landmarks[i] for i in sorted(rng.choice(len(landmarks), size=n_lm, replace=False))]
+    words, bare, phrases = [], [], []
+    for t in chosen:
+        word = humanize(t, rng)
+        plural = counts.get(t, 1) >= 2 and float(rng.random()) < 0.5
+        words.append(word)
+        bare.append(pluralize(word) if plural else word)
+        phrases.append(_noun_phrase(bare[-1], rng, plural=plural))
+    verb = NATURAL_VERBS[int(rng.integers(len(NATURAL_VERBS)))]
+    relation = NATURAL_RELATIONS[int(rng.integers(len(NATURAL_RELATIONS)))]
+    attrs = _size_attribute(target, distractors, cfg) if float(rng.random()) < 0.5 else ""
+    target_phrase = attrs + humanize(target.category, rng)
+    text = " ".join(
+        x for x in (verb, _noun_phrase(target_phrase, rng), relation, _natural_join(phrases, rng)) if x
+    )
+    clause = relation.split()[0] in ("that", "which", "that's")
+    name = f"natural/{'verb' if verb else 'bare'}/{'clause' if clause else 'relation'}/{n_lm}"
+    return text, name, chosen, words, target_phrase, bare
 
 
 def vln_episodes_for_world(
@@ -437,7 +606,7 @@ def vln_episodes_for_world(
     """Up to ``n`` VLN episodes in one house (see the module docstring for target rules)."""
     cfg = config or EpisodeGenConfig()
     objs = list(world.objects)
-    candidates: list[tuple[ObjectLike, str, list[ObjectLike], list[str]]] = []
+    candidates: list[tuple[ObjectLike, str, list[ObjectLike], list[str], dict[str, int]]] = []
     for o in objs:
         cat = cfg.category_of(o.category)
         if cat is None:
@@ -452,13 +621,20 @@ def vln_episodes_for_world(
         ]
         if not distractors:
             continue
-        own = _landmarks(o, objs, cfg, cat)
+        own = _landmark_counts(o, objs, cfg, cat)
         theirs: set[str] = set()
-        for d in distractors:
-            theirs |= _landmarks(d, objs, cfg, cat)
-        distinctive = sorted(own - theirs)
+        # Every other instance a stop could be mistaken at (beyond the success radius, the
+        # neighbours of a dining set included) must lack the landmark, not only the far ones.
+        for d in objs:
+            if (
+                d is not o
+                and cfg.category_of(d.category) == cat
+                and _planar(c, np.asarray(d.center, dtype=np.float64)) > cfg.success_radius
+            ):
+                theirs |= _landmarks(d, objs, cfg, cat)
+        distinctive = sorted(set(own) - theirs)
         if distinctive:
-            candidates.append((o, cat, distractors, distinctive))
+            candidates.append((o, cat, distractors, distinctive, own))
     if not candidates:
         log.info("%s: no VLN target (needs a distractor and a distinctive landmark)", scene_id)
         return []
@@ -467,7 +643,7 @@ def vln_episodes_for_world(
     k = 0
     while len(episodes) < n and order:
         ci = int(order[k % len(order)])
-        o, cat, distractors, distinctive = candidates[ci]
+        o, cat, distractors, distinctive, counts = candidates[ci]
         goal = _goal(o, cat)
         t = _target(world, [goal], cfg)
         got = _sample_start(world, t, rng, cfg) if t is not None else None
@@ -477,11 +653,16 @@ def vln_episodes_for_world(
         start, info = got
         room_type = world.rooms.get(o.room_id) if o.room_id is not None else None
         room = humanize(room_type) if room_type else None
-        text, tpl, used = _instruction(o, distractors, distinctive, room, rng, cfg)
+        text, tpl, used, words, target_phrase, phrases = _instruction(
+            o, distractors, distinctive, room, rng, cfg, counts
+        )
         info.update(
             {
                 "target_object_id": goal.object_id,
                 "landmarks": used,
+                "landmark_words": words,
+                "target_phrase": target_phrase,
+                "landmark_phrases": phrases,
                 "template": tpl,
                 "distractors": [
                     {"object_id": str(d.object_id), "position": [float(x) for x in d.center]}

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal, Protocol, runtime_checkable
 
@@ -44,6 +44,7 @@ __all__ = [
     "navigation_oracle",
     "optimal_path_length",
     "path_length",
+    "phase_steps",
     "planar_distance",
     "planar_distance_to_goals",
     "spl",
@@ -637,3 +638,25 @@ class EpisodeMetrics:
             mean_step_ms=1000.0 * elapsed / self._steps if self._steps else 0.0,
             extra=dict(extra),
         )
+
+
+PHASE_OF_MODE: Mapping[str, str] = {
+    "select_goal": "steps_exploring",
+    "track_goal": "steps_exploring",
+    "approach": "steps_approaching",
+    "verify": "steps_verifying",
+}
+"""Policy mode (:class:`r2f.policy.base.Mode` value) -> the record field its steps count in."""
+
+
+def phase_steps(modes: Sequence[str]) -> dict[str, int]:
+    """Steps per phase of an episode from the policy's per-action modes
+    (``PolicyTrace.modes``): ``steps_exploring`` (choosing and driving to frontier goals, the
+    initial spin and recoveries included), ``steps_approaching`` (driving to a detected
+    candidate) and ``steps_verifying`` (R2F-VLN's landmark sweep and look-around)."""
+    out = dict.fromkeys(("steps_exploring", "steps_approaching", "steps_verifying"), 0)
+    for m in modes:
+        key = PHASE_OF_MODE.get(m)
+        if key is not None:
+            out[key] += 1
+    return out

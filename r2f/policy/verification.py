@@ -226,15 +226,208 @@ class LandmarkVerifier:
 
     def decide(self) -> VerificationResult:
         """Confirm or reject the candidate from the evidence accumulated so far."""
+        return self.decide_scores(self._scores, self._frames)
+
+    def decide_scores(self, scores: NDArray[np.floating[Any]], frames: int) -> VerificationResult:
+        """Confirm or reject from given (n,) per-landmark scores over ``frames`` frames (the
+        spatial evidence of :class:`LandmarkMap` goes through the same rule)."""
         cfg = self.config
+        scores = np.asarray(scores, dtype=np.float32).reshape(-1)
+        if len(scores) != self._n:
+            raise ValueError(f"got {len(scores)} landmark scores, verification has {self._n}")
         need = self.required()
-        passed = self._scores >= cfg.tau_l
+        passed = scores >= cfg.tau_l
         if self._n == 0:
-            return VerificationResult(True, self._scores.copy(), passed, 0, self._frames, "no landmarks")
-        if self._frames == 0:
-            return VerificationResult(False, self._scores.copy(), passed, need, 0, "no frames observed")
+            return VerificationResult(True, scores.copy(), passed, 0, frames, "no landmarks")
+        if frames == 0:
+            return VerificationResult(False, scores.copy(), passed, need, 0, "no frames observed")
         n_pass = int(passed.sum())
         ok = n_pass >= need
         reason = f"{n_pass}/{self._n} landmarks >= tau_l={cfg.tau_l:g} (need {need}, rule {cfg.rule})"
         logger.debug("verification %s: %s", "confirmed" if ok else "rejected", reason)
-        return VerificationResult(ok, self._scores.copy(), passed, need, self._frames, reason)
+        return VerificationResult(ok, scores.copy(), passed, need, frames, reason)
+
+
+# ----------------------------------------------------------------------------- spatial evidence
+
+
+@dataclass(frozen=True)
+class LandmarkMapConfig:
+    """Where landmarks were seen: the spatial side of R2F-VLN's verification.
+
+    Attributes:
+        relation_radius: a landmark supports a candidate when one of its seen surface points lies
+            within this planar distance (m) of one of the candidate's surface points. Every
+            proximity relation ("near", "next to", "by", "beside", "close to", "in front of") is
+            read as this one test. The episode generator names a landmark when the two objects'
+            centres are within 2.0 m (``EpisodeGenConfig.landmark_radius``); surface points lie
+            closer than centres, so 2.0 m covers the generator's pairs with some slack.
+        voxel_size: seen points are kept once per cube of this side (m).
+        instance_radius: target points within this planar distance (m) of a known target instance
+            belong to it; farther ones start a new instance.
+        max_points: at most this many points are kept per landmark (the strongest).
+    """
+
+    relation_radius: float = 2.0
+    voxel_size: float = 0.2
+    instance_radius: float = 1.2
+    max_points: int = 4000
+
+    def __post_init__(self) -> None:
+        for name in ("relation_radius", "voxel_size", "instance_radius"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"LandmarkMapConfig.{name} must be positive, got {getattr(self, name)}")
+
+
+def _voxel_keys(points: NDArray[np.float64], voxel: float) -> NDArray[np.int64]:
+    """(K,) one int64 key per voxel of (K, 3) points (21 bits per axis, offset to stay positive)."""
+    idx = np.floor(points / voxel).astype(np.int64) + (1 << 20)
+    return (idx[:, 0] << 42) | (idx[:, 1] << 21) | idx[:, 2]
+
+
+class PointEvidence:
+    """A voxel-deduplicated set of world points, each with the best similarity seen there."""
+
+    def __init__(self, voxel: float, max_points: int) -> None:
+        self.voxel = voxel
+        self.max_points = max_points
+        self.keys = np.zeros(0, dtype=np.int64)
+        self.points = np.zeros((0, 3))
+        self.scores = np.zeros(0, dtype=np.float32)
+
+    def __len__(self) -> int:
+        return len(self.keys)
+
+    def add(self, points: NDArray[np.float64], scores: NDArray[np.floating[Any]]) -> int:
+        """Merge (K, 3) points with their (K,) similarities; returns how many voxels are new."""
+        if len(points) == 0:
+            return 0
+        before = len(self.keys)
+        keys = np.concatenate([self.keys, _voxel_keys(points, self.voxel)])
+        pts = np.concatenate([self.points, points])
+        sc = np.concatenate([self.scores, np.asarray(scores, dtype=np.float32)])
+        order = np.lexsort((-sc, keys))  # per key, the best score first
+        keys, pts, sc = keys[order], pts[order], sc[order]
+        first = np.ones(len(keys), dtype=bool)
+        first[1:] = keys[1:] != keys[:-1]
+        self.keys, self.points, self.scores = keys[first], pts[first], sc[first]
+        if len(self.keys) > self.max_points:
+            keep = np.sort(np.argsort(-self.scores, kind="stable")[: self.max_points])
+            self.keys, self.points, self.scores = self.keys[keep], self.points[keep], self.scores[keep]
+        return max(0, len(self.keys) - before)
+
+    def best_near(self, anchors: NDArray[np.float64], radius: float) -> float:
+        """Best score of a point within planar ``radius`` of any of the (M, 3) ``anchors``
+        (``-inf`` when none)."""
+        if len(self.keys) == 0 or len(anchors) == 0:
+            return -math.inf
+        xz, a = self.points[:, [0, 2]], anchors[:, [0, 2]]
+        box = np.all((xz >= a.min(axis=0) - radius) & (xz <= a.max(axis=0) + radius), axis=1)
+        if not box.any():
+            return -math.inf
+        d = np.linalg.norm(xz[box][:, None, :] - a[None, :, :], axis=2).min(axis=1)
+        near = d <= radius
+        return float(self.scores[box][near].max()) if near.any() else -math.inf
+
+
+@dataclass
+class TargetInstance:
+    """A place where the target category was seen: its surface points (voxelised, (K, 3))."""
+
+    points: NDArray[np.float64]
+    rejected: bool = False
+    visits: int = 0
+    evidence_at_rejection: int = 0
+
+    @property
+    def centroid(self) -> NDArray[np.float64]:
+        return self.points.mean(axis=0)
+
+    def anchor(self) -> NDArray[np.float64]:
+        """(3,) the seen surface point nearest the centroid (a measured point to approach)."""
+        c = self.centroid
+        return self.points[int(np.argmin(np.linalg.norm(self.points - c, axis=1)))]
+
+
+class LandmarkMap:
+    """Landmark and target sightings in the world frame, to verify candidates spatially.
+
+    Every frame, each landmark's patches at or above ``tau_l`` and the target's patches at or
+    above ``tau_g`` (with valid depth) are added as world points. A candidate (a
+    :class:`TargetInstance`) is supported by landmark ``i`` when a point of ``i`` lies within
+    ``relation_radius`` of one of its points; :meth:`support` gives the best such similarity
+    per landmark. Sightings from far away and from close by count alike, so a landmark seen once
+    on the way is remembered, and an instance rejected early is supported later when the
+    landmark shows up (the retry).
+    """
+
+    def __init__(self, config: LandmarkMapConfig | None = None) -> None:
+        self.config = config or LandmarkMapConfig()
+        self.begin(0)
+
+    def begin(self, n_landmarks: int) -> None:
+        cfg = self.config
+        self.landmarks = [PointEvidence(cfg.voxel_size, cfg.max_points) for _ in range(n_landmarks)]
+        self.instances: list[TargetInstance] = []
+        self.version = 0  # bumped whenever a landmark voxel is added
+
+    def add_landmark_points(
+        self, i: int, points: NDArray[np.float64], scores: NDArray[np.floating[Any]]
+    ) -> None:
+        """Points (K, 3) where landmark ``i`` was seen, with their (K,) similarities."""
+        if self.landmarks[i].add(points, scores):
+            self.version += 1
+
+    def add_target_points(self, points: NDArray[np.float64]) -> list[int]:
+        """Merge (K, 3) target points into the instances; returns the indices they touched."""
+        if len(points) == 0:
+            return []
+        cfg = self.config
+        touched: set[int] = set()
+        rest = np.asarray(points, dtype=np.float64)
+        while len(rest):
+            if self.instances:
+                cents = np.stack([t.centroid for t in self.instances])
+                d = np.linalg.norm(rest[:, None, [0, 2]] - cents[None, :, [0, 2]], axis=2)
+                nearest = d.argmin(axis=1)
+                close = d[np.arange(len(rest)), nearest] <= cfg.instance_radius
+            else:
+                close = np.zeros(len(rest), dtype=bool)
+                nearest = np.zeros(len(rest), dtype=np.int64)
+            for k in np.unique(nearest[close]).tolist():
+                inst = self.instances[k]
+                merged = np.concatenate([inst.points, rest[close & (nearest == k)]])
+                _, first = np.unique(_voxel_keys(merged, cfg.voxel_size), return_index=True)
+                inst.points = merged[np.sort(first)]
+                touched.add(k)
+            rest = rest[~close]
+            if len(rest):
+                # Seed a new instance with the points near the first leftover one.
+                seed = np.linalg.norm((rest - rest[0])[:, [0, 2]], axis=1) <= cfg.instance_radius
+                _, first = np.unique(_voxel_keys(rest[seed], cfg.voxel_size), return_index=True)
+                self.instances.append(TargetInstance(rest[seed][np.sort(first)]))
+                touched.add(len(self.instances) - 1)
+                rest = rest[~seed]
+        return sorted(touched)
+
+    def instance_at(self, point: NDArray[np.float64]) -> int:
+        """Index of the instance nearest ``point`` (3,) within ``instance_radius``; a new one if none."""
+        p = np.asarray(point, dtype=np.float64).reshape(1, 3)
+        if self.instances:
+            d = [float(np.linalg.norm((t.points - p)[:, [0, 2]], axis=1).min()) for t in self.instances]
+            k = int(np.argmin(d))
+            if d[k] <= self.config.instance_radius:
+                return k
+        self.instances.append(TargetInstance(p.copy()))
+        return len(self.instances) - 1
+
+    def support(self, anchors: NDArray[np.float64], radius: float | None = None) -> NDArray[np.float32]:
+        """(n,) best similarity of each landmark within ``radius`` (default ``relation_radius``)
+        of any of the (M, 3) ``anchors`` (``-inf`` where none was seen there)."""
+        r = self.config.relation_radius if radius is None else radius
+        a = np.asarray(anchors, dtype=np.float64).reshape(-1, 3)
+        return np.array([lm.best_near(a, r) for lm in self.landmarks], dtype=np.float32)
+
+    def instance_support(self, k: int) -> NDArray[np.float32]:
+        """(n,) :meth:`support` of instance ``k``'s points."""
+        return self.support(self.instances[k].points)

@@ -7,6 +7,19 @@ the detector fires (N_confirm frames above tau_g), the agent sweeps left and
 right, accumulating the best similarity of every landmark; the candidate is
 confirmed if enough landmarks exceed tau_l (paper: one), else its location is
 remembered as rejected and exploration continues.
+
+Spatial verification (``VLNConfig.spatial``, default on; :class:`LandmarkMap`): every frame,
+the patches of each landmark at or above tau_l and of the target at or above tau_g are kept as
+world points, so verification asks whether a landmark was seen *within
+``LandmarkMapConfig.relation_radius`` of the candidate* (near / next to / by / beside), from any
+distance, at any time, rather than whether it shows up in the frames of a sweep. It also gives:
+
+* look closer: a candidate whose landmarks are not found after the sweep gets a full turn on
+  the spot before it is rejected (``look_around_turns``): small landmarks show up close by;
+* ranking: when the detector fires, a known target instance that the landmark evidence
+  already in the map supports is approached first, not the one just detected;
+* retries: a rejected instance whose surroundings later show a landmark is approached again
+  (at most ``max_visits`` times in all).
 """
 
 from __future__ import annotations
@@ -27,8 +40,14 @@ from r2f.planning.config import ControllerConfig
 from r2f.policy.base import Mode
 from r2f.policy.config import PolicyConfig
 from r2f.policy.r2f_policy import R2FPolicy
-from r2f.policy.verification import LandmarkVerifier, VerificationConfig, VerificationResult
-from r2f.types import Action, Observation
+from r2f.policy.verification import (
+    LandmarkMap,
+    LandmarkMapConfig,
+    LandmarkVerifier,
+    VerificationConfig,
+    VerificationResult,
+)
+from r2f.types import Action, FeatureMap, Observation
 from r2f.world import WorldModel
 
 log = logging.getLogger(__name__)
@@ -56,6 +75,20 @@ class VLNConfig:
     landmark_weight: float = 0.0
     """Frontier score bonus per unit of mean landmark similarity (paper: none, 0; the authors' code
     adds 0.3 x the mean over landmarks of each landmark's best bin similarity)."""
+    spatial: bool = True
+    """Verify with the landmark map (module docstring): a landmark counts only when seen within
+    ``landmark_map.relation_radius`` of the candidate. False: the sweep's frames decide (paper)."""
+    landmark_map: LandmarkMapConfig = field(default_factory=LandmarkMapConfig)
+    """Radius of the proximity relations and the map's resolution."""
+    look_around_turns: int = 24
+    """Spatial verification: a candidate the sweep does not confirm gets this many more turns on
+    the spot (24 x 15 deg = a full turn) before it is rejected; 0 rejects after the sweep."""
+    max_visits: int = 2
+    """Spatial verification: an instance is approached at most this many times (the first visit
+    and retries after new landmark evidence)."""
+    min_valid_depth_fraction: float = 0.5
+    """A patch enters the landmark map only when this fraction of its pixels has in-range depth
+    (a patch on a far object's edge must not put the landmark on the wall behind it)."""
 
 
 class R2FVLNPolicy(R2FPolicy):
@@ -87,6 +120,7 @@ class R2FVLNPolicy(R2FPolicy):
         self.variant_generator = VariantGenerator(encoder.encode_text, var)
         self.landmark_embeddings: list[NDArray[np.float32]] = []
         self.verifications: list[VerificationResult] = []
+        self.landmark_map = LandmarkMap(vln.landmark_map)
         super().__init__(planner, config, ctrl)
 
     def reset(self, query: TargetQuery | None = None) -> None:
@@ -98,6 +132,11 @@ class R2FVLNPolicy(R2FPolicy):
         self.sweep: deque[Action] = deque()
         self.verifications = []
         self.landmark_embeddings = []
+        self.current_instance: int | None = None
+        self.looked_around = False
+        self._checked_version = -1
+        self._all_landmarks = np.zeros((0, 0), dtype=np.float32)
+        self._owner = np.zeros(0, dtype=np.int64)
         if query is not None and query.landmarks:
             variants = self.variant_generator.variants_many(list(query.landmarks))
             self.landmark_embeddings = [v.embeddings for v in variants]
@@ -106,6 +145,13 @@ class R2FVLNPolicy(R2FPolicy):
                 query.text,
                 query.target,
                 [v.variants for v in variants],
+            )
+        self.landmark_map.begin(len(self.landmark_embeddings))
+        self.verifier.begin(self.landmark_embeddings)
+        if self.landmark_embeddings:
+            self._all_landmarks = np.concatenate(self.landmark_embeddings, axis=0)
+            self._owner = np.concatenate(
+                [np.full(len(e), i, dtype=np.int64) for i, e in enumerate(self.landmark_embeddings)]
             )
 
     # -- frontier scoring -------------------------------------------------
@@ -127,12 +173,149 @@ class R2FVLNPolicy(R2FPolicy):
             bonus[k] = w * float(per_landmark.mean())
         return bonus
 
+    # -- spatial evidence -------------------------------------------------
+    @property
+    def _spatial(self) -> bool:
+        return self.vln_config.verify and self.vln_config.spatial and bool(self.landmark_embeddings)
+
+    def act(self, obs: Observation, world: WorldModel) -> Action:
+        if self._spatial and self.mode is not Mode.DONE and world.features is not None:
+            self._update_landmark_map(obs, world)
+            if self.mode in (Mode.SELECT_GOAL, Mode.TRACK_GOAL) and not self.queue:
+                self._approach_supported_instance()
+            elif self.mode is Mode.APPROACH and self.current_instance is not None:
+                self._switch_to_supported_instance()
+        return super().act(obs, world)
+
+    def _update_landmark_map(self, obs: Observation, world: WorldModel) -> None:
+        """Add this frame's landmark and target sightings (world points) to the map."""
+        fm = world.features
+        assert fm is not None
+        sims = np.asarray(fm.features, dtype=np.float32) @ self._all_landmarks.T  # (h, w, sum k)
+        h, w = fm.grid_shape
+        per = np.full((h * w, len(self.landmark_embeddings)), -np.inf, dtype=np.float32)
+        flat = sims.reshape(h * w, -1)
+        for i in range(len(self.landmark_embeddings)):
+            per[:, i] = flat[:, self._owner == i].max(axis=1)
+        seen = per >= self.verifier.config.tau_l
+        if seen.any():
+            points, valid = patch_world_points(
+                obs, fm, world.detector.config.r_max, self.vln_config.min_valid_depth_fraction
+            )
+            for i in np.nonzero(seen.any(axis=0))[0].tolist():
+                keep = seen[:, i] & valid
+                if keep.any():
+                    self.landmark_map.add_landmark_points(i, points[keep], per[keep, i])
+        det = world.detection
+        if det is not None and det.hit and len(det.target_points):
+            self.landmark_map.add_target_points(det.target_points)
+
+    def _supported(self, k: int) -> VerificationResult:
+        scores = self.landmark_map.instance_support(k)
+        return self.verifier.decide_scores(scores, 1)
+
+    def _rank_instances(self) -> list[int]:
+        """Known target instances the map's landmark evidence supports and that may still be
+        visited, best supported first."""
+        lm = self.landmark_map
+        out: list[tuple[float, int, int]] = []
+        for k, inst in enumerate(lm.instances):
+            if inst.visits >= self.vln_config.max_visits:
+                continue
+            if inst.rejected and inst.evidence_at_rejection == lm.version:
+                continue
+            res = self._supported(k)
+            if res.confirmed:
+                finite = res.scores[np.isfinite(res.scores)]
+                out.append((float(res.passed.sum()), float(finite.sum()) if finite.size else 0.0, k))
+        out.sort(reverse=True)
+        return [k for _, _, k in out]
+
+    def _approach_supported_instance(self) -> bool:
+        """While exploring: approach a known instance the map now supports (a retry of a rejected
+        one when new landmark evidence arrived, or one seen but never approached)."""
+        if self.landmark_map.version == self._checked_version:
+            return False
+        self._checked_version = self.landmark_map.version
+        ranked = self._rank_instances()
+        if not ranked:
+            return False
+        self._begin_instance_approach(ranked[0], "supported by the landmark map")
+        return True
+
+    def _switch_to_supported_instance(self) -> None:
+        """While approaching an instance the map does not support: go to one it does instead."""
+        if self.landmark_map.version == self._checked_version:
+            return
+        self._checked_version = self.landmark_map.version
+        k = self.current_instance
+        assert k is not None
+        if self._supported(k).confirmed:
+            return
+        ranked = self._rank_instances()
+        if ranked and ranked[0] != k:
+            self._begin_instance_approach(ranked[0], "supported while approaching another")
+
+    def _begin_instance_approach(self, k: int, why: str) -> None:
+        inst = self.landmark_map.instances[k]
+        if inst.rejected:
+            # A retry: the detector may fire near it again.
+            r = self.config.rejected_radius
+            self.rejected = [
+                q for q in self.rejected
+                if np.linalg.norm((inst.points - q)[:, [0, 2]], axis=1).min() > r
+            ]
+            inst.rejected = False
+        inst.visits += 1
+        self.current_instance = k
+        self.looked_around = False
+        self.verified_here = False
+        log.debug("approach instance %d (%s), visit %d", k, why, inst.visits)
+        self.begin_approach(inst.anchor(), True)
+        self.verifier.begin(self.landmark_embeddings)
+
+    def reject_candidate(self, point: NDArray[np.float64]) -> None:
+        if self._spatial:
+            k = self.current_instance
+            if k is None:
+                k = self.landmark_map.instance_at(point)
+            inst = self.landmark_map.instances[k]
+            inst.rejected = True
+            inst.evidence_at_rejection = self.landmark_map.version
+            inst.visits = max(inst.visits, 1)
+            self.current_instance = None
+            self._checked_version = self.landmark_map.version
+        super().reject_candidate(point)
+
     # -- verification -----------------------------------------------------
     def on_candidate(
         self, obs: Observation, world: WorldModel, point: NDArray[np.float64], measured: bool
     ) -> None:
         if not self.vln_config.verify:
             self.begin_approach(point, measured)
+            return
+        if self._spatial:
+            k = self.landmark_map.instance_at(point) if measured else None
+            if k is not None:
+                inst = self.landmark_map.instances[k]
+                if inst.rejected and (
+                    inst.evidence_at_rejection == self.landmark_map.version
+                    or inst.visits >= self.vln_config.max_visits
+                ):
+                    return  # nothing new around it: keep exploring
+            # Step economy: an instance the map already supports goes first.
+            ranked = self._rank_instances()
+            if ranked and ranked[0] != k:
+                self._begin_instance_approach(ranked[0], "better supported than the detection")
+                return
+            if k is not None:
+                self._begin_instance_approach(k, "detected")
+                return
+            self.current_instance = None
+            self.looked_around = False
+            self.verified_here = False
+            self.begin_approach(point, measured)
+            self.verifier.begin(self.landmark_embeddings)
             return
         if self.vln_config.verify_at_detection and self.landmark_embeddings:
             self._begin_verification(point)
@@ -161,6 +344,13 @@ class R2FVLNPolicy(R2FPolicy):
             return super().at_target(obs, world, reason)
         assert self.target_point is not None
         self.stop_reason_pending = reason
+        if self._spatial:
+            if self.current_instance is None:
+                self.current_instance = self.landmark_map.instance_at(self.target_point)
+                self.landmark_map.instances[self.current_instance].visits += 1
+            if self._supported(self.current_instance).confirmed:
+                # The map already holds the evidence: no sweep needed.
+                return self._finish_verification(obs, world, self.target_point)
         self._begin_verification(self.target_point, keep_evidence=True)
         return self._verify(obs, world)
 
@@ -177,10 +367,24 @@ class R2FVLNPolicy(R2FPolicy):
         self.verifier.observe(world.features)
         if self.sweep:
             return self.sweep.popleft()
-        result = self.verifier.decide()
+        return self._finish_verification(obs, world, self.candidate)
+
+    def _finish_verification(self, obs: Observation, world: WorldModel, point: NDArray[np.float64]) -> Action:
+        if self._spatial:
+            assert self.current_instance is not None
+            result = self._supported(self.current_instance)
+            if not result.confirmed and not self.looked_around and self.vln_config.look_around_turns > 0:
+                # Look closer before rejecting: small landmarks show up only from nearby.
+                self.looked_around = True
+                self.candidate = point
+                self.mode = Mode.VERIFY
+                self.sweep = deque([Action.TURN_LEFT] * self.vln_config.look_around_turns)
+                return self.sweep.popleft()
+        else:
+            result = self.verifier.decide()
         self.verifications.append(result)
-        log.debug("verification at %s: %s", self.candidate, result.reason)
-        point, self.candidate = self.candidate, None
+        log.debug("verification at %s: %s", point, result.reason)
+        self.candidate = None
         world.detector.reset()
         if not result.confirmed:
             self.reject_candidate(point)
@@ -190,3 +394,32 @@ class R2FVLNPolicy(R2FPolicy):
             return self._approach(obs, world)
         self.verified_here = True
         return super().at_target(obs, world, self.stop_reason_pending + ", landmarks verified")
+
+
+def patch_world_points(
+    obs: Observation, feature_map: FeatureMap, r_max: float, min_valid_fraction: float
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """World point (h*w, 3) of every patch centre at its median in-range depth, and (h*w,)
+    whether the patch had at least ``min_valid_fraction`` valid depth pixels (row-major)."""
+    h, w = feature_map.grid_shape
+    H, W = obs.depth.shape
+    depth = np.asarray(obs.depth, dtype=np.float64)
+    rows, cols = np.divmod(np.arange(h * w), w)
+    if H % h == 0 and W % w == 0:
+        blocks = depth.reshape(h, H // h, w, W // w).transpose(0, 2, 1, 3).reshape(h * w, -1)
+        ok = np.isfinite(blocks) & (blocks < r_max)
+        valid = ok.mean(axis=1) >= max(min_valid_fraction, 1e-9)
+        z = np.full(h * w, np.nan)
+        if valid.any():
+            z[valid] = np.nanmedian(np.where(ok[valid], blocks[valid], np.nan), axis=1)
+    else:
+        u, v = feature_map.cell_center_pixel(rows, cols)  # type: ignore[arg-type]
+        vi = np.clip(np.round(np.asarray(v)).astype(int), 0, H - 1)
+        ui = np.clip(np.round(np.asarray(u)).astype(int), 0, W - 1)
+        z = depth[vi, ui]
+        valid = np.isfinite(z) & (z < r_max)
+    u, v = feature_map.cell_center_pixel(rows, cols)  # type: ignore[arg-type]
+    k = obs.intrinsics
+    zz = np.where(valid, z, 0.0)
+    p_cam = np.stack([(np.asarray(u) - k.cx) / k.fx * zz, (np.asarray(v) - k.cy) / k.fy * zz, zz], axis=1)
+    return p_cam @ obs.pose[:3, :3].T + obs.pose[:3, 3], valid
