@@ -236,8 +236,13 @@ class EpisodeGenConfig:
         min_distractor_separation: VLN: a same-category instance closer than this (m)
             to the target is "the same place", not a distractor (a target needs a distractor).
             A named landmark must also be absent around every same-category instance farther
-            than ``success_radius`` from the target (a neighbour in a dining set counts), so
-            the instruction names one place.
+            than ``success_radius`` from the target (a neighbour in a dining set counts), within
+            ``landmark_exclusion_radius``, so the instruction names one place.
+        landmark_exclusion_radius: VLN: (m) a landmark type whose instance lies this close
+            (centres, planar) to another instance of the target category does not tell the
+            target apart. Larger than ``landmark_radius`` (2.0) so that a pair named "near" is
+            clearly nearer than any pair at another instance: at 2.0 the tuning split had a
+            painting 2.0 m from the target plant and 2.01 m from the distractor.
         max_instruction_landmarks: VLN: at most this many landmarks are named.
         phrasing: VLN: ``"natural"`` composes people's phrasings (module docstring),
             ``"templates"`` the fixed :data:`INSTRUCTION_TEMPLATES` (the earlier generator).
@@ -259,6 +264,7 @@ class EpisodeGenConfig:
     landmark_radius: float = 2.0
     min_landmark_size: float = 0.15
     min_distractor_separation: float = 3.0
+    landmark_exclusion_radius: float = 3.5
     max_instruction_landmarks: int = 4
     phrasing: Literal["natural", "templates"] = "natural"
     size_attribute_ratio: float = 1.3
@@ -483,10 +489,15 @@ def _hidden(p: ObjectLike, objects: Sequence[ObjectLike]) -> bool:
 
 
 def _landmark_counts(
-    o: ObjectLike, objects: Sequence[ObjectLike], cfg: EpisodeGenConfig, category: str
+    o: ObjectLike,
+    objects: Sequence[ObjectLike],
+    cfg: EpisodeGenConfig,
+    category: str,
+    radius: float | None = None,
 ) -> dict[str, int]:
-    """Landmark type -> instances within ``landmark_radius`` of ``o`` (not of ``category``,
-    large enough, not hidden inside another object)."""
+    """Landmark type -> instances within ``radius`` (default ``landmark_radius``) of ``o`` (not
+    of ``category``, large enough, not hidden inside another object)."""
+    radius = cfg.landmark_radius if radius is None else radius
     c = np.asarray(o.center, dtype=np.float64)
     out: dict[str, int] = {}
     for p in objects:
@@ -495,7 +506,7 @@ def _landmark_counts(
         size = np.asarray(p.size, dtype=np.float64)
         if size.size and float(size.max()) < cfg.min_landmark_size:
             continue
-        if _planar(c, np.asarray(p.center, dtype=np.float64)) > cfg.landmark_radius:
+        if _planar(c, np.asarray(p.center, dtype=np.float64)) > radius:
             continue
         if _hidden(p, objects):
             continue
@@ -504,10 +515,14 @@ def _landmark_counts(
 
 
 def _landmarks(
-    o: ObjectLike, objects: Sequence[ObjectLike], cfg: EpisodeGenConfig, category: str
+    o: ObjectLike,
+    objects: Sequence[ObjectLike],
+    cfg: EpisodeGenConfig,
+    category: str,
+    radius: float | None = None,
 ) -> set[str]:
-    """Landmark types within ``landmark_radius`` of ``o`` (see :func:`_landmark_counts`)."""
-    return set(_landmark_counts(o, objects, cfg, category))
+    """Landmark types within ``radius`` of ``o`` (see :func:`_landmark_counts`)."""
+    return set(_landmark_counts(o, objects, cfg, category, radius))
 
 
 def _footprint_area(o: ObjectLike) -> float:
@@ -631,7 +646,7 @@ def vln_episodes_for_world(
                 and cfg.category_of(d.category) == cat
                 and _planar(c, np.asarray(d.center, dtype=np.float64)) > cfg.success_radius
             ):
-                theirs |= _landmarks(d, objs, cfg, cat)
+                theirs |= _landmarks(d, objs, cfg, cat, cfg.landmark_exclusion_radius)
         distinctive = sorted(set(own) - theirs)
         if distinctive:
             candidates.append((o, cat, distractors, distinctive, own))

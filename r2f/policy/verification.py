@@ -257,20 +257,22 @@ class LandmarkMapConfig:
 
     Attributes:
         relation_radius: a landmark supports a candidate when one of its seen surface points lies
-            within this planar distance (m) of one of the candidate's surface points. Every
-            proximity relation ("near", "next to", "by", "beside", "close to", "in front of") is
-            read as this one test. The episode generator names a landmark when the two objects'
-            centres are within 2.0 m (``EpisodeGenConfig.landmark_radius``); surface points lie
-            closer than centres, so 2.0 m covers the generator's pairs with some slack.
+            within this planar distance (m) of the centroid of the candidate's seen surface
+            points. Every proximity relation ("near", "next to", "by", "beside", "close to",
+            "in front of") is read as this one test. The episode generator names a landmark
+            when the two objects' centres are within 2.0 m (``EpisodeGenConfig.landmark_radius``)
+            and no other instance of the category has one within 3.5 m; a landmark's surface
+            reaches up to about half its size (0.5 m for furniture) beyond its centre, hence 2.5.
         voxel_size: seen points are kept once per cube of this side (m).
-        instance_radius: target points within this planar distance (m) of a known target instance
-            belong to it; farther ones start a new instance.
+        instance_radius: target points within this planar distance (m) of a known target
+            instance's centroid belong to it; farther ones start a new instance (0.8: the chairs
+            of a dining set, about 0.6 m apart, still merge; two beds do not).
         max_points: at most this many points are kept per landmark (the strongest).
     """
 
-    relation_radius: float = 2.0
+    relation_radius: float = 2.5
     voxel_size: float = 0.2
-    instance_radius: float = 1.2
+    instance_radius: float = 0.8
     max_points: int = 4000
 
     def __post_init__(self) -> None:
@@ -355,7 +357,7 @@ class LandmarkMap:
     Every frame, each landmark's patches at or above ``tau_l`` and the target's patches at or
     above ``tau_g`` (with valid depth) are added as world points. A candidate (a
     :class:`TargetInstance`) is supported by landmark ``i`` when a point of ``i`` lies within
-    ``relation_radius`` of one of its points; :meth:`support` gives the best such similarity
+    ``relation_radius`` of its centroid; :meth:`support` gives the best such similarity
     per landmark. Sightings from far away and from close by count alike, so a landmark seen once
     on the way is remembered, and an instance rejected early is supported later when the
     landmark shows up (the retry).
@@ -429,5 +431,5 @@ class LandmarkMap:
         return np.array([lm.best_near(a, r) for lm in self.landmarks], dtype=np.float32)
 
     def instance_support(self, k: int) -> NDArray[np.float32]:
-        """(n,) :meth:`support` of instance ``k``'s points."""
-        return self.support(self.instances[k].points)
+        """(n,) :meth:`support` of instance ``k`` (at its centroid)."""
+        return self.support(self.instances[k].centroid[None, :])

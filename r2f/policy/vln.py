@@ -49,6 +49,7 @@ from r2f.policy.verification import (
 )
 from r2f.types import Action, FeatureMap, Observation
 from r2f.world import WorldModel
+from r2f.world.detector import Detection
 
 log = logging.getLogger(__name__)
 
@@ -86,6 +87,13 @@ class VLNConfig:
     max_visits: int = 2
     """Spatial verification: an instance is approached at most this many times (the first visit
     and retries after new landmark evidence)."""
+    spatial_tau_l_scale: float = 0.9
+    """Spatial verification counts a landmark patch at or above ``spatial_tau_l_scale * tau_l``:
+    the proximity test already rules out most look-alikes elsewhere, and label texts differ from
+    instruction words ("plant" ~ "house plant" 0.726, "shelf" ~ "shelving unit" 0.690 in
+    all-MiniLM-L6-v2 space, both under the label encoder's tau_l 0.758; 0.9 x 0.758 = 0.682;
+    pairs still below it: "tv" ~ "tv stand" 0.629, "decor" ~ "table top decor" 0.619). In SigLIP
+    space 0.9 x 0.11 = 0.099 is the authors' code's 0.10."""
     min_valid_depth_fraction: float = 0.5
     """A patch enters the landmark map only when this fraction of its pixels has in-range depth
     (a patch on a far object's edge must not put the landmark on the wall behind it)."""
@@ -114,6 +122,9 @@ class R2FVLNPolicy(R2FPolicy):
             turn_deg=ctrl.turn_angle_deg,
         )
         self.verifier = LandmarkVerifier(ver)
+        self.spatial_verifier = LandmarkVerifier(
+            dataclasses.replace(ver, tau_l=ver.tau_l * vln.spatial_tau_l_scale)
+        )
         var = dataclasses.replace(
             vln.variants, tau_syn=vln.tau_syn if vln.tau_syn is not None else th.tau_syn
         )
@@ -148,6 +159,7 @@ class R2FVLNPolicy(R2FPolicy):
             )
         self.landmark_map.begin(len(self.landmark_embeddings))
         self.verifier.begin(self.landmark_embeddings)
+        self.spatial_verifier.begin(self.landmark_embeddings)
         if self.landmark_embeddings:
             self._all_landmarks = np.concatenate(self.landmark_embeddings, axis=0)
             self._owner = np.concatenate(
@@ -197,7 +209,7 @@ class R2FVLNPolicy(R2FPolicy):
         flat = sims.reshape(h * w, -1)
         for i in range(len(self.landmark_embeddings)):
             per[:, i] = flat[:, self._owner == i].max(axis=1)
-        seen = per >= self.verifier.config.tau_l
+        seen = per >= self.spatial_verifier.config.tau_l
         if seen.any():
             points, valid = patch_world_points(
                 obs, fm, world.detector.config.r_max, self.vln_config.min_valid_depth_fraction
@@ -212,7 +224,7 @@ class R2FVLNPolicy(R2FPolicy):
 
     def _supported(self, k: int) -> VerificationResult:
         scores = self.landmark_map.instance_support(k)
-        return self.verifier.decide_scores(scores, 1)
+        return self.spatial_verifier.decide_scores(scores, 1)
 
     def _rank_instances(self) -> list[int]:
         """Known target instances the map's landmark evidence supports and that may still be
@@ -273,6 +285,18 @@ class R2FVLNPolicy(R2FPolicy):
         log.debug("approach instance %d (%s), visit %d", k, why, inst.visits)
         self.begin_approach(inst.anchor(), True)
         self.verifier.begin(self.landmark_embeddings)
+
+    def _refine_target(self, det: Detection) -> None:
+        """Spatial verification: refine the approach target only from detections on the
+        instance being approached (another instance of the category in view must not pull the
+        target away from the one whose landmarks were checked)."""
+        if self._spatial and self.current_instance is not None:
+            inst = self.landmark_map.instances[self.current_instance]
+            p = det.estimated_point()
+            d = float(np.linalg.norm((inst.points - p)[:, [0, 2]], axis=1).min())
+            if d > self.landmark_map.config.instance_radius:
+                return
+        super()._refine_target(det)
 
     def reject_candidate(self, point: NDArray[np.float64]) -> None:
         if self._spatial:
@@ -345,9 +369,12 @@ class R2FVLNPolicy(R2FPolicy):
         assert self.target_point is not None
         self.stop_reason_pending = reason
         if self._spatial:
-            if self.current_instance is None:
-                self.current_instance = self.landmark_map.instance_at(self.target_point)
-                self.landmark_map.instances[self.current_instance].visits += 1
+            # Verify the instance the agent actually stands at (the approach target follows the
+            # detections, which may have moved it to another instance of the category).
+            k = self.landmark_map.instance_at(self.target_point)
+            if k != self.current_instance:
+                self.current_instance = k
+                self.landmark_map.instances[k].visits += 1
             if self._supported(self.current_instance).confirmed:
                 # The map already holds the evidence: no sweep needed.
                 return self._finish_verification(obs, world, self.target_point)

@@ -176,8 +176,9 @@ def test_vln_needs_a_distinctive_landmark() -> None:
 def test_vln_phrasings_vary_and_are_seeded() -> None:
     world = _world(_vln_objects())
     names, texts = set(), []
+    templates = EpisodeGenConfig(phrasing="templates")
     for seed in range(40):
-        eps = vln_episodes_for_world(world, "h#0", 2, np.random.default_rng(seed))
+        eps = vln_episodes_for_world(world, "h#0", 2, np.random.default_rng(seed), templates)
         names |= {e.info["template"] for e in eps}
         texts += [e.instruction_text for e in eps]
     assert len(names) >= 6 and len(INSTRUCTION_TEMPLATES) >= 6

@@ -9,7 +9,7 @@ from r2f.language.query import understand_query
 from r2f.perception.label import LabelEncoder
 from r2f.policy.base import Mode
 from r2f.policy.config import PolicyConfig
-from r2f.policy.vln import R2FVLNPolicy
+from r2f.policy.vln import R2FVLNPolicy, VLNConfig
 from r2f.types import Action, FeatureMap
 from tests.policy.test_state_machine import FakeDetection, FakeWorld, Kinematics, StraightLinePlanner, run
 
@@ -34,7 +34,10 @@ def _world_seeing(encoder: LabelEncoder, text: str) -> FakeWorld:
 
 @pytest.mark.parametrize(("seen", "confirmed"), [("lamp", True), ("sofa", False)])
 def test_landmarks_are_verified_at_the_target(encoder: LabelEncoder, seen: str, confirmed: bool) -> None:
-    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False))
+    # The sweep's frames decide here (the paper's verification); the spatial one has its own tests.
+    policy = R2FVLNPolicy(
+        StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=VLNConfig(spatial=False)
+    )
     query = understand_query("the bed near the lamp", instruction=True)
     policy.reset(query)
     assert query.forms == ("bed",)
