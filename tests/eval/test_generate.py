@@ -267,3 +267,75 @@ def test_straight_episodes_are_mostly_rejected_like_habitat() -> None:
     on = EpisodeGenConfig(max_start_tries=5)
     assert len(objectnav_episodes_for_world(world, "h#0", 4, np.random.default_rng(0), off)) == 4
     assert len(objectnav_episodes_for_world(world, "h#0", 4, np.random.default_rng(0), on)) < 4
+
+
+def _natural_objects() -> list[Obj]:
+    """Two beds far apart; bed A has a dresser, two floor lamps, a remote control (small) and an
+    egg hidden inside the dresser; bed B has a painting, and a vase 3 m away (too far to be named
+    near it)."""
+    return [
+        Obj("bedA", "Bed", np.array([2.0, 0.3, 2.0]), np.array([2.0, 0.6, 1.8])),
+        Obj("dresser", "Dresser", np.array([2.5, 0.5, 3.5]), np.array([1.0, 1.0, 0.5])),
+        Obj("egg", "Egg", np.array([2.5, 0.5, 3.5]), np.array([0.2, 0.2, 0.2])),
+        Obj("lamp1", "FloorLamp", np.array([1.0, 0.8, 3.0]), np.array([0.4, 1.6, 0.4])),
+        Obj("lamp2", "FloorLamp", np.array([3.2, 0.8, 1.0]), np.array([0.4, 1.6, 0.4])),
+        Obj("remote", "RemoteControl", np.array([2.2, 0.65, 2.2]), np.array([0.2, 0.05, 0.05])),
+        Obj("bedB", "Bed", np.array([9.0, 0.3, 6.0]), np.array([1.0, 0.6, 1.0])),
+        Obj("painting", "Painting", np.array([9.0, 1.5, 7.6]), np.array([0.8, 0.6, 0.05])),
+        Obj("vase", "Vase", np.array([6.0, 0.5, 6.0]), np.array([0.3, 0.4, 0.3])),
+    ]
+
+
+def test_natural_phrasings_cover_the_parts_people_use() -> None:
+    world = _world(_natural_objects())
+    eps = []
+    for seed in range(60):
+        eps += vln_episodes_for_world(world, "h#0", 2, np.random.default_rng(seed))
+    texts = [e.instruction_text or "" for e in eps]
+    names = {e.info["template"] for e in eps}
+    assert {n.split("/")[1] for n in names} == {"verb", "bare"}
+    assert {n.split("/")[2] for n in names} == {"clause", "relation"}
+    assert {int(n.split("/")[3]) for n in names} == {1, 2, 3}  # bed A has 3 distinctive types
+    for needle in (" that is ", " located ", " next to ", " by ", " beside ", " in front of ", " and "):
+        assert any(needle in t for t in texts), needle
+    assert any(re.search(r", \w", t) for t in texts), "comma lists"
+    assert any(t.startswith(("the ", "a ")) for t in texts), "no leading verb"
+    assert any(" an " in t or " a " in t for t in texts) and any(" the " in t for t in texts)
+    assert any("floor lamps" in t for t in texts), "two floor lamps near bed A: a plural"
+    assert any("remote control" in t for t in texts), "small objects are landmarks"
+    distinctive = {"bedA": {"Dresser", "FloorLamp", "RemoteControl"}, "bedB": {"Painting"}}
+    for e, t in zip(eps, texts, strict=True):
+        target = e.goals[0].object_id
+        assert "egg" not in t and "vase" not in t
+        assert set(e.info["landmarks"]) <= distinctive[target]
+        assert all(p in t for p in e.info["landmark_phrases"]) and e.info["target_phrase"] in t
+        assert [d["object_id"] for d in e.info["distractors"]] == ["bedB" if target == "bedA" else "bedA"]
+        assert "{" not in t and "  " not in t
+
+
+def test_natural_landmark_must_be_absent_around_every_other_instance() -> None:
+    objs = _natural_objects()
+    # A dresser 3 m from bed B: not within 2 m (it would not be named there), but within the 3.5 m
+    # exclusion radius, so it no longer tells bed A apart.
+    objs.append(Obj("dresser2", "Dresser", np.array([9.0, 0.5, 3.0]), np.array([1.0, 1.0, 0.5])))
+    world = _world(objs)
+    for seed in range(20):
+        for e in vln_episodes_for_world(world, "h#0", 2, np.random.default_rng(seed)):
+            assert "Dresser" not in e.info["landmarks"]
+    cfg = EpisodeGenConfig(landmark_exclusion_radius=2.0)
+    used = set()
+    for seed in range(20):
+        for e in vln_episodes_for_world(world, "h#0", 2, np.random.default_rng(seed), cfg):
+            used |= set(e.info["landmarks"])
+    assert "Dresser" in used
+
+
+def test_pluralize() -> None:
+    from r2f.eval.generate import pluralize
+
+    assert pluralize("floor lamp") == "floor lamps"
+    assert pluralize("box") == "boxes"
+    assert pluralize("shelf") == "shelves"
+    assert pluralize("tv stand") == "tv stands"
+    assert pluralize("toy") == "toys"
+    assert pluralize("body") == "bodies"
