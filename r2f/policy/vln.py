@@ -230,7 +230,7 @@ class R2FVLNPolicy(R2FPolicy):
         """Known target instances the map's landmark evidence supports and that may still be
         visited, best supported first."""
         lm = self.landmark_map
-        out: list[tuple[float, int, int]] = []
+        out: list[tuple[float, float, int]] = []
         for k, inst in enumerate(lm.instances):
             if inst.visits >= self.vln_config.max_visits:
                 continue
