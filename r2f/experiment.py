@@ -190,7 +190,7 @@ def run_episode(
         goal_seen=visibility.seen,
         recent_travel_m=recent_travel(metrics.positions, outcome_cfg.stuck_window),
     )
-    record.update(phase_steps(agent.policy.trace.modes))
+    record.update(phase_steps(getattr(agent.policy.trace, "modes", ())))  # a scripted policy may keep none
     record["outcome"] = classify_outcome(record, metrics_config.success_radius, outcome_cfg)
     if not math.isfinite(record.get("episode_s") or 0.0):
         record["episode_s"] = None
