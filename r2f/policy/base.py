@@ -36,6 +36,7 @@ from r2f.policy.config import PolicyConfig
 from r2f.types import Action, Observation
 from r2f.world import WorldModel
 from r2f.world.detector import Detection
+from r2f.world.frontier_validity import segments_blocked
 from r2f.world.target import TargetEstimate
 
 log = logging.getLogger(__name__)
@@ -90,6 +91,8 @@ class PolicyTrace:
     goals: list[ExplorationGoal] = field(default_factory=list)
     target_point: NDArray[np.float64] | None = None
     stop_reason: str = ""
+    blocked_frontiers: int = 0
+    """Candidate frontiers skipped because an obstacle lies between them and the floor."""
 
 
 class FrontierNavigationPolicy(abc.ABC):
@@ -201,6 +204,8 @@ class FrontierNavigationPolicy(abc.ABC):
             if not relaxed and self._reached_before(target):
                 continue
             out.append(Candidate(int(rid), c, target))
+        if out and not relaxed and self.config.frontier_validity.enabled:
+            out = self._reachable_frontiers(world, out)
         if out:
             lengths = self.planner.path_lengths(obs.agent_position, np.stack([c.target for c in out]))
             for cand, length in zip(out, lengths, strict=True):
@@ -208,6 +213,21 @@ class FrontierNavigationPolicy(abc.ABC):
             out = [c for c in out if math.isfinite(c.path_length)]
             out.sort(key=lambda c: c.path_length)
         return out
+
+    def _reachable_frontiers(self, world: WorldModel, cands: list[Candidate]) -> list[Candidate]:
+        """The candidates whose floor segment from projection to centroid crosses no mapped
+        obstacle (:mod:`r2f.world.frontier_validity`: not seen through a window or over furniture)."""
+        classes, origin, resolution, _ = world.navigability_grid()
+        blocked = segments_blocked(
+            classes,
+            origin,
+            resolution,
+            np.stack([c.target for c in cands]),
+            np.stack([c.centroid for c in cands]),
+            self.config.frontier_validity.sample_step,
+        )
+        self.trace.blocked_frontiers += int(blocked.sum())
+        return [c for c, b in zip(cands, blocked.tolist(), strict=True) if not b]
 
     def _reached_before(self, target: NDArray[np.float64]) -> bool:
         """Whether ``target`` (3,) is within ``revisit_radius`` of an exploration goal already reached."""

@@ -92,6 +92,12 @@ class FakeWorld:
     def floor_frontier_points(self, max_points: int) -> np.ndarray:
         return np.zeros((0, 3))
 
+    grid: tuple[np.ndarray, np.ndarray, float, float] = (np.zeros((0, 0), np.uint8), np.zeros(2), 0.1, 0.0)
+    """The own map's navigability grid (classes, origin_xz, resolution, floor_y): unmapped."""
+
+    def navigability_grid(self) -> tuple[np.ndarray, np.ndarray, float, float]:
+        return self.grid
+
     def mark_visited(self, point: np.ndarray) -> None:
         self.visited.append(np.asarray(point))
 
