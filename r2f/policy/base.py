@@ -128,6 +128,7 @@ class FrontierNavigationPolicy(abc.ABC):
         self.target = TargetEstimate(self.config.target)
         self.approach_steps = 0
         self.precise_approach = False
+        self._approach_point: NDArray[np.float64] | None = None
         self.rejected: list[NDArray[np.float64]] = []
         self.floor_goals_tried: list[NDArray[np.float64]] = []
         self.reached_goals: list[NDArray[np.float64]] = []
@@ -410,6 +411,7 @@ class FrontierNavigationPolicy(abc.ABC):
         self.trace.target_point = point
         self.approach_steps = 0
         self.precise_approach = False
+        self._approach_point = None
         self.path = None
         self.stall.reset()
         self.mode = Mode.APPROACH
@@ -425,11 +427,34 @@ class FrontierNavigationPolicy(abc.ABC):
         self.target.clear()
         self.mode = Mode.SELECT_GOAL
 
+    def _approach_goal(self, obs: Observation) -> NDArray[np.float64]:
+        """Where the approach drives: the estimated centre of the object's hidden footprint
+        (:attr:`TargetEstimate.hidden_centre`) when the body can get near it by a detour no longer
+        than walking there and back from the visible centre, else the visible centre. The detour
+        bound keeps a wall-mounted screen (whose "hidden centre" lies behind the wall, in the next
+        room) approached from the front."""
+        visible = self.target_point
+        assert visible is not None
+        hidden = self.target.hidden_centre
+        if hidden is None or not self.target_measured or not self.config.approach_hidden_centre:
+            return visible
+        push = float(np.linalg.norm((hidden - visible)[[0, 2]]))
+        lengths = self.planner.path_lengths(obs.agent_position, np.stack([visible, hidden]))
+        if np.isfinite(lengths[1]) and lengths[1] <= lengths[0] + 2.0 * push:
+            return hidden
+        return visible
+
     def _approach(self, obs: Observation, world: WorldModel) -> Action:
         assert self.target_point is not None
         self.approach_steps += 1
-        dist = float(np.linalg.norm((self.target_point - obs.agent_position)[[0, 2]]))
-        if dist <= self.config.stop_distance:
+        replan = self.path is None or self.approach_steps % self.config.replan_every == 0
+        if replan or self._approach_point is None:
+            self._approach_point = self._approach_goal(obs)
+        goal = self._approach_point
+        goal_dist = float(np.linalg.norm((goal - obs.agent_position)[[0, 2]]))
+        # Acceptance counts from the nearer of the two estimates of where the object is.
+        dist = min(goal_dist, float(np.linalg.norm((self.target_point - obs.agent_position)[[0, 2]])))
+        if goal_dist <= self.config.stop_distance:
             if self.target_measured:
                 return self.at_target(obs, world, "target reached")
             # A beyond-range estimate reached without the target showing up in depth: wrong guess.
@@ -445,10 +470,8 @@ class FrontierNavigationPolicy(abc.ABC):
                 return self.at_target(obs, world, "target reached (stalled close to it)")
             self.queue.extend(self.controller_config.recovery_actions)
             return self.queue.popleft()
-        if self.path is None or self.approach_steps % self.config.replan_every == 0:
-            self.path = self.planner.plan(
-                obs.agent_position, self.target_point, precise=self.precise_approach
-            )
+        if replan:
+            self.path = self.planner.plan(obs.agent_position, goal, precise=self.precise_approach)
             if self.path is None:
                 if dist <= self.config.accept_distance and self.target_measured:
                     return self.at_target(obs, world, "target reached (unreachable surface)")
@@ -459,7 +482,7 @@ class FrontierNavigationPolicy(abc.ABC):
         if self.controller.arrived and not self.precise_approach and self.target_measured:
             # The margin-keeping path ended: the last bit as close as the body allows.
             self.precise_approach = True
-            path = self.planner.plan(obs.agent_position, self.target_point, precise=True)
+            path = self.planner.plan(obs.agent_position, goal, precise=True)
             if path is not None and len(path) > 1:
                 self.path = path
                 self.controller.set_path(path)

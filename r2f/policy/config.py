@@ -55,6 +55,10 @@ class PolicyConfig:
     frontier_validity: FrontierValidityConfig = field(default_factory=FrontierValidityConfig)
     """Which frontier regions are goals: no mapped obstacle between a region and its floor
     projection (:mod:`r2f.world.frontier_validity`)."""
+    approach_hidden_centre: bool = True
+    """Approach the estimated centre of a large object's hidden footprint (the square-footprint
+    prior, :class:`r2f.world.target.TargetConfig`) instead of the middle of its visible face,
+    when the detour to it is short (:meth:`FrontierNavigationPolicy._approach_goal`)."""
     target: TargetConfig = field(default_factory=TargetConfig)
     """How the approach target is estimated from the detector's target points."""
     max_approach_steps: int = 60

@@ -20,7 +20,7 @@ from scipy.spatial import cKDTree
 
 from r2f.world.detector import Detection
 
-__all__ = ["TargetConfig", "TargetEstimate", "connected_blob"]
+__all__ = ["TargetConfig", "TargetEstimate", "connected_blob", "square_footprint_centre"]
 
 
 @dataclass
@@ -44,6 +44,12 @@ class TargetConfig:
     their centres); not 0, so stray boundary patches do not stretch it."""
     max_points: int = 4000
     """The refinement keeps at most this many most recent target points."""
+    square_footprint_prior: bool = True
+    """Estimate the part of the object hidden behind its visible face: seen from the camera, the
+    object is assumed at least as deep as its visible extent is wide (a square footprint), so
+    :attr:`TargetEstimate.hidden_centre` lies half the missing depth behind the visible centre.
+    A bed whose top is above the camera shows only its near face; the visible centre then lies
+    on that face, ~1.2 m in front of the centre that success counts from. False: no estimate."""
 
 
 def connected_blob(
@@ -92,6 +98,7 @@ class TargetEstimate:
         self.measured = False
         self.anchor: NDArray[np.float64] | None = None
         self.cloud: NDArray[np.float64] | None = None
+        self.hidden_centre: NDArray[np.float64] | None = None
 
     def begin(self, point: NDArray[np.float64], measured: bool) -> None:
         """A new candidate at ``point`` (3,), from depth when ``measured``."""
@@ -99,6 +106,7 @@ class TargetEstimate:
         self.measured = measured
         self.anchor = point if measured else None
         self.cloud = None
+        self.hidden_centre = None
 
     def refine(self, det: Detection) -> None:
         """Update the target from a frame where the target is seen.
@@ -135,3 +143,37 @@ class TargetEstimate:
         q = cfg.extent_percentile
         lo, hi = np.percentile(near, [q, 100.0 - q], axis=0)
         self.point = (lo + hi) / 2.0
+        self.hidden_centre = (
+            square_footprint_centre(near, det.camera_position, q) if cfg.square_footprint_prior else None
+        )
+
+
+def square_footprint_centre(
+    points: NDArray[np.float64], camera: NDArray[np.float64], percentile: float
+) -> NDArray[np.float64] | None:
+    """The centre (3,) of a square-footprint object whose visible points (N, 3) are ``points``.
+
+    In the floor frame of the view (``along`` from ``camera`` (3,) toward the points' middle,
+    ``across`` perpendicular), the robust extents run from ``percentile`` to ``100 - percentile``.
+    When the object looks wider than deep, the missing depth is assumed hidden behind it: the
+    centre is the middle of the extents moved ``(across - along) / 2`` away from the camera.
+    None when nothing is hidden (as deep as wide already) or the view direction is undefined.
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(p) == 0:
+        return None
+    mid = p.mean(axis=0)
+    view = (mid - np.asarray(camera, dtype=np.float64))[[0, 2]]
+    norm = float(np.linalg.norm(view))
+    if norm < 1e-6:
+        return None
+    u = view / norm
+    v = np.array([-u[1], u[0]])
+    xz = p[:, [0, 2]]
+    along_lo, along_hi = np.percentile(xz @ u, [percentile, 100.0 - percentile])
+    across_lo, across_hi = np.percentile(xz @ v, [percentile, 100.0 - percentile])
+    hidden = (across_hi - across_lo) - (along_hi - along_lo)
+    if hidden <= 0.0:
+        return None
+    centre_xz = u * ((along_lo + along_hi) / 2.0 + hidden / 2.0) + v * (across_lo + across_hi) / 2.0
+    return np.array([centre_xz[0], float(np.median(p[:, 1])), centre_xz[1]])

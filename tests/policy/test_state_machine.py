@@ -42,6 +42,7 @@ class FakeDetection:
     depth_valid: bool = True
     point: np.ndarray = field(default_factory=lambda: np.zeros(3))
     target_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    camera_position: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def estimated_point(self) -> np.ndarray:
         return self.point
