@@ -413,3 +413,122 @@ def test_approach_target_spans_the_sparsely_seen_far_side() -> None:
     run(policy, world, Kinematics(), 1)
     assert policy.target_point is not None
     assert np.allclose(policy.target_point[[0, 2]], [0.0, -2.75], atol=0.02)
+
+
+class HousePlanner(StraightLinePlanner):
+    """Open floor inside the house (x >= 0.3); points outside project onto its inner edge."""
+
+    def _project(self, point: Any) -> Any:
+        p = np.asarray(point, float) * np.array([1.0, 0.0, 1.0])
+        p[0] = max(p[0], 0.3)
+        return p
+
+
+def window_wall_grid() -> tuple[np.ndarray, np.ndarray, float, float]:
+    """The own map: a wall at x in [0, 0.1) (its sill seen below a window), free on both sides."""
+    from r2f.mapping.occupancy import VoxelClass
+
+    g = np.full((100, 100), VoxelClass.FREE, dtype=np.uint8)
+    g[50, :] = VoxelClass.OCCUPIED
+    return g, np.array([-5.0, -5.0]), 0.1, 0.0
+
+
+@pytest.mark.parametrize("policy_cls", [NearestFrontierPolicy, R2FPolicy])
+def test_frontier_seen_through_a_window_is_not_chosen(policy_cls: Any) -> None:
+    """The nearest frontier lies outside, beyond the window's wall: the body cannot get there, so
+    the farther frontier inside the house is the goal; with validity off, the outside one wins."""
+    outside, inside = np.array([-1.0, 1.0, -0.5]), np.array([3.0, 1.0, -3.0])
+    for enabled, chosen in ((True, 1), (False, 0)):
+        world = FakeWorld({0: outside, 1: inside})
+        world.grid = window_wall_grid()
+        cfg = PolicyConfig(initial_spin=False)
+        cfg.frontier_validity.enabled = enabled
+        policy = policy_cls(HousePlanner(), cfg)
+        policy.reset(TargetQuery("chair", ("chair",)))
+        policy.act(Kinematics((1.0, 0.0, 0.0)).obs(), world)
+        assert policy.trace.goals[0].region_id == chosen
+        assert policy.trace.blocked_frontiers == (1 if enabled else 0)
+
+
+def test_outside_frontier_stays_a_last_resort() -> None:
+    """With only the outside frontier left, the relaxed selection still drives to it before
+    terminating (it may be a real opening the map has not resolved)."""
+    world = FakeWorld({0: np.array([-1.0, 1.0, -0.5])})
+    world.grid = window_wall_grid()
+    policy = NearestFrontierPolicy(HousePlanner(), PolicyConfig(initial_spin=False))
+    policy.reset(TargetQuery("chair", ("chair",)))
+    kin = Kinematics((1.0, 0.0, 0.0))
+    run(policy, world, kin, policy.config.no_goal_turns)
+    assert [g.region_id for g in policy.trace.goals] == [0]
+
+
+class BedPlanner(StraightLinePlanner):
+    """Open floor around a bed footprint x in [-1, 1], z in [-4.4, -2.0] (inflated by the body
+    radius 0.2): a point inside projects to the nearest point of the inflated box's boundary."""
+
+    lo, hi, radius = np.array([-1.0, -4.4]), np.array([1.0, -2.0]), 0.2
+
+    def _project(self, point: Any) -> Any:
+        p = np.asarray(point, float) * np.array([1.0, 0.0, 1.0])
+        lo, hi = self.lo - self.radius, self.hi + self.radius
+        xz = p[[0, 2]]
+        if np.all(xz > lo) and np.all(xz < hi):
+            gaps = np.concatenate([xz - lo, hi - xz])  # to x-, z-, x+, z+ sides
+            k = int(np.argmin(gaps))
+            xz = xz.copy()
+            xz[k % 2] = lo[k % 2] if k < 2 else hi[k % 2]
+        return np.array([xz[0], 0.0, xz[1]])
+
+    def _plan(self, start: Any, goal: Any, precise: bool) -> Any:
+        return np.stack([np.asarray(start, float), self._project(goal)])
+
+
+def bed_face_points() -> np.ndarray:
+    """A bed box taller than the camera shows only its near face (z = -2.0, 2 m wide)."""
+    return np.array([[x, y, -2.0] for x in np.linspace(-1.0, 1.0, 21) for y in np.linspace(0.1, 1.2, 12)])
+
+
+def test_bed_seen_only_by_its_face_stops_within_the_success_radius() -> None:
+    centre = np.array([0.0, 0.5, -3.2])  # the 2.4 m deep box's centre: success counts from here
+    world = FakeWorld({0: np.array([0.0, 0.0, 8.0])})
+    policy = R2FPolicy(BedPlanner(), PolicyConfig(initial_spin=False))
+    policy.reset(TargetQuery("bed", ("bed",)))
+    kin = Kinematics()
+    world.detection = FakeDetection(
+        score=0.9, fired=True, hit=True, point=np.array([0.0, 0.6, -2.0]), target_points=bed_face_points()
+    )
+    actions = run(policy, world, kin, 40)
+    assert actions[-1] is Action.STOP and policy.trace.stop_reason.startswith("target reached")
+    assert policy.target.hidden_centre is not None
+    assert np.allclose(policy.target.hidden_centre[[0, 2]], [0.0, -3.0], atol=0.05)
+    assert np.linalg.norm((kin.position - centre)[[0, 2]]) <= 1.5
+    # The paper-era rule (0.5 m from the middle of the visible face) stopped outside it.
+    old = R2FPolicy(
+        BedPlanner(), PolicyConfig(initial_spin=False, stop_distance=0.5, approach_hidden_centre=False)
+    )
+    old.reset(TargetQuery("bed", ("bed",)))
+    kin = Kinematics()
+    run(old, world, kin, 40)
+    assert np.linalg.norm((kin.position - centre)[[0, 2]]) > 1.5
+
+
+class WallPlanner(StraightLinePlanner):
+    """A wall at z = -2.05 with a door 6 m away: the far side costs a 12 m detour."""
+
+    def _path_lengths(self, start: Any, goals: Any) -> Any:
+        g = np.asarray(goals, float)
+        return super()._path_lengths(start, goals) + np.where(g[:, 2] < -2.05, 12.0, 0.0)
+
+
+def test_screen_on_a_wall_is_approached_from_the_front() -> None:
+    """A flat, wide object (a television) has its 'hidden centre' behind the wall: the detour
+    bound keeps the approach on the agent's side."""
+    screen = np.array([[x, y, -2.0] for x in np.linspace(-0.6, 0.6, 13) for y in np.linspace(1.0, 1.6, 7)])
+    world = FakeWorld({0: np.array([0.0, 0.0, 8.0])})
+    world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=screen[0], target_points=screen)
+    for planner, behind in ((WallPlanner(), False), (StraightLinePlanner(), True)):
+        policy = R2FPolicy(planner, PolicyConfig(initial_spin=False))
+        policy.reset(TargetQuery("tv", ("tv",)))
+        run(policy, world, Kinematics(), 1)
+        assert policy.mode is Mode.APPROACH and policy._approach_point is not None
+        assert (policy._approach_point[2] < -2.05) == behind
