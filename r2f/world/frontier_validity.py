@@ -6,9 +6,12 @@ a piece of furniture (the unknown floor behind a sofa) still projects onto the f
 inside of the wall or the near side of the sofa -- and would pull the agent to a spot from which
 nothing new can be reached. The test here is geometric and uses only the agent's own map: the
 straight floor segment from the navigable projection to the centroid must not cross a mapped
-obstacle (an occupied column of the navigability grid, :meth:`OccupancyMap.navigability_2d`).
-A window's sill wall, a wall seen past an opening's edge, a sofa's back all block it; an open
-doorway, a corridor's end and the unknown part of a room do not.
+obstacle (an occupied column of the navigability grid, :meth:`OccupancyMap.navigability_2d`)
+and come out on its other side. A window's sill wall, a wall seen past an opening's edge, a
+sofa's back all block it; an open doorway, a corridor's end, the unknown part of a room and a
+centroid right above furniture (the segment ends on the obstacle) do not. Ending on the obstacle
+was first counted as blocked too: on dev_tune that dropped a real frontier above a sideboard and
+turned a nearest-frontier success (10-0) into a never-seen run.
 """
 
 from __future__ import annotations
@@ -44,7 +47,8 @@ def segments_blocked(
     ends: NDArray[np.float64],
     sample_step: float,
 ) -> NDArray[np.bool_]:
-    """Whether each floor segment ``starts[i] -> ends[i]`` crosses an OCCUPIED grid cell.
+    """Whether each floor segment ``starts[i] -> ends[i]`` crosses an OCCUPIED grid cell: an
+    occupied sample with a non-occupied sample after it (ending on an obstacle is not crossing it).
 
     Args:
         classes: (nx, nz) :class:`VoxelClass` grid; cell (i, j) spans x in
@@ -75,4 +79,8 @@ def segments_blocked(
     occupied = np.zeros(inside.shape, dtype=bool)
     ci = cells[inside]
     occupied[inside] = classes[ci[:, 0], ci[:, 1]] == VoxelClass.OCCUPIED
-    return np.asarray(occupied.any(axis=1))
+    # Crossed, not ended on: an obstacle sample followed by a non-obstacle one. A centroid above
+    # furniture (its own column occupied) is not behind anything; a window's wall is.
+    first_occupied = np.argmax(occupied, axis=1)
+    last_open = n - 1 - np.argmax(~occupied[:, ::-1], axis=1)
+    return np.asarray(occupied.any(axis=1) & (~occupied).any(axis=1) & (last_open > first_occupied))

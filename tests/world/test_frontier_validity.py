@@ -60,15 +60,27 @@ def test_matches_a_per_sample_reference_on_random_grids() -> None:
     got = segments_blocked(g.astype(np.uint8), origin, RES, starts, ends, step)
     n = int(np.ceil(np.max(np.linalg.norm((ends - starts)[:, [0, 2]], axis=1)) / step)) + 1
     for k in range(len(starts)):
-        hit = False
+        seen_obstacle, hit = False, False
         for t in np.linspace(0.0, 1.0, n):
             p = starts[k, [0, 2]] + t * (ends[k, [0, 2]] - starts[k, [0, 2]])
             i, j = (int(v) for v in np.floor((p - origin) / RES))
-            if 0 <= i < g.shape[0] and 0 <= j < g.shape[1] and g[i, j] == VoxelClass.OCCUPIED:
+            occupied = 0 <= i < g.shape[0] and 0 <= j < g.shape[1] and g[i, j] == VoxelClass.OCCUPIED
+            if occupied:
+                seen_obstacle = True
+            elif seen_obstacle:
                 hit = True
                 break
         assert got[k] == hit, k
     assert 0 < got.sum() < len(got)
+
+
+def test_centroid_above_furniture_is_not_blocked() -> None:
+    """The segment ends on the obstacle (a frontier right above a sideboard): nothing is crossed."""
+    g = np.full((40, 40), VoxelClass.FREE, dtype=np.uint8)
+    g[20:25, 10:15] = VoxelClass.OCCUPIED  # the sideboard, x in [2.0, 2.5)
+    start, on_top, beyond = np.array([1.5, 0, 1.2]), np.array([2.2, 0, 1.2]), np.array([3.0, 0, 1.2])
+    got = segments_blocked(g, np.zeros(2), RES, np.stack([start, start]), np.stack([on_top, beyond]), 0.05)
+    assert got.tolist() == [False, True]
 
 
 def test_empty_inputs_and_bad_arguments() -> None:
