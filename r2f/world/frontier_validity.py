@@ -30,10 +30,13 @@ __all__ = ["FrontierValidityConfig", "segments_blocked"]
 class FrontierValidityConfig:
     """Settings of the frontier reachability test (module docstring)."""
 
-    enabled: bool = True
+    enabled: bool = False
     """Skip frontier regions whose projection-to-centroid floor segment crosses a mapped obstacle
-    (they stay available to the relaxed last-resort selection before terminating). Measured on
-    the tuning split, see benchmarks/RESULTS.md "Geometry of the failures (issue 11)"."""
+    (they stay available to the relaxed last-resort selection before terminating). Off: on
+    prefixes of the tuning split it changed nothing measurable (r2f 59 episodes: SR -1.7 points
+    [-8.5, +3.4]; nearest-frontier 63: SR +1.6 [-3.2, +6.3]), and the two r2f successes it lost
+    were traced to it (26-1: with the inside candidates blocked the agent fell back to the
+    relaxed pass and circled window frontiers). benchmarks/RESULTS.md "Geometry of the failures"."""
     sample_step: float = 0.05
     """Spacing (m) of the samples along each segment: half the 0.1 m voxel, so a one-voxel wall
     is never stepped over."""
