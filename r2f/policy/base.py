@@ -427,30 +427,30 @@ class FrontierNavigationPolicy(abc.ABC):
         self.target.clear()
         self.mode = Mode.SELECT_GOAL
 
-    def _approach_goal(self, obs: Observation) -> NDArray[np.float64]:
+    def _approach_goal(self, obs: Observation) -> NDArray[np.float64] | None:
         """Where the approach drives: the estimated centre of the object's hidden footprint
         (:attr:`TargetEstimate.hidden_centre`) when the body can get near it by a detour no longer
         than walking there and back from the visible centre, else the visible centre. The detour
         bound keeps a wall-mounted screen (whose "hidden centre" lies behind the wall, in the next
-        room) approached from the front."""
+        room) approached from the front. None: the visible centre, followed as it is refined."""
         visible = self.target_point
         assert visible is not None
         hidden = self.target.hidden_centre
         if hidden is None or not self.target_measured or not self.config.approach_hidden_centre:
-            return visible
+            return None
         push = float(np.linalg.norm((hidden - visible)[[0, 2]]))
         lengths = self.planner.path_lengths(obs.agent_position, np.stack([visible, hidden]))
         if np.isfinite(lengths[1]) and lengths[1] <= lengths[0] + 2.0 * push:
             return hidden
-        return visible
+        return None
 
     def _approach(self, obs: Observation, world: WorldModel) -> Action:
         assert self.target_point is not None
         self.approach_steps += 1
         replan = self.path is None or self.approach_steps % self.config.replan_every == 0
-        if replan or self._approach_point is None:
+        if replan:
             self._approach_point = self._approach_goal(obs)
-        goal = self._approach_point
+        goal = self._approach_point if self._approach_point is not None else self.target_point
         goal_dist = float(np.linalg.norm((goal - obs.agent_position)[[0, 2]]))
         # Acceptance counts from the nearer of the two estimates of where the object is.
         dist = min(goal_dist, float(np.linalg.norm((self.target_point - obs.agent_position)[[0, 2]])))

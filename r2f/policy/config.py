@@ -40,14 +40,12 @@ class PolicyConfig:
     last-resort selection ignores it."""
     look_at_preferred_bin: bool = True
     """On arrival at a semantic goal, turn toward the direction of its best bin."""
-    stop_distance: float = 0.25
-    """STOP once the agent is within this planar distance (m) of the detected target point; usually
-    the path ends first, see ``accept_distance``. The target is the middle of the object's
-    *visible* extent, so for a large object (a bed whose top is above the camera shows only its
-    near face) the centre that success is measured from lies beyond it: the agent goes as close as
-    its actions allow, the controller's ``goal_radius`` (0.25 m). The paper-era 0.5 m left beds
-    stopped 1.50-1.67 m from their centres (7 of 37 R2F failures on the tuning split were such
-    stops); measured in benchmarks/RESULTS.md "Geometry of the failures (issue 11)"."""
+    stop_distance: float = 0.5
+    """STOP once the agent is within this planar distance (m) of the detected target point (a
+    point on the object's visible surface, so the object's centre lies beyond it; usually the
+    path ends first, see ``accept_distance``). 0.25 (the controller's goal radius) together with
+    ``approach_hidden_centre`` was measured on the whole tuning split: SR -0.7 points [-3.0, +1.1],
+    stops too far 7 -> 9 (benchmarks/RESULTS.md "Geometry of the failures"), so 0.5 stays."""
     accept_distance: float = 1.5
     """When the approach path ends (at the reachable point closest to the target) farther than
     ``stop_distance`` from a measured target point, STOP anyway within this distance (wall-mounted
@@ -55,10 +53,12 @@ class PolicyConfig:
     frontier_validity: FrontierValidityConfig = field(default_factory=FrontierValidityConfig)
     """Which frontier regions are goals: no mapped obstacle between a region and its floor
     projection (:mod:`r2f.world.frontier_validity`)."""
-    approach_hidden_centre: bool = True
+    approach_hidden_centre: bool = False
     """Approach the estimated centre of a large object's hidden footprint (the square-footprint
     prior, :class:`r2f.world.target.TargetConfig`) instead of the middle of its visible face,
-    when the detour to it is short (:meth:`FrontierNavigationPolicy._approach_goal`)."""
+    when the detour to it is short (:meth:`FrontierNavigationPolicy._approach_goal`). Off: with
+    ``stop_distance`` 0.25 on the whole tuning split it fixed face-only bed stops (21-2) but lost
+    as many elsewhere (SR -0.7 points [-3.0, +1.1]; benchmarks/RESULTS.md "Geometry of the failures")."""
     target: TargetConfig = field(default_factory=TargetConfig)
     """How the approach target is estimated from the detector's target points."""
     max_approach_steps: int = 60

@@ -491,7 +491,9 @@ def bed_face_points() -> np.ndarray:
 def test_bed_seen_only_by_its_face_stops_within_the_success_radius() -> None:
     centre = np.array([0.0, 0.5, -3.2])  # the 2.4 m deep box's centre: success counts from here
     world = FakeWorld({0: np.array([0.0, 0.0, 8.0])})
-    policy = R2FPolicy(BedPlanner(), PolicyConfig(initial_spin=False))
+    policy = R2FPolicy(
+        BedPlanner(), PolicyConfig(initial_spin=False, stop_distance=0.25, approach_hidden_centre=True)
+    )
     policy.reset(TargetQuery("bed", ("bed",)))
     kin = Kinematics()
     world.detection = FakeDetection(
@@ -527,8 +529,8 @@ def test_screen_on_a_wall_is_approached_from_the_front() -> None:
     world = FakeWorld({0: np.array([0.0, 0.0, 8.0])})
     world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=screen[0], target_points=screen)
     for planner, behind in ((WallPlanner(), False), (StraightLinePlanner(), True)):
-        policy = R2FPolicy(planner, PolicyConfig(initial_spin=False))
+        policy = R2FPolicy(planner, PolicyConfig(initial_spin=False, approach_hidden_centre=True))
         policy.reset(TargetQuery("tv", ("tv",)))
         run(policy, world, Kinematics(), 1)
-        assert policy.mode is Mode.APPROACH and policy._approach_point is not None
-        assert (policy._approach_point[2] < -2.05) == behind
+        assert policy.mode is Mode.APPROACH
+        assert (policy._approach_point is not None and policy._approach_point[2] < -2.05) == behind
