@@ -36,6 +36,7 @@ from r2f.policy.config import PolicyConfig
 from r2f.types import Action, Observation
 from r2f.world import WorldModel
 from r2f.world.detector import Detection
+from r2f.world.frontier_validity import segments_blocked
 from r2f.world.target import TargetEstimate
 
 log = logging.getLogger(__name__)
@@ -90,6 +91,8 @@ class PolicyTrace:
     goals: list[ExplorationGoal] = field(default_factory=list)
     target_point: NDArray[np.float64] | None = None
     stop_reason: str = ""
+    blocked_frontiers: int = 0
+    """Candidate frontiers skipped because an obstacle lies between them and the floor."""
 
 
 class FrontierNavigationPolicy(abc.ABC):
@@ -125,6 +128,7 @@ class FrontierNavigationPolicy(abc.ABC):
         self.target = TargetEstimate(self.config.target)
         self.approach_steps = 0
         self.precise_approach = False
+        self._approach_point: NDArray[np.float64] | None = None
         self.rejected: list[NDArray[np.float64]] = []
         self.floor_goals_tried: list[NDArray[np.float64]] = []
         self.reached_goals: list[NDArray[np.float64]] = []
@@ -201,6 +205,8 @@ class FrontierNavigationPolicy(abc.ABC):
             if not relaxed and self._reached_before(target):
                 continue
             out.append(Candidate(int(rid), c, target))
+        if out and not relaxed and self.config.frontier_validity.enabled:
+            out = self._reachable_frontiers(world, out)
         if out:
             lengths = self.planner.path_lengths(obs.agent_position, np.stack([c.target for c in out]))
             for cand, length in zip(out, lengths, strict=True):
@@ -208,6 +214,21 @@ class FrontierNavigationPolicy(abc.ABC):
             out = [c for c in out if math.isfinite(c.path_length)]
             out.sort(key=lambda c: c.path_length)
         return out
+
+    def _reachable_frontiers(self, world: WorldModel, cands: list[Candidate]) -> list[Candidate]:
+        """The candidates whose floor segment from projection to centroid crosses no mapped
+        obstacle (:mod:`r2f.world.frontier_validity`: not seen through a window or over furniture)."""
+        classes, origin, resolution, _ = world.navigability_grid()
+        blocked = segments_blocked(
+            classes,
+            origin,
+            resolution,
+            np.stack([c.target for c in cands]),
+            np.stack([c.centroid for c in cands]),
+            self.config.frontier_validity.sample_step,
+        )
+        self.trace.blocked_frontiers += int(blocked.sum())
+        return [c for c, b in zip(cands, blocked.tolist(), strict=True) if not b]
 
     def _reached_before(self, target: NDArray[np.float64]) -> bool:
         """Whether ``target`` (3,) is within ``revisit_radius`` of an exploration goal already reached."""
@@ -390,6 +411,7 @@ class FrontierNavigationPolicy(abc.ABC):
         self.trace.target_point = point
         self.approach_steps = 0
         self.precise_approach = False
+        self._approach_point = None
         self.path = None
         self.stall.reset()
         self.mode = Mode.APPROACH
@@ -405,11 +427,34 @@ class FrontierNavigationPolicy(abc.ABC):
         self.target.clear()
         self.mode = Mode.SELECT_GOAL
 
+    def _approach_goal(self, obs: Observation) -> NDArray[np.float64] | None:
+        """Where the approach drives: the estimated centre of the object's hidden footprint
+        (:attr:`TargetEstimate.hidden_centre`) when the body can get near it by a detour no longer
+        than walking there and back from the visible centre, else the visible centre. The detour
+        bound keeps a wall-mounted screen (whose "hidden centre" lies behind the wall, in the next
+        room) approached from the front. None: the visible centre, followed as it is refined."""
+        visible = self.target_point
+        assert visible is not None
+        hidden = self.target.hidden_centre
+        if hidden is None or not self.target_measured or not self.config.approach_hidden_centre:
+            return None
+        push = float(np.linalg.norm((hidden - visible)[[0, 2]]))
+        lengths = self.planner.path_lengths(obs.agent_position, np.stack([visible, hidden]))
+        if np.isfinite(lengths[1]) and lengths[1] <= lengths[0] + 2.0 * push:
+            return hidden
+        return None
+
     def _approach(self, obs: Observation, world: WorldModel) -> Action:
         assert self.target_point is not None
         self.approach_steps += 1
-        dist = float(np.linalg.norm((self.target_point - obs.agent_position)[[0, 2]]))
-        if dist <= self.config.stop_distance:
+        replan = self.path is None or self.approach_steps % self.config.replan_every == 0
+        if replan:
+            self._approach_point = self._approach_goal(obs)
+        goal = self._approach_point if self._approach_point is not None else self.target_point
+        goal_dist = float(np.linalg.norm((goal - obs.agent_position)[[0, 2]]))
+        # Acceptance counts from the nearer of the two estimates of where the object is.
+        dist = min(goal_dist, float(np.linalg.norm((self.target_point - obs.agent_position)[[0, 2]])))
+        if goal_dist <= self.config.stop_distance:
             if self.target_measured:
                 return self.at_target(obs, world, "target reached")
             # A beyond-range estimate reached without the target showing up in depth: wrong guess.
@@ -425,10 +470,8 @@ class FrontierNavigationPolicy(abc.ABC):
                 return self.at_target(obs, world, "target reached (stalled close to it)")
             self.queue.extend(self.controller_config.recovery_actions)
             return self.queue.popleft()
-        if self.path is None or self.approach_steps % self.config.replan_every == 0:
-            self.path = self.planner.plan(
-                obs.agent_position, self.target_point, precise=self.precise_approach
-            )
+        if replan:
+            self.path = self.planner.plan(obs.agent_position, goal, precise=self.precise_approach)
             if self.path is None:
                 if dist <= self.config.accept_distance and self.target_measured:
                     return self.at_target(obs, world, "target reached (unreachable surface)")
@@ -439,7 +482,7 @@ class FrontierNavigationPolicy(abc.ABC):
         if self.controller.arrived and not self.precise_approach and self.target_measured:
             # The margin-keeping path ended: the last bit as close as the body allows.
             self.precise_approach = True
-            path = self.planner.plan(obs.agent_position, self.target_point, precise=True)
+            path = self.planner.plan(obs.agent_position, goal, precise=True)
             if path is not None and len(path) > 1:
                 self.path = path
                 self.controller.set_path(path)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from r2f.world.frontier_validity import FrontierValidityConfig
 from r2f.world.target import TargetConfig
 
 
@@ -42,11 +43,22 @@ class PolicyConfig:
     stop_distance: float = 0.5
     """STOP once the agent is within this planar distance (m) of the detected target point (a
     point on the object's visible surface, so the object's centre lies beyond it; usually the
-    path ends first, see ``accept_distance``)."""
+    path ends first, see ``accept_distance``). 0.25 (the controller's goal radius) together with
+    ``approach_hidden_centre`` was measured on the whole tuning split: SR -0.7 points [-3.0, +1.1],
+    stops too far 7 -> 9 (benchmarks/RESULTS.md "Geometry of the failures"), so 0.5 stays."""
     accept_distance: float = 1.5
     """When the approach path ends (at the reachable point closest to the target) farther than
     ``stop_distance`` from a measured target point, STOP anyway within this distance (wall-mounted
     or furniture-surrounded targets cannot be reached closer); farther, reject it and explore."""
+    frontier_validity: FrontierValidityConfig = field(default_factory=FrontierValidityConfig)
+    """Which frontier regions are goals: no mapped obstacle between a region and its floor
+    projection (:mod:`r2f.world.frontier_validity`)."""
+    approach_hidden_centre: bool = False
+    """Approach the estimated centre of a large object's hidden footprint (the square-footprint
+    prior, :class:`r2f.world.target.TargetConfig`) instead of the middle of its visible face,
+    when the detour to it is short (:meth:`FrontierNavigationPolicy._approach_goal`). Off: with
+    ``stop_distance`` 0.25 on the whole tuning split it fixed face-only bed stops (21-2) but lost
+    as many elsewhere (SR -0.7 points [-3.0, +1.1]; benchmarks/RESULTS.md "Geometry of the failures")."""
     target: TargetConfig = field(default_factory=TargetConfig)
     """How the approach target is estimated from the detector's target points."""
     max_approach_steps: int = 60
