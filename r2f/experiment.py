@@ -190,7 +190,14 @@ def run_episode(
         goal_seen=visibility.seen,
         recent_travel_m=recent_travel(metrics.positions, outcome_cfg.stuck_window),
     )
-    record.update(phase_steps(getattr(agent.policy.trace, "modes", ())))  # a scripted policy may keep none
+    trace = agent.policy.trace
+    record.update(phase_steps(getattr(trace, "modes", ())))  # a scripted policy may keep none
+    goals = getattr(trace, "goals", ())
+    record.update(
+        goals=len(goals),
+        semantic_goals=sum(1 for g in goals if g.reason == "semantic"),
+        goal_switches=getattr(trace, "goal_switches", 0),
+    )
     record["outcome"] = classify_outcome(record, metrics_config.success_radius, outcome_cfg)
     if not math.isfinite(record.get("episode_s") or 0.0):
         record["episode_s"] = None

@@ -30,7 +30,14 @@ from rich.table import Table
 from r2f.eval.outcomes import OUTCOMES, count_outcomes, record_outcome
 
 STEP_PHASES = (
-    "encode", "integrate", "frontiers", "ray_frontiers", "detect", "policy", "planning", "simulate"
+    "encode",
+    "integrate",
+    "frontiers",
+    "ray_frontiers",
+    "detect",
+    "policy",
+    "planning",
+    "simulate",
 )
 """The phases of a step in a record's ``step_ms`` (median ms each; :func:`r2f.experiment.run_episode`)."""
 STEP_TOTALS = ("non_encoder", "total")
@@ -74,7 +81,7 @@ def _aggregate(records: Sequence[Mapping[str, Any]], vln: bool) -> dict[str, Any
     dtg = [float(r["distance_to_goal"]) for r in ok if isinstance(r.get("distance_to_goal"), int | float)]
     if dtg:
         out["mean_distance_to_goal"] = _mean(dtg)
-    for key in ("steps_exploring", "steps_approaching", "steps_verifying"):
+    for key in ("steps_exploring", "steps_approaching", "steps_verifying", "goals", "goal_switches"):
         if any(key in r for r in ok):
             out[f"mean_{key}"] = _mean([_num(r, key) for r in ok])
     if vln:

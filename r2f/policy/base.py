@@ -93,6 +93,9 @@ class PolicyTrace:
     stop_reason: str = ""
     blocked_frontiers: int = 0
     """Candidate frontiers skipped because an obstacle lies between them and the floor."""
+    goal_switches: int = 0
+    """Exploration goals left before arrival: given up (step cap, stalls, unreachable) or dropped
+    because their frontier vanished on the way (then the next goal is chosen afresh)."""
 
 
 class FrontierNavigationPolicy(abc.ABC):
@@ -305,6 +308,7 @@ class FrontierNavigationPolicy(abc.ABC):
             where = self.goal.centroid if self.goal.centroid is not None else self.goal.target
             world.invalidate_near(where)
             log.debug("abandon goal %s: %s", self.goal.region_id, why)
+            self.trace.goal_switches += 1
         self.goal = None
         self.mode = Mode.SELECT_GOAL
 
@@ -321,6 +325,7 @@ class FrontierNavigationPolicy(abc.ABC):
             and self.goal.region_id not in set(world.region_ids().tolist())
         ):
             # The frontier was explored on the way: choose again with the new evidence.
+            self.trace.goal_switches += 1
             self.goal = None
             self.mode = Mode.SELECT_GOAL
             return self._select_goal(obs, world)
