@@ -48,6 +48,11 @@ class WorldConfig:
     """Detection threshold; None takes the encoder's calibrated ``tau_g`` (0.14 is a SigLIP value)."""
     value_map: ValueMapConfig = field(default_factory=ValueMapConfig)
     """Value-map settings (only used by the ``value-map`` baseline)."""
+    glimpse_evidence: bool = False
+    """Semantic Ray Frontiers count as evidence only where a ray scored at least the encoder's
+    goal threshold ``tau_g`` (the one the detector uses): a glimpse of the target itself beyond
+    the depth range, not something merely like it. Needs ``ray_frontiers.pooling="max"`` and no
+    canonical phrases (raw similarities); sets the ray frontiers' ``min_score``."""
     canonical_phrases: tuple[str, ...] = ()
     """Region scores as relevancy against these phrases (:meth:`SemanticRayFrontiers.scores`);
     empty = the paper's plain cosine similarity. Measured with the label encoder on 60 ProcTHOR
@@ -91,12 +96,20 @@ class WorldModel:
         self.occupancy = OccupancyMap(cfg.mapping.occupancy)
         self.frontier_extractor = FrontierExtractor(cfg.mapping.frontier)
         self.regions = FrontierRegions(cfg.mapping.region, voxel_size=cfg.mapping.occupancy.voxel_size)
+        tau_g = cfg.detector_tau_g if cfg.detector_tau_g is not None else self.encoder.thresholds.tau_g
         rays = cfg.ray_frontiers
+        if cfg.glimpse_evidence:
+            if rays.pooling != "max" or cfg.canonical_phrases or rays.min_score is not None:
+                raise ValueError(
+                    "glimpse_evidence needs ray_frontiers.pooling='max', no canonical_phrases and no "
+                    "ray_frontiers.min_score (it compares raw ray similarities with the encoder's tau_g)"
+                )
+            # min_score is exclusive; tau_g is the detector's inclusive threshold.
+            rays = dataclasses.replace(rays, min_score=float(np.nextafter(tau_g, -np.inf)))
         if rays.relevancy == "auto":
             text_space = self.encoder.image_features_are_text
             rays = dataclasses.replace(rays, relevancy="query" if text_space else "ray")
         self.ray_frontiers = SemanticRayFrontiers(rays)
-        tau_g = cfg.detector_tau_g if cfg.detector_tau_g is not None else self.encoder.thresholds.tau_g
         self.detector = GoalDetector(cfg.detector, tau_g=tau_g)
         self.value_map = ValueMap(cfg.value_map) if self.use_value_map else None
         self.frontier_points = np.zeros((0, 3))
