@@ -8,20 +8,15 @@ import pytest
 
 from r2f.config import experiment_config
 from r2f.eval.episodes import load_episodes
-from r2f.eval.generate import make_objectnav_episodes
 from r2f.experiment import EpisodeRunnerFactory
-from r2f.housegen.house import write_houses
+from tests.generated import generated_objectnav_file
 
 SEED = 3
 
 
 @pytest.fixture(scope="module")
 def episode_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    folder = tmp_path_factory.mktemp("e2e")
-    houses = write_houses(folder / "houses.jsonl.gz", [SEED], n_rooms=3)
-    out = folder / "episodes.json.gz"
-    make_objectnav_episodes(houses, out, 2, SEED)
-    return out
+    return generated_objectnav_file(tmp_path_factory.mktemp("e2e"), seed=SEED, n_rooms=3, per_house=2)
 
 
 def _run(episode_file: Path, policy: str) -> list[dict]:
@@ -51,11 +46,7 @@ def test_r2f_episode_succeeds_deterministically(episode_file: Path) -> None:
 @pytest.fixture(scope="module")
 def four_room_bed_episode(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Generated house seed 7 (4 rooms), episode 0-2: find a bed, two rooms away from the start."""
-    folder = tmp_path_factory.mktemp("e2e_rooms")
-    houses = write_houses(folder / "houses.jsonl.gz", [7], n_rooms=4)
-    out = folder / "episodes.json.gz"
-    make_objectnav_episodes(houses, out, 3, 7)
-    return out
+    return generated_objectnav_file(tmp_path_factory.mktemp("e2e_rooms"), seed=7, n_rooms=4, per_house=3)
 
 
 def _run_one(episode_file: Path, policy: str, preset: str, overrides: list[str], episode_id: str) -> dict:

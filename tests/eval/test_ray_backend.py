@@ -15,10 +15,9 @@ from typer.testing import CliRunner
 from r2f.cli import app
 from r2f.config import experiment_config
 from r2f.eval.episodes import load_episodes
-from r2f.eval.generate import make_objectnav_episodes
 from r2f.eval.runner import PerProcess, run_evaluation
 from r2f.experiment import EpisodeRunnerFactory
-from r2f.housegen.house import write_houses
+from tests.generated import generated_objectnav_file
 
 TIMING_FIELDS = ("episode_s", "wall_s", "mean_step_ms", "step_ms")
 """Wall-clock fields: the only ones allowed to differ between backends."""
@@ -26,11 +25,7 @@ TIMING_FIELDS = ("episode_s", "wall_s", "mean_step_ms", "step_ms")
 
 @pytest.fixture(scope="module")
 def episode_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    d = tmp_path_factory.mktemp("ray")
-    houses = write_houses(d / "houses.jsonl.gz", [3], n_rooms=3)
-    out = d / "episodes.json.gz"
-    make_objectnav_episodes(houses, out, 3, 3)
-    return out
+    return generated_objectnav_file(tmp_path_factory.mktemp("ray"), seed=3, n_rooms=3, per_house=3)
 
 
 @pytest.fixture(scope="module")
