@@ -305,6 +305,13 @@ def associate_rays(
     return idx, best
 
 
+def _same(a: NDArray[np.float64] | None, b: NDArray[np.float64] | None, *, exact: bool) -> bool:
+    """Whether two optional unit-row matrices are the same query (bitwise, or to float noise)."""
+    if a is None or b is None:
+        return a is None and b is None
+    return a.shape == b.shape and bool(np.array_equal(a, b) if exact else np.allclose(a, b))
+
+
 class SemanticRayFrontiers:
     """Direction-binned language memory at frontier regions (see the module docstring).
 
@@ -334,15 +341,8 @@ class SemanticRayFrontiers:
         the same query. Setting a different query forgets the ray scores gathered so far."""
         q = query_matrix(text_embedding)
         c = query_matrix(canonical) if canonical is not None and len(canonical) else None
-        same = (
-            self._query is not None
-            and np.array_equal(q, self._query)
-            and (
-                (c is None and self._canonical is None)
-                or (c is not None and self._canonical is not None and np.array_equal(c, self._canonical))
-            )
-        )
-        if not same:
+        same = self._query is not None and _same(q, self._query, exact=True)
+        if not (same and _same(c, self._canonical, exact=True)):
             self._best[:] = -np.inf
         self._query, self._canonical = q, c
 
@@ -770,21 +770,8 @@ class SemanticRayFrontiers:
     ) -> None:
         """``max`` pooling holds ray scores for the query of :meth:`set_query` only."""
         c = query_matrix(canonical) if canonical is not None and len(canonical) else None
-        ok = (
-            self._query is not None
-            and self._query.shape == t.shape
-            and np.allclose(self._query, t)
-            and ((c is None) == (self._canonical is None))
-            and (
-                c is None
-                or (
-                    self._canonical is not None
-                    and c.shape == self._canonical.shape
-                    and np.allclose(c, self._canonical)
-                )
-            )
-        )
-        if not ok:
+        ok = self._query is not None and _same(t, self._query, exact=False)
+        if not (ok and _same(c, self._canonical, exact=False)):
             raise ValueError(
                 "max pooling scores only the query (and canonical phrases) given to set_query; "
                 "call set_query with this query first (its ray scores start empty)"
