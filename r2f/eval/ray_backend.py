@@ -97,7 +97,7 @@ def run_on_ray(
         RuntimeError: when Ray is missing or cannot start / connect, or when
             actors keep dying (see the module docstring).
     """
-    from r2f.eval.runner import MAX_CRASHES_IN_A_ROW, StopRequest, _clean, _error_record, _Stop
+    from r2f.eval.runner import CrashesInARow, StopRequest, _clean, _error_record, _Stop
 
     try:
         import ray
@@ -133,7 +133,7 @@ def run_on_ray(
         _check_same_code(ray, idle)
         queue = list(reversed(todo))
         in_flight: dict[Any, tuple[Any, Episode]] = {}
-        crashes_in_a_row = 0
+        crashes = CrashesInARow("their Ray actor", "run with --backend local to see its error")
         try:
             while queue or in_flight:
                 while queue and idle:
@@ -148,15 +148,10 @@ def run_on_ray(
                     except RayActorError:
                         log.error("episode %s (%s) killed its Ray actor", ep.episode_id, ep.scene_id)
                         emit(_clean(_error_record(ep, "WorkerCrash: the Ray actor died on this episode")))
-                        crashes_in_a_row += 1
-                        if crashes_in_a_row >= MAX_CRASHES_IN_A_ROW:
-                            raise RuntimeError(
-                                f"{crashes_in_a_row} episodes in a row killed their Ray actor; the runner "
-                                "itself is probably broken (run with --backend local to see its error)"
-                            ) from None
+                        crashes.crashed()
                         idle.append(actor_cls.remote(fn_ref))
                         continue
-                    crashes_in_a_row = 0
+                    crashes.finished()
                     emit(rec)
                     idle.append(actor)
         except _Stop:

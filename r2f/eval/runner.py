@@ -47,6 +47,7 @@ import traceback
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -85,6 +86,31 @@ MAX_CRASHES_IN_A_ROW = 3
 """Isolated reruns that kill their worker this many times in a row abort the run."""
 PARENT_POLL_S = 0.5
 """How often a worker's watcher thread checks that its parent is still alive (s)."""
+
+
+@dataclass
+class CrashesInARow:
+    """Episodes in a row that killed their worker: at :data:`MAX_CRASHES_IN_A_ROW` the runner
+    itself is probably broken and the run aborts (shared by the local pool and the Ray loop)."""
+
+    victim: str
+    """What the episodes killed ("their worker process", "their Ray actor")."""
+    hint: str
+    """How to see the underlying error."""
+    count: int = 0
+
+    def finished(self) -> None:
+        """An episode finished normally."""
+        self.count = 0
+
+    def crashed(self) -> None:
+        """An episode killed its worker; raises ``RuntimeError`` at the limit."""
+        self.count += 1
+        if self.count >= MAX_CRASHES_IN_A_ROW:
+            raise RuntimeError(
+                f"{self.count} episodes in a row killed {self.victim}; the runner "
+                f"itself is probably broken ({self.hint})"
+            ) from None
 
 
 class ResumeMismatchError(ValueError):
@@ -412,7 +438,7 @@ def _run_pool(
     normally. Then the pool restarts for the rest.
     """
     queue: deque[Episode] = deque(todo)
-    crashes_in_a_row = 0
+    crashes = CrashesInARow("their worker process", "run with workers=1 to see its error")
     while queue:
         suspects: list[Episode] = []
         broken = False
@@ -458,16 +484,11 @@ def _run_pool(
             _shutdown(alone, kill=False)
             if rec is not None:
                 emit(rec)
-                crashes_in_a_row = 0
+                crashes.finished()
                 continue
             log.error("episode %s (%s) kills its worker process", ep.episode_id, ep.scene_id)
             emit(_clean(_error_record(ep, "WorkerCrash: the worker process died on this episode")))
-            crashes_in_a_row += 1
-            if crashes_in_a_row >= MAX_CRASHES_IN_A_ROW:
-                raise RuntimeError(
-                    f"{crashes_in_a_row} episodes in a row killed their worker process; the runner "
-                    "itself is probably broken (run with workers=1 to see its error)"
-                )
+            crashes.crashed()
 
 
 # --------------------------------------------------------------------------- public

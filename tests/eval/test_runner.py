@@ -232,3 +232,16 @@ def test_run_info_is_checked_and_errors_can_be_retried(tmp_path: Path) -> None:
     ids = [r["episode_id"] for r in _lines(tmp_path)]
     assert sorted(ids) == ["0", "1", "2", "3"]
     assert s == _run(eps, FakeRunner(), tmp_path / "clean", run_info={"max_steps": 500})
+
+
+def test_crash_counter_resets_on_a_finished_episode_and_aborts_at_the_limit() -> None:
+    from r2f.eval.runner import MAX_CRASHES_IN_A_ROW, CrashesInARow
+
+    crashes = CrashesInARow("their Ray actor", "run with --backend local to see its error")
+    for _ in range(MAX_CRASHES_IN_A_ROW - 1):
+        crashes.crashed()
+    crashes.finished()
+    for _ in range(MAX_CRASHES_IN_A_ROW - 1):
+        crashes.crashed()
+    with pytest.raises(RuntimeError, match=r"in a row killed their Ray actor.*--backend local"):
+        crashes.crashed()
