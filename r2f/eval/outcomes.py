@@ -40,6 +40,7 @@ __all__ = [
     "OutcomeConfig",
     "classify_outcome",
     "count_outcomes",
+    "finite_number",
     "goal_semantic_ids",
     "recent_travel",
     "record_outcome",
@@ -153,7 +154,8 @@ def recent_travel(positions: ArrayLike, window: int) -> float | None:
     return float(d.max())
 
 
-def _finite(v: Any) -> float | None:
+def finite_number(v: Any) -> float | None:
+    """A record field as a finite float, or None (missing, boolean, non-numeric, nan, inf)."""
     if v is None or isinstance(v, bool):
         return None
     try:
@@ -176,11 +178,11 @@ def classify_outcome(
     if record.get("success"):
         return "success"
     if record.get("stopped"):
-        d = _finite(record.get("distance_to_goal"))
+        d = finite_number(record.get("distance_to_goal"))
         if d is not None and d <= config.too_far_factor * success_radius:
             return "stopped_too_far"
         return "stopped_wrong_place"
-    travel = _finite(record.get("recent_travel_m"))
+    travel = finite_number(record.get("recent_travel_m"))
     if travel is not None and travel < config.stuck_distance:
         return "stuck"
     if record.get("goal_seen") is False:

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from r2f.eval.outcomes import finite_number
 from r2f.eval.report import STEP_PHASES, summarize
 from r2f.eval.runner import EPISODES_FILE, RUN_FILE, SUMMARY_FILE, read_records
 from r2f.report.stats import BootstrapConfig, Interval, bootstrap_means, compare_runs, outcome_of
@@ -146,18 +147,8 @@ def replay_folder(episode_id: Any) -> str:
     return re.sub(r"[^A-Za-z0-9._-]", "_", str(episode_id)) or "_"
 
 
-def _finite(v: Any) -> float | None:
-    if isinstance(v, bool) or v is None:
-        return None
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        return None
-    return f if math.isfinite(f) else None
-
-
 def _path_ratio(r: Mapping[str, Any]) -> float | None:
-    pl, opt = _finite(r.get("path_length")), _finite(r.get("optimal_path_length"))
+    pl, opt = finite_number(r.get("path_length")), finite_number(r.get("optimal_path_length"))
     if pl is None or opt is None or opt <= 0:
         return None
     return pl / opt
@@ -231,7 +222,7 @@ def _episode_rows(runs: Sequence[RunData], out_dir: Path, config: ReportConfig) 
                     round(_spl(r), 4),
                     int(r.get("steps") or 0),
                     None if ratio is None else round(ratio, 3),
-                    None if _finite(r.get("episode_s")) is None else round(float(r["episode_s"]), 2),
+                    None if finite_number(r.get("episode_s")) is None else round(float(r["episode_s"]), 2),
                     link,
                     _replay_command(run, r.get("episode_id"), config),
                 ]
@@ -263,7 +254,7 @@ def _step_breakdown(records: Sequence[Mapping[str, Any]]) -> dict[str, float]:
         if r.get("error") or not isinstance(r.get("step_ms"), Mapping):
             continue
         for k, v in r["step_ms"].items():
-            f = _finite(v)
+            f = finite_number(v)
             if f is not None:
                 sums[k] = sums.get(k, 0.0) + f
                 counts[k] = counts.get(k, 0) + 1
@@ -285,7 +276,7 @@ def _runs_section(runs: Sequence[RunData], config: ReportConfig) -> str:
         )
         outcomes = Counter(outcome_of(r) for r in run.records)
         outcome_txt = ", ".join(f"{_e(k)}: {n}" for k, n in outcomes.most_common())
-        sr, spl = _finite(s.get("success_rate")), _finite(s.get("spl"))
+        sr, spl = finite_number(s.get("success_rate")), finite_number(s.get("spl"))
         preset = run.config.get("preset") or run.run.get("preset") or s.get("preset") or "–"
         body.append(
             f"<tr><td>{_e(run.name)}</td><td>{_e(s.get('task', '–'))}</td><td>{_e(s.get('policy', '–'))}</td>"
