@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 import logging
 import math
 import sys
@@ -40,6 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 from threadpoolctl import ThreadpoolController
 
+from benchmarks.output import write_result
 from r2f.mapping.config import MappingConfig
 from r2f.mapping.frontiers import FrontierExtractor
 from r2f.mapping.occupancy import OccupancyMap, VoxelClass
@@ -131,8 +131,15 @@ def render_stream(
     return sim.intrinsics, stream, info
 
 
-def _octomap_insert(tree: Any, depth: NDArray[np.float32], intr: CameraIntrinsics, pose: NDArray[np.float64],
-                    rays: NDArray[np.float64], r_max: float, discretize: bool) -> None:
+def _octomap_insert(
+    tree: Any,
+    depth: NDArray[np.float32],
+    intr: CameraIntrinsics,
+    pose: NDArray[np.float64],
+    rays: NDArray[np.float64],
+    r_max: float,
+    discretize: bool,
+) -> None:
     finite = np.isfinite(depth) & (depth > 0)
     oor = np.isposinf(depth)
     origin = np.ascontiguousarray(pose[:3, 3], dtype=np.float64)
@@ -266,12 +273,7 @@ def run_mapping_benchmark(
         "octomap_label_query_s": round(t_labels, 2),
         **info,
     }
-    if as_json:
-        sys.stdout.write(json.dumps(res) + "\n")
-    else:
-        width = max(len(k) for k in res)
-        sys.stdout.write("".join(f"{k:<{width}}  {v}\n" for k, v in res.items()))
-    sys.stdout.flush()
+    write_result(res, as_json)
     return res
 
 
@@ -316,11 +318,7 @@ def compare_methods(frames: int = 40, seed: int = 2, as_json: bool = False) -> d
             "cover": round(float(np.mean(both)), 4),
             "occ_iou": round(float(np.sum(occ & occ_ref) / max(np.sum(occ | occ_ref), 1)), 4),
         }
-    if as_json:
-        sys.stdout.write(json.dumps(out) + "\n")
-    else:
-        sys.stdout.write("".join(f"{k:<24}  {v}\n" for k, v in out.items()))
-    sys.stdout.flush()
+    write_result(out, as_json, width=24)
     return out
 
 

@@ -40,6 +40,8 @@ from typing import Any
 
 import numpy as np
 
+from benchmarks.output import write_result
+
 _MARK = "R2F_STARTUP_RESULT "
 
 
@@ -145,11 +147,7 @@ def run_startup_benchmark(
     res["torch_imported"] = any(r["torch_imported"] for r in runs)
     res["text_model_calls"] = max(r["text_model_calls"] or 0 for r in runs)
     res["repeat"] = repeat
-    if as_json:
-        sys.stdout.write(json.dumps(res) + "\n")
-    else:
-        sys.stdout.write("".join(f"{k:<18}  {v}\n" for k, v in res.items()))
-    sys.stdout.flush()
+    write_result(res, as_json, width=18)
     return res
 
 
