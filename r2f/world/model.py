@@ -59,6 +59,16 @@ class WorldConfig:
     episodes (benchmarks/RESULTS.md): ("wall", "floor", "ceiling", "door", "nothing") lowered
     R2F's SPL from 0.528 to 0.510, so it is off by default."""
 
+    def __post_init__(self) -> None:
+        rays = self.ray_frontiers
+        if self.glimpse_evidence and (
+            rays.pooling != "max" or self.canonical_phrases or rays.min_score is not None
+        ):
+            raise ValueError(
+                "glimpse_evidence needs ray_frontiers.pooling='max', no canonical_phrases and no "
+                "ray_frontiers.min_score (it compares raw ray similarities with the encoder's tau_g)"
+            )
+
 
 @dataclass
 class StepTimings:
@@ -99,11 +109,6 @@ class WorldModel:
         tau_g = cfg.detector_tau_g if cfg.detector_tau_g is not None else self.encoder.thresholds.tau_g
         rays = cfg.ray_frontiers
         if cfg.glimpse_evidence:
-            if rays.pooling != "max" or cfg.canonical_phrases or rays.min_score is not None:
-                raise ValueError(
-                    "glimpse_evidence needs ray_frontiers.pooling='max', no canonical_phrases and no "
-                    "ray_frontiers.min_score (it compares raw ray similarities with the encoder's tau_g)"
-                )
             # min_score is exclusive; tau_g is the detector's inclusive threshold.
             rays = dataclasses.replace(rays, min_score=float(np.nextafter(tau_g, -np.inf)))
         if rays.relevancy == "auto":

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -368,7 +369,8 @@ def test_two_vanished_regions_fold_into_a_new_id() -> None:
 
 
 def _reference_ray_scores(srf_cfg, obs_list, fm_list, ids, cents, forms, canon, seed):
-    """Per-ray reference of ``max`` pooling: {(region id, bin): best ray relevancy}."""
+    """Per-ray reference of ``max`` pooling: {(region id, bin): best ray relevancy} (``ray``:
+    minus the ray's best canonical similarity; ``query``: per form, minus that form's)."""
     sampler = SemanticRayFrontiers(srf_cfg, rng=seed)
     ref: dict[tuple[int, int], float] = {}
     for obs, fm in zip(obs_list, fm_list, strict=True):
@@ -379,20 +381,25 @@ def _reference_ray_scores(srf_cfg, obs_list, fm_list, ids, cents, forms, canon, 
             if m[0] < 0:
                 continue
             f = fm.features[(vv * 6) // 48, (uu * 8) // 64].astype(np.float64)
-            s = float((forms @ f).max() - ((canon @ f).max() if canon is not None else 0.0))
+            if canon is None:
+                s = float((forms @ f).max())
+            elif srf_cfg.relevancy == "query":
+                s = max(float(q @ f - (canon @ q).max()) for q in forms)
+            else:
+                s = float((forms @ f).max() - (canon @ f).max())
             key = (int(ids[m[0]]), int(direction_bins(d, 30.0)[0]))
             ref[key] = max(ref.get(key, -math.inf), s)
     return ref
 
 
-@pytest.mark.parametrize("with_canonical", [False, True])
-def test_max_pooling_equals_best_ray_reference(with_canonical: bool) -> None:
+@pytest.mark.parametrize(("with_canonical", "relevancy"), [(False, "ray"), (True, "ray"), (True, "query")])
+def test_max_pooling_equals_best_ray_reference(with_canonical: bool, relevancy: str) -> None:
     rng = np.random.default_rng(21)
     dim = 16
     obs_list, fm_list, ids, cents = _random_scene(rng, dim)
     forms = _unit(rng.normal(size=(2, dim)))
     canon = _unit(rng.normal(size=(3, dim))) if with_canonical else None
-    cfg = RayFrontierConfig(max_rays=60, tau_perp=1.5, pooling="max")
+    cfg = RayFrontierConfig(max_rays=60, tau_perp=1.5, pooling="max", relevancy=relevancy)  # type: ignore[arg-type]
     srf = SemanticRayFrontiers(cfg, rng=5)
     srf.set_query(forms, canon)
     for obs, fm in zip(obs_list, fm_list, strict=True):
@@ -411,9 +418,7 @@ def test_max_pooling_equals_best_ray_reference(with_canonical: bool) -> None:
         assert cand[int(sc.best_bin[i])] == pytest.approx(top, abs=1e-5)
     # The evidence gate keeps exactly the regions whose best ray beats min_score.
     gate = float(np.median(list(ref.values())))
-    gated = SemanticRayFrontiers(
-        RayFrontierConfig(max_rays=60, tau_perp=1.5, pooling="max", min_score=gate), rng=5
-    )
+    gated = SemanticRayFrontiers(dataclasses.replace(cfg, min_score=gate), rng=5)
     gated.set_query(forms, canon)
     for obs, fm in zip(obs_list, fm_list, strict=True):
         gated.accumulate(obs, fm, ids, cents)

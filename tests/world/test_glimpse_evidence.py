@@ -40,3 +40,18 @@ def test_the_gate_is_the_encoders_detection_threshold(encoder: LabelEncoder) -> 
 def test_contradicting_settings_are_refused(encoder: LabelEncoder, changes: dict) -> None:
     with pytest.raises(ValueError, match="glimpse_evidence needs"):
         WorldModel(WorldConfig(glimpse_evidence=True, **changes), encoder)
+
+
+def test_contradicting_settings_are_one_config_error_before_any_episode() -> None:
+    from r2f.config import ConfigError, compose
+
+    with pytest.raises(ConfigError, match="glimpse_evidence needs"):
+        compose("paper", overrides=["agent.world.glimpse_evidence=true"])
+
+
+def test_auto_relevancy_follows_the_encoders_feature_space(encoder: LabelEncoder) -> None:
+    cfg = WorldConfig(ray_frontiers=RayFrontierConfig(pooling="max", relevancy="auto"))
+    assert WorldModel(cfg, encoder).ray_frontiers.config.relevancy == "query"
+    not_text = LabelEncoder(category_of={0: "Bed"}, text_model=MiniLMTextModel.shared())
+    not_text.image_features_are_text = False  # stands in for a dense VLM encoder
+    assert WorldModel(cfg, not_text).ray_frontiers.config.relevancy == "ray"
