@@ -658,12 +658,12 @@ class SemanticRayFrontiers:
         n_a = sel.size
         onehot = sparse.csr_matrix((w.astype(np.float32), (inv, np.arange(n_a))), shape=(ukeys.size, n_a))
         self._sums[rows] += onehot @ feats
-        self._weights[rows] += np.bincount(inv, weights=w, minlength=ukeys.size)
+        row_weights = np.bincount(inv, weights=w, minlength=ukeys.size)
+        self._weights[rows] += row_weights
         for k in range(3):
             self._dir_sums[rows, k] += np.bincount(inv, weights=w * d_sel[:, k], minlength=ukeys.size)
-        self._origin_sums[rows] += (
-            np.bincount(inv, weights=w, minlength=ukeys.size)[:, None] * obs.pose[:3, 3]
-        )
+        if cfg.handover:  # the mean camera position of a bin is only needed to hand it over
+            self._origin_sums[rows] += row_weights[:, None] * obs.pose[:3, 3]
         if cfg.pooling == "max":
             if self._query is None:
                 raise RuntimeError("max pooling scores rays as they arrive: call set_query first")
