@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 from r2f.language.query import QueryConfig, TargetQuery, understand_query
 from r2f.perception.base import DenseEncoder
+from r2f.perception.registry import canonical_name
 from r2f.planning.backends import NavmeshPlanner, OccupancyGridPlanner, PlannerBackend
 from r2f.planning.config import ControllerConfig, PlannerConfig
 from r2f.planning.grid_planner import GridPlanner
@@ -64,6 +65,12 @@ class AgentConfig:
         policy_spec(self.policy)  # a clear error for an unknown name
         if self.planning not in PLANNING_MODES:
             raise ValueError(f"unknown planning mode {self.planning!r}; choose navmesh or map")
+        if self.encoder.room_context and canonical_name(self.encoder.name) != "label":
+            # Refused with the configuration, before any worker starts (build_encoder checks again
+            # for agents built by hand).
+            raise ValueError(
+                f"agent.encoder.room_context applies to the 'label' encoder only, not {self.encoder.name!r}"
+            )
 
 
 class Agent:

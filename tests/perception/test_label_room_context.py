@@ -134,7 +134,9 @@ def test_build_encoder_wires_room_context_from_the_config(scene: Scene) -> None:
 
 
 def test_room_context_is_for_the_label_encoder_only() -> None:
-    cfg = compose("paper", overrides=["agent.encoder.name=naradio", "agent.encoder.room_context=true"])
+    # An agent configured by hand (compose refuses this earlier, see the test below).
+    cfg = compose("paper")
+    cfg.agent.encoder.name, cfg.agent.encoder.room_context = "naradio", True
     with pytest.raises(ValueError, match="label"):
         build_encoder(cfg, BuiltinSimulator(SimConfig()))
 
@@ -154,3 +156,10 @@ def test_generated_house_structure_has_room_types() -> None:
     interior = [w for w in s.walls if not w.is_exterior]
     assert interior and all(s.room_type_of(w.semantic_id) == types[w.room_id] for w in interior)
     assert all(s.room_type_of(w.semantic_id) is None for w in s.walls if w.is_exterior)
+
+
+def test_room_context_with_another_encoder_is_a_config_error() -> None:
+    from r2f.config import ConfigError, compose
+
+    with pytest.raises(ConfigError, match="room_context applies to the 'label' encoder only"):
+        compose("paper", overrides=["agent.encoder.name=naclip", "agent.encoder.room_context=true"])
