@@ -86,20 +86,44 @@ def _hits(
     corners at that depth, at least one voxel inside the volume's faces, so only deeper
     returns need the bounds test. Only rows ``range(v_first, v_stop, stride)`` are visited.
 
+    Each row runs in passes the compiler vectorises (the largest depth; the voxel of every
+    pixel, or -1 without a hit; where the voxel differs from the previous pixel's), then
+    writes only where it changes (neighbouring pixels mostly share a voxel). The float
+    arithmetic is the scalar kernel's, operation for operation, so the voxels are the same.
+
     Returns (number of negative or -inf pixels, number of hits outside the volume,
     largest finite depth of the pixels visited, 0 if none)."""
     w = depth.shape[1]
     nx, ny, nz = vol.shape
+    ny32 = np.int32(ny)
+    nz32 = np.int32(nz)
+    one32 = np.int32(1)
+    none32 = np.int32(-1)
     flat = vol.reshape(-1)
-    b0x = lo[0] >> shift
-    b0y = lo[1] >> shift
-    b0z = lo[2] >> shift
-    dmax = 0.0
+    ev_flat = ev.reshape(-1)
+    ev_ny = np.int32(ev.shape[1])
+    ev_nz = np.int32(ev.shape[2])
+    # Voxel indices fit int32: block coordinates lie in [-2**20, 2**20) (CODE_BITS) and a
+    # block is at most 64 voxels wide (config.MAX_BLOCK_SIZE; the map checks both).
+    lo0 = np.int32(lo[0])
+    lo1 = np.int32(lo[1])
+    lo2 = np.int32(lo[2])
+    shift32 = np.int32(shift)
+    b0x32 = lo0 >> shift32
+    b0y32 = lo1 >> shift32
+    b0z32 = lo2 >> shift32
+    # Without a range limit m2 is inf and the range test below always passes.
     m2 = max_range * max_range
-    check_range = max_range < np.inf
-    xs = np.empty(w)
-    for u in range(w):
-        xs[u] = (u - cx) / fx
+    nu = (w + stride - 1) // stride
+    xs = np.empty(nu)
+    for q in range(nu):
+        xs[q] = (q * stride - cx) / fx
+    vi_ = np.empty(nu, dtype=np.int32)
+    vj_ = np.empty(nu, dtype=np.int32)
+    vk_ = np.empty(nu, dtype=np.int32)
+    n_words = (nu + 7) // 8
+    starts_words = np.zeros(n_words, dtype=np.uint64)
+    starts = starts_words.view(np.uint8)
     # Voxel coordinates relative to the volume, plus 1 so that truncation toward zero
     # is a floor for every coordinate inside (and maps everything below it outside).
     r0 = rot[0, 0] * inv_voxel
@@ -113,43 +137,71 @@ def _hits(
     fnz = nz + 1.0
     neg = 0
     outside = 0
+    dmax = np.int32(0)
     for v in range(v_first, v_stop, stride):
+        row = depth[v] if stride == 1 else np.ascontiguousarray(depth[v, ::stride])
         yc = (v - cy) / fy
+        yc2 = yc * yc
         # World direction of pixel (u, v) is rot[:, 0] * xc + b (camera z = 1).
         b0 = (rot[0, 1] * yc + rot[0, 2]) * inv_voxel
         b1 = (rot[1, 1] * yc + rot[1, 2]) * inv_voxel
         b2 = (rot[2, 1] * yc + rot[2, 2]) * inv_voxel
-        last = -1
-        for u in range(0, w, stride):
-            d = depth[v, u]
-            if not (d > 0.0 and d < np.inf):
-                if d < 0.0:
-                    neg += 1
-                continue
-            if d > dmax:
-                dmax = d
-            xc = xs[u]
-            if check_range and (xc * xc + yc * yc + 1.0) * d * d > m2:
-                continue
+        row_neg = 0
+        row_out = 0
+        # The largest valid depth from the bit patterns: positive finite float32s order
+        # as their int32 bits, inf and nan lie above 0x7f7fffff, negatives below 0. (A
+        # float max in the loop below would keep the compiler from vectorising it.)
+        row_bits = row.view(np.int32)
+        row_max = np.int32(0)
+        for q in range(nu):
+            bits = row_bits[q]
+            bits = bits if (bits > 0) & (bits < np.int32(0x7F800000)) else np.int32(0)
+            row_max = bits if bits > row_max else row_max
+        for q in range(nu):
+            d32 = row[q]
+            d = np.float64(d32)
+            xc = xs[q]
+            valid = (d > 0.0) & (d < np.inf)
+            row_neg += 1 if d < 0.0 else 0
+            in_range = valid & ((xc * xc + yc2 + 1.0) * d * d <= m2)
             fi = (r0 * xc + b0) * d + o0
             fj = (r1 * xc + b1) * d + o1
             fk = (r2 * xc + b2) * d + o2
             # Bounds on the floats (int() of a huge value is undefined): 1 <= f < n + 1.
-            if d <= z_inside or (
-                fi >= 1.0 and fi < fnx and fj >= 1.0 and fj < fny and fk >= 1.0 and fk < fnz
-            ):
-                ii = int(fi) - 1
-                jj = int(fj) - 1
-                kk = int(fk) - 1
-                key = (ii * ny + jj) * nz + kk
-                if key != last:  # neighbouring pixels mostly share a voxel
-                    flat[key] = 1
-                    ev[((lo[0] + ii) >> shift) - b0x, ((lo[1] + jj) >> shift) - b0y,
-                       ((lo[2] + kk) >> shift) - b0z] = 1
-                    last = key
-            else:
-                outside += 1
-    return neg, outside, dmax
+            inside = (d <= z_inside) | (
+                (fi >= 1.0) & (fi < fnx) & (fj >= 1.0) & (fj < fny) & (fk >= 1.0) & (fk < fnz)
+            )
+            ok = in_range & inside
+            row_out += in_range & ~inside
+            ii = np.int32(fi if ok else 1.0) - one32
+            jj = np.int32(fj if ok else 1.0) - one32
+            kk = np.int32(fk if ok else 1.0) - one32
+            vi_[q] = ii if ok else none32
+            vj_[q] = jj
+            vk_[q] = kk
+        neg += row_neg
+        outside += row_out
+        dmax = max(dmax, row_max)
+        # Where the key changes from the previous pixel's (vectorised), then only those
+        # pixels, found eight at a time: neighbouring pixels mostly share a voxel.
+        starts[0] = vi_[0] >= 0
+        for q in range(1, nu):
+            starts[q] = (vi_[q] >= 0) & (
+                (vi_[q] != vi_[q - 1]) | (vj_[q] != vj_[q - 1]) | (vk_[q] != vk_[q - 1])
+            )
+        for word in range(n_words):
+            if starts_words[word] == 0:
+                continue
+            for q in range(8 * word, min(8 * word + 8, nu)):
+                if starts[q]:
+                    ii = vi_[q]
+                    jj = vj_[q]
+                    kk = vk_[q]
+                    flat[(ii * ny32 + jj) * nz32 + kk] = 1
+                    bx = ((lo0 + ii) >> shift32) - b0x32
+                    by = ((lo1 + jj) >> shift32) - b0y32
+                    ev_flat[(bx * ev_ny + by) * ev_nz + ((lo2 + kk) >> shift32) - b0z32] = 1
+    return neg, outside, float(np.array([dmax], dtype=np.int32).view(np.float32)[0])
 
 
 @_jit_inline

@@ -25,6 +25,12 @@ def _logit(p: float) -> float:
     return math.log(p / (1.0 - p))
 
 
+MAX_BLOCK_SIZE = 64
+"""Largest ``OccupancyConfig.block_size``: with block coordinates in [-2**20, 2**20)
+(``r2f.mapping._kernels.CODE_BITS``) every voxel index fits the int32 the hit kernel
+computes in, and a block (64**3 float32) stays at 1 MiB."""
+
+
 @dataclass
 class OccupancyConfig:
     """Log-odds voxel map and its inverse sensor model."""
@@ -33,8 +39,9 @@ class OccupancyConfig:
     """Voxel edge length (m). Paper: 0.1 m."""
 
     block_size: int = 8
-    """Voxels per block edge (a power of two). The map allocates ``block_size**3``
-    voxel blocks on demand, so memory is bounded by observed space at this granularity."""
+    """Voxels per block edge (a power of two, at most ``MAX_BLOCK_SIZE``). The map
+    allocates ``block_size**3`` voxel blocks on demand, so memory is bounded by observed
+    space at this granularity."""
 
     r_max: float = 3.5
     """Depth sensor range (m). Out-of-range (``inf``) pixels carry free evidence along
@@ -96,6 +103,8 @@ class OccupancyConfig:
             raise ValueError(f"voxel_size must be positive and finite, got {self.voxel_size}")
         if self.block_size < 1 or self.block_size & (self.block_size - 1):
             raise ValueError(f"block_size must be a power of two, got {self.block_size}")
+        if self.block_size > MAX_BLOCK_SIZE:
+            raise ValueError(f"block_size must be <= {MAX_BLOCK_SIZE}, got {self.block_size}")
         if not (self.r_max > 0.0 and math.isfinite(self.r_max)):
             raise ValueError(f"r_max must be positive and finite, got {self.r_max}")
         if self.max_integration_range is not None and not self.max_integration_range > 0.0:
