@@ -96,6 +96,8 @@ class Detection:
             valid depth (empty when this frame is not a hit): the visible extent of the
             target, whose centre is a better approach goal for large objects than the
             argmax patch on their near edge.
+        tau_g: the threshold the frame was judged with (scores mean something only
+            relative to it: it travels with the encoder).
     """
 
     score: float
@@ -109,6 +111,7 @@ class Detection:
     depth_valid: bool
     camera_position: NDArray[np.float64]
     target_points: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
+    tau_g: float = math.nan
 
     @property
     def hit(self) -> bool:
@@ -265,6 +268,7 @@ class GoalDetector:
             distance=distance,
             depth_valid=valid,
             camera_position=origin,
+            tau_g=self.tau_g,
         )
         if fired and (self.last is None or not self.last.fired):
             log.debug("goal detector fired: score %.3f at patch %s, point %s", score, det.patch, goal)

@@ -10,6 +10,7 @@ category (the next dining chair) does not stretch the estimate.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,6 +45,17 @@ class TargetConfig:
     their centres); not 0, so stray boundary patches do not stretch it."""
     max_points: int = 4000
     """The refinement keeps at most this many most recent target points."""
+    strongest_evidence: float | None = None
+    """Follow the strongest sighting of the approach. With a value ``f`` in [0, 1], a frame's
+    argmax patch moves the target (a measured patch re-anchors it, a beyond-range one sends
+    the approach back along its ray) only when its score is at least
+    ``tau_g + f * (best - tau_g)``, ``best`` being the highest score of this approach. A
+    half-covered patch of a far target over a near surface scores well below a fully covered
+    one (label encoder: toilet over wall 0.84 at half cover, 1.0 full), so without this rule
+    the near surface it has depth for becomes the "measured" target and the agent stops there,
+    4-6 m short (dev_tune, 6 of 9 wrong-place stops of the glimpse variant). Scaled between
+    the encoder's own ``tau_g`` and the best score, ``f`` is the same for any encoder. None:
+    the latest measured argmax patch anchors the target, whatever its score (before)."""
     square_footprint_prior: bool = True
     """Estimate the part of the object hidden behind its visible face: seen from the camera, the
     object is assumed at least as deep as its visible extent is wide (a square footprint), so
@@ -85,6 +97,8 @@ class TargetEstimate:
         measured: whether the target comes from measured depth (else it is a beyond-range
             estimate ``r_max`` along the detection ray, to be confirmed by depth).
         anchor: (3,) the latest argmax patch with measured depth, or None.
+        anchor_score: the detection score of that patch (-inf before one).
+        best_score: the highest detection score of this approach (-inf before one).
         cloud: (K, 3) target points seen since the candidate began (at most ``max_points``).
     """
 
@@ -98,6 +112,8 @@ class TargetEstimate:
         self.measured = False
         self.anchor: NDArray[np.float64] | None = None
         self.cloud: NDArray[np.float64] | None = None
+        self.best_score = -math.inf
+        self.anchor_score = -math.inf
         self.hidden_centre: NDArray[np.float64] | None = None
 
     def begin(self, point: NDArray[np.float64], measured: bool) -> None:
@@ -107,19 +123,44 @@ class TargetEstimate:
         self.anchor = point if measured else None
         self.cloud = None
         self.hidden_centre = None
+        self.best_score = -math.inf
+        self.anchor_score = -math.inf
+
+    def _strong_enough(self, det: Detection) -> bool:
+        """Whether ``det``'s argmax may move the target (:attr:`TargetConfig.strongest_evidence`)."""
+        f = self.config.strongest_evidence
+        self.best_score = max(self.best_score, det.score)
+        if f is None or not math.isfinite(det.tau_g):
+            return True
+        return det.score >= det.tau_g + f * (self.best_score - det.tau_g)
 
     def refine(self, det: Detection) -> None:
         """Update the target from a frame where the target is seen.
 
         The anchor is the latest argmax patch with measured depth (else the first beyond-range
         estimate). Once measured, the target is the centre of the visible extent of the target
-        points connected to the anchor.
+        points connected to the anchor. With :attr:`TargetConfig.strongest_evidence`, only
+        frames strong enough move it, and a beyond-range sighting stronger than the anchor
+        sends the approach back along its ray.
         """
+        strong = self._strong_enough(det)
         if det.depth_valid and det.goal_point is not None:
-            self.anchor = det.goal_point
-            self.measured = True
+            if strong:
+                self.anchor = det.goal_point
+                self.anchor_score = det.score
+                self.measured = True
         elif not self.measured:
             # Still beyond range: follow the latest ray, r_max ahead, until depth measures it.
+            if strong:
+                self.point = det.estimated_point()
+            return
+        elif self.config.strongest_evidence is not None and strong and det.score > self.anchor_score:
+            # A sighting beyond range beats the measured anchor, which was a weaker patch on
+            # something nearer: follow the ray again until depth measures the target.
+            self.measured = False
+            self.anchor = None
+            self.cloud = None
+            self.hidden_centre = None
             self.point = det.estimated_point()
             return
         cfg = self.config
