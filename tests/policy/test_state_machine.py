@@ -43,6 +43,7 @@ class FakeDetection:
     point: np.ndarray = field(default_factory=lambda: np.zeros(3))
     target_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     camera_position: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    tau_g: float = math.nan  # unknown: TargetConfig.strongest_evidence lets every frame count
 
     def estimated_point(self) -> np.ndarray:
         return self.point
