@@ -36,7 +36,7 @@ from r2f.policy.config import PolicyConfig
 from r2f.types import Action, Observation
 from r2f.world import WorldModel
 from r2f.world.detector import Detection
-from r2f.world.frontier_validity import segments_blocked
+from r2f.world.frontier_validity import connected_floor_frontiers, connected_to_agent, segments_blocked
 from r2f.world.target import TargetEstimate
 
 log = logging.getLogger(__name__)
@@ -93,6 +93,9 @@ class PolicyTrace:
     stop_reason: str = ""
     blocked_frontiers: int = 0
     """Candidate frontiers skipped because an obstacle lies between them and the floor."""
+    disconnected_frontiers: int = 0
+    """Candidate frontiers passed over because their free side is not joined to the agent's free
+    floor in the own map (``frontier_validity.connected``), summed over selections."""
     goal_switches: int = 0
     """Exploration goals left before arrival: given up (step cap, stalls, unreachable) or dropped
     because their frontier vanished on the way (then the next goal is chosen afresh)."""
@@ -210,6 +213,8 @@ class FrontierNavigationPolicy(abc.ABC):
             out.append(Candidate(int(rid), c, target))
         if out and not relaxed and self.config.frontier_validity.enabled:
             out = self._reachable_frontiers(world, out)
+        if out and not relaxed and self.config.frontier_validity.connected:
+            out = self._connected_frontiers(obs, world, out)
         if out:
             lengths = self.planner.path_lengths(obs.agent_position, np.stack([c.target for c in out]))
             for cand, length in zip(out, lengths, strict=True):
@@ -233,6 +238,28 @@ class FrontierNavigationPolicy(abc.ABC):
         self.trace.blocked_frontiers += int(blocked.sum())
         return [c for c, b in zip(cands, blocked.tolist(), strict=True) if not b]
 
+    def _connected_frontiers(
+        self, obs: Observation, world: WorldModel, cands: list[Candidate]
+    ) -> list[Candidate]:
+        """The candidates whose free side is joined to the agent's free floor in the own map
+        (:func:`r2f.world.frontier_validity.connected_to_agent`)."""
+        classes, origin, resolution, _ = world.navigability_grid()
+        points, owners = world.region_voxels()
+        connected = connected_to_agent(
+            classes,
+            origin,
+            resolution,
+            obs.agent_position,
+            points,
+            owners,
+            len(world.region_ids()),
+            self.config.frontier_validity.agent_radius,
+        )
+        index = {int(rid): i for i, rid in enumerate(world.region_ids().tolist())}
+        keep = [c for c in cands if connected[index[c.region_id]]]
+        self.trace.disconnected_frontiers += len(cands) - len(keep)
+        return keep
+
     def _reached_before(self, target: NDArray[np.float64]) -> bool:
         """Whether ``target`` (3,) is within ``revisit_radius`` of an exploration goal already reached."""
         r = self.config.revisit_radius
@@ -243,6 +270,9 @@ class FrontierNavigationPolicy(abc.ABC):
 
     def _select_goal(self, obs: Observation, world: WorldModel) -> Action:
         cands = self.candidates(obs, world)
+        if not cands and self.config.frontier_validity.connected:
+            if self._floor_frontier_goal(obs, world, connected=True) is not None:
+                return self._track_goal(obs, world)
         if not cands and self.no_goal_turns >= self.config.no_goal_turns // 2:
             cands = self.candidates(obs, world, relaxed=True)
         for _ in range(self.config.max_planning_candidates):
@@ -266,10 +296,17 @@ class FrontierNavigationPolicy(abc.ABC):
         self.trace.stop_reason = "no frontier left"
         return Action.STOP
 
-    def _floor_frontier_goal(self, obs: Observation, world: WorldModel) -> ExplorationGoal | None:
+    def _floor_frontier_goal(
+        self, obs: Observation, world: WorldModel, connected: bool = False
+    ) -> ExplorationGoal | None:
         """Last resort before terminating: the nearest reachable 2D frontier cell of the map
-        (never one near a cell already tried: it may be unobservable, e.g. under a table)."""
-        points = world.floor_frontier_points(self.config.max_floor_frontier_points)
+        (never one near a cell already tried: it may be unobservable, e.g. under a table).
+        ``connected``: only cells joined to the agent by its own map that border a large unknown
+        area (:func:`r2f.world.frontier_validity.connected_floor_frontiers`)."""
+        if connected:
+            points = self._connected_floor_points(obs, world)
+        else:
+            points = world.floor_frontier_points(self.config.max_floor_frontier_points)
         keep = (
             np.linalg.norm((points - obs.agent_position)[:, [0, 2]], axis=1)
             >= self.config.min_floor_frontier_distance
@@ -290,6 +327,19 @@ class FrontierNavigationPolicy(abc.ABC):
                 self._start_goal(goal, path)
                 return goal
         return None
+
+    def _connected_floor_points(self, obs: Observation, world: WorldModel) -> NDArray[np.float64]:
+        """(K, 3) floor points of the joined 2D frontier cells, evenly subsampled to at most
+        ``max_floor_frontier_points``."""
+        classes, origin, resolution, floor_y = world.navigability_grid()
+        v = self.config.frontier_validity
+        xz = connected_floor_frontiers(
+            classes, origin, resolution, obs.agent_position, v.agent_radius, v.min_unknown_area
+        )
+        n = self.config.max_floor_frontier_points
+        if len(xz) > n:
+            xz = xz[np.linspace(0, len(xz) - 1, n).astype(np.int64)]
+        return np.stack([xz[:, 0], np.full(len(xz), floor_y), xz[:, 1]], axis=1)
 
     def _start_goal(self, goal: ExplorationGoal, path: NDArray[np.float64]) -> None:
         self.goal = goal

@@ -184,6 +184,16 @@ class WorldModel:
         """Centroids (M, 3) of the current valid frontier regions, in ``region_ids`` order."""
         return self.regions.centroids()
 
+    def region_voxels(self) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+        """Member voxels of the current valid regions: points (N, 3) and, for each, the index
+        (N,) of its region in :meth:`region_ids` order."""
+        regions = self.regions.regions
+        if not regions:
+            return np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
+        points = np.concatenate([r.voxels for r in regions]).reshape(-1, 3)
+        owners = np.repeat(np.arange(len(regions), dtype=np.int64), [len(r.voxels) for r in regions])
+        return points, owners
+
     def mark_visited(self, point: NDArray[np.float64]) -> None:
         """Record a reached exploration goal (3,): regions within the visited filter of it are
         no longer novel. Only reached goals count; recording every step would also drop the
