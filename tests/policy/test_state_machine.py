@@ -99,6 +99,11 @@ class FakeWorld:
     def navigability_grid(self) -> tuple[np.ndarray, np.ndarray, float, float]:
         return self.grid
 
+    def region_voxels(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each region's only member voxel is its centroid."""
+        ids = sorted(self.regions)
+        return self.region_centroids(), np.arange(len(ids), dtype=np.int64)
+
     def mark_visited(self, point: np.ndarray) -> None:
         self.visited.append(np.asarray(point))
 
@@ -460,6 +465,55 @@ def test_outside_frontier_stays_a_last_resort() -> None:
     kin = Kinematics((1.0, 0.0, 0.0))
     run(policy, world, kin, policy.config.no_goal_turns)
     assert [g.region_id for g in policy.trace.goals] == [0]
+
+
+@pytest.mark.parametrize("policy_cls", [NearestFrontierPolicy, R2FPolicy])
+def test_connected_rule_skips_the_window_frontier(policy_cls: Any) -> None:
+    """The outside frontier's free air is cut off from the agent by the wall's occupied cells in
+    the own map: the inside one is the goal."""
+    outside, inside = np.array([-1.0, 1.0, -0.5]), np.array([3.0, 1.0, -3.0])
+    world = FakeWorld({0: outside, 1: inside})
+    world.grid = window_wall_grid()
+    cfg = PolicyConfig(initial_spin=False)
+    cfg.frontier_validity.connected = True
+    policy = policy_cls(HousePlanner(), cfg)
+    policy.reset(TargetQuery("chair", ("chair",)))
+    policy.act(Kinematics((1.0, 0.0, 0.0)).obs(), world)
+    assert policy.trace.goals[0].region_id == 1
+    assert policy.trace.disconnected_frontiers == 1
+
+
+def room_beyond_range_grid() -> tuple[np.ndarray, np.ndarray, float, float]:
+    """The window wall of :func:`window_wall_grid`, and the part of the house beyond x = 4 m not
+    seen yet: a flat free/unknown boundary, which has no 3D frontier voxels."""
+    from r2f.mapping.occupancy import VoxelClass
+
+    g, origin, res, floor_y = window_wall_grid()
+    g = g.copy()
+    g[90:, :] = VoxelClass.UNKNOWN
+    g[50:90, [0, -1]] = VoxelClass.OCCUPIED  # the house's other walls
+    return g, origin, res, floor_y
+
+
+def test_connected_rule_walks_to_the_joined_floor_frontier_before_the_window() -> None:
+    """Only the window frontier is left as a region: with the connected rule the agent walks at
+    once to the 2D floor frontier at the edge of the unseen part of the house; without it, it
+    drives to the window frontier's projection onto the inside of the wall."""
+    outside = np.array([-1.0, 1.0, -0.5])
+    for connected in (True, False):
+        world = FakeWorld({0: outside})
+        world.grid = room_beyond_range_grid()
+        cfg = PolicyConfig(initial_spin=False)
+        cfg.frontier_validity.connected = connected
+        policy = NearestFrontierPolicy(HousePlanner(), cfg)
+        policy.reset(TargetQuery("chair", ("chair",)))
+        policy.act(Kinematics((1.0, 0.0, 0.0)).obs(), world)
+        goal = policy.trace.goals[0]
+        if connected:
+            assert goal.reason == "floor-frontier"
+            assert np.allclose(np.abs(goal.target[[0, 2]]), [3.95, 0.05])  # a nearest boundary cell
+        else:
+            assert goal.region_id == 0  # 1.3 m from its projection: an ordinary candidate
 
 
 class BedPlanner(StraightLinePlanner):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from r2f.mapping.occupancy import VoxelClass
-from r2f.world.frontier_validity import segments_blocked
+from r2f.world.frontier_validity import connected_floor_frontiers, connected_to_agent, segments_blocked
 
 RES = 0.1
 ORIGIN = np.array([-3.0, -3.0])
@@ -92,3 +92,130 @@ def test_empty_inputs_and_bad_arguments() -> None:
         segments_blocked(g, ORIGIN, RES, np.zeros((1, 3)), np.ones((1, 3)), 0.0)
     with pytest.raises(ValueError, match="differ in length"):
         segments_blocked(g, ORIGIN, RES, np.zeros((2, 3)), np.ones((1, 3)), 0.05)
+
+
+# -- connectivity in the own map (connected_to_agent, connected_floor_frontiers) ------------------
+
+
+def sealed_house_with_window() -> np.ndarray:
+    """6 x 6 m: inside (x > 0.1) free, its west wall at x in [0, 0.1) occupied over its whole
+    length except a door gap at z in [1.0, 2.0); outside (x in [-2, 0)) free air seen through
+    the window above the sill, far outside (x < -2) unknown."""
+    return house_with_window()
+
+
+def voxels(*xz: tuple[float, float]) -> np.ndarray:
+    return np.array([[x, 0.8, z] for x, z in xz])
+
+
+def test_window_frontier_is_cut_off_and_door_and_room_frontiers_are_joined() -> None:
+    g = house_with_window()
+    g[10:30, 25:40] = VoxelClass.UNKNOWN  # outside, z in [-0.5, 1.0): unseen between window and door
+    agent = floor(1.0, -1.0)
+    points = np.concatenate(
+        [
+            voxels((-1.0, -1.0), (-1.2, -0.8)),  # 0: free air outside the window
+            voxels((-0.5, 1.5)),  # 1: just outside the door gap: joined through it
+            voxels((2.5, 2.5), (2.6, 2.5)),  # 2: the unseen corner of the room
+            voxels((-1.0, -1.0), (2.0, -2.0)),  # 3: a region with one voxel on each side
+        ]
+    )
+    owners = np.array([0, 0, 1, 2, 2, 3, 3])
+    got = connected_to_agent(g, ORIGIN, RES, agent, points, owners, 5, agent_radius=0.5)
+    assert got.tolist() == [False, True, True, True, False]  # 4 has no voxels
+    g[30, :] = VoxelClass.OCCUPIED  # close the door: the outside is cut off entirely
+    got = connected_to_agent(g, ORIGIN, RES, agent, points, owners, 4, agent_radius=0.5)
+    assert got.tolist() == [False, False, True, True]
+
+
+def test_no_diagonal_leak_through_a_wall_corner() -> None:
+    """Two wall cells touching at a corner seal the gap between them (4-connectivity)."""
+    g = np.full((10, 10), VoxelClass.FREE, dtype=np.uint8)
+    for i in range(10):
+        g[i, 9 - i] = VoxelClass.OCCUPIED  # a diagonal wall: lower-left and upper-right halves
+    agent = np.array([0.15, 0.0, 0.15])
+    points = voxels((0.85, 0.85), (0.35, 0.15))
+    got = connected_to_agent(g, np.zeros(2), RES, agent, points, np.array([0, 1]), 2, agent_radius=0.1)
+    assert got.tolist() == [False, True]
+
+
+def test_agent_on_unknown_floor_is_seeded_from_free_cells_near_it() -> None:
+    g = house_with_window()
+    g[38:42, 18:22] = VoxelClass.UNKNOWN  # the floor under the camera, around (1.0, -1.0)
+    agent, points = floor(1.0, -1.0), voxels((2.5, 2.5))
+    assert connected_to_agent(g, ORIGIN, RES, agent, points, np.array([0]), 1, 0.5).tolist() == [True]
+    assert connected_to_agent(g, ORIGIN, RES, agent, points, np.array([0]), 1, 0.1).tolist() == [False]
+
+
+def bfs_reference(free: np.ndarray, seeds: list[tuple[int, int]]) -> np.ndarray:
+    reach = np.zeros_like(free, dtype=bool)
+    todo = [s for s in seeds if free[s]]
+    for s in todo:
+        reach[s] = True
+    while todo:
+        i, j = todo.pop()
+        for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            a, b = i + di, j + dj
+            if 0 <= a < free.shape[0] and 0 <= b < free.shape[1] and free[a, b] and not reach[a, b]:
+                reach[a, b] = True
+                todo.append((a, b))
+    return reach
+
+
+def test_connectivity_matches_a_breadth_first_reference_on_random_grids() -> None:
+    rng = np.random.default_rng(3)
+    origin = np.array([-1.0, 0.5])
+    for trial in range(5):
+        g = rng.choice(
+            [VoxelClass.UNKNOWN, VoxelClass.FREE, VoxelClass.OCCUPIED], p=[0.2, 0.6, 0.2], size=(30, 25)
+        ).astype(np.uint8)
+        agent = np.array([rng.uniform(-1, 2), 0.0, rng.uniform(0.5, 3.0)])
+        radius = 0.3
+        seeds = [
+            (i, j)
+            for i in range(g.shape[0])
+            for j in range(g.shape[1])
+            if np.hypot(*(origin + (np.array([i, j]) + 0.5) * RES - agent[[0, 2]])) <= radius
+        ]
+        reach = bfs_reference(g == VoxelClass.FREE, seeds)
+        pts = np.column_stack([rng.uniform(-1.5, 2.5, 300), np.zeros(300), rng.uniform(0, 3.5, 300)])
+        owners = rng.integers(0, 60, 300)
+        got = connected_to_agent(g, origin, RES, agent, pts, owners, 60, radius)
+        want = np.zeros(60, dtype=bool)
+        for p, o in zip(pts, owners, strict=True):
+            i, j = (int(v) for v in np.floor((p[[0, 2]] - origin) / RES))
+            if 0 <= i < g.shape[0] and 0 <= j < g.shape[1] and reach[i, j]:
+                want[o] = True
+        assert got.tolist() == want.tolist(), trial
+
+
+def test_floor_frontiers_border_large_unknown_areas_joined_to_the_agent() -> None:
+    """A flat free/unknown boundary at the depth range (no 3D frontier voxels) is a floor
+    frontier; a small unknown pocket behind furniture and the free air outside the window are not."""
+    g = house_with_window()
+    g[30, :] = VoxelClass.OCCUPIED  # sealed west wall: outside (x < 0) free air, cut off
+    g[10:, [0, -1]] = VoxelClass.OCCUPIED  # the north and south walls (the grid's edge is unknown)
+    g[50:, :] = VoxelClass.UNKNOWN  # the room beyond x >= 2.0 unseen: a flat boundary at x = 2.0
+    g[35:37, 45:47] = VoxelClass.UNKNOWN  # a 0.04 m2 pocket at x in [0.5, 0.7), z in [1.5, 1.7)
+    xz = connected_floor_frontiers(g, ORIGIN, RES, floor(1.0, -1.0), 0.5, min_unknown_area=1.0)
+    assert len(xz) == 58  # the whole boundary column x in [1.9, 2.0) between the walls
+    assert np.allclose(xz[:, 0], 1.95)
+    small = connected_floor_frontiers(g, ORIGIN, RES, floor(1.0, -1.0), 0.5, min_unknown_area=0.01)
+    assert len(small) == 58 + 8  # the pocket's 8 edge-adjacent cells join in
+    outside = connected_floor_frontiers(g, ORIGIN, RES, floor(-1.0, -1.0), 0.5, min_unknown_area=1.0)
+    assert np.all(outside[:, 0] < 0.0)  # from outside, only the outside's own frontier
+
+
+def test_connectivity_edge_cases() -> None:
+    g = house_with_window()
+    empty = np.zeros((0, 0), dtype=np.uint8)
+    pts, own = voxels((1.0, 1.0)), np.array([0])
+    assert connected_to_agent(empty, ORIGIN, RES, floor(0, 0), pts, own, 1, 0.5).tolist() == [False]
+    assert connected_to_agent(g, ORIGIN, RES, floor(50, 50), pts, own, 1, 0.5).tolist() == [False]
+    assert connected_floor_frontiers(empty, ORIGIN, RES, floor(0, 0), 0.5, 1.0).shape == (0, 2)
+    with pytest.raises(ValueError, match="agent_radius"):
+        connected_to_agent(g, ORIGIN, RES, floor(0, 0), pts, own, 1, -1.0)
+    with pytest.raises(ValueError, match="differ in length"):
+        connected_to_agent(g, ORIGIN, RES, floor(0, 0), pts, np.array([0, 0]), 1, 0.5)
+    with pytest.raises(ValueError, match="owners"):
+        connected_to_agent(g, ORIGIN, RES, floor(0, 0), pts, np.array([3]), 1, 0.5)
