@@ -75,6 +75,18 @@ class PolicyConfig:
     min_floor_frontier_distance: float = 1.5
     """2D frontier cells closer than this (m) are ignored by the fallback: the floor right around
     the agent is below the camera's field of view and stays unknown."""
+    turn_cost: bool = False
+    """Rank candidate frontiers by the steps it takes to reach them, not by metres: the path
+    length in forward steps plus the turns in place to face the path's first heading (the point
+    ``turn_cost_lookahead`` along it). A turn costs a step like a move, and the step budget is what
+    big houses run out of: after a frontier vanishes the nearest one by metres is often behind
+    the agent (traces of the tuning split's step-budget runs: ~100 of 500 steps were such
+    re-orientation turns). Only frontiers within half a turn's worth of steps of the nearest are
+    planned (no farther one can win); the rest keep their order. R2F's semantic choice is
+    unchanged; its nearest-frontier fallback and ties take the quickest."""
+    turn_cost_lookahead: float = 0.75
+    """Distance (m) along a candidate's planned path to the point whose bearing gives the
+    heading the agent must turn to (beyond the controller's 0.5 m pure-pursuit look-ahead)."""
     max_planning_candidates: int = 8
     """At most this many candidate goals are tried (projection + planning) per selection."""
     distance_weight: float = 0.0

@@ -588,3 +588,33 @@ def test_screen_on_a_wall_is_approached_from_the_front() -> None:
         run(policy, world, Kinematics(), 1)
         assert policy.mode is Mode.APPROACH
         assert (policy._approach_point is not None and policy._approach_point[2] < -2.05) == behind
+
+
+@pytest.mark.parametrize(("behind", "ahead", "chosen_with_turn_cost"), [(2.0, 2.5, 1), (1.0, 5.0, 0)])
+def test_turn_cost_prefers_the_frontier_ahead_unless_the_one_behind_is_much_nearer(
+    behind: float, ahead: float, chosen_with_turn_cost: int
+) -> None:
+    """Facing +heading, a frontier ``behind`` m behind and one ``ahead`` m ahead: by metres the
+    one behind wins; by steps it costs 12 turns (180 deg at 15 deg) more, so it wins only when it
+    is more than 3 m (12 forward steps) nearer."""
+    forward = heading_vector(0.0)
+    for turn_cost, chosen in ((False, 0), (True, chosen_with_turn_cost)):
+        world = FakeWorld(
+            {0: -behind * forward + np.array([0, 1.0, 0]), 1: ahead * forward + np.array([0, 1.0, 0])}
+        )
+        cfg = PolicyConfig(initial_spin=False, turn_cost=turn_cost)
+        policy = NearestFrontierPolicy(StraightLinePlanner(), cfg)
+        policy.reset(TargetQuery("chair", ("chair",)))
+        policy.act(Kinematics().obs(), world)
+        assert policy.trace.goals[0].region_id == chosen, (turn_cost, behind, ahead)
+
+
+def test_point_along_a_polyline() -> None:
+    from r2f.policy.base import point_along
+
+    start = np.zeros(3)
+    path = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0, 2.0]])
+    assert np.allclose(point_along(start, path, 0.5), [0.5, 0.0, 0.0])
+    assert np.allclose(point_along(start, path, 1.75), [1.0, 0.0, 0.75])
+    assert np.allclose(point_along(start, path, 10.0), [1.0, 0.0, 2.0])
+    assert np.allclose(point_along(start, path[:1], 1.0), [0.0, 0.0, 0.0])
