@@ -169,6 +169,11 @@ class FrontierNavigationPolicy(abc.ABC):
             return Action.STOP
         self._check_detection(obs, world)
         if self.queue and self.mode is not Mode.VERIFY:
+            if self.config.caps_count_scripted_actions:
+                if self.mode is Mode.APPROACH:
+                    self.approach_steps += 1
+                elif self.mode is Mode.TRACK_GOAL:
+                    self.steps_on_goal += 1
             return self._emit(self.queue.popleft())
         handler = {
             Mode.SELECT_GOAL: self._select_goal,

@@ -63,6 +63,11 @@ class PolicyConfig:
     """How the approach target is estimated from the detector's target points."""
     max_approach_steps: int = 60
     """Give up an approach (reject the candidate, resume exploring) after this many steps."""
+    caps_count_scripted_actions: bool = False
+    """Whether ``max_approach_steps`` and ``max_steps_per_goal`` count the scripted actions
+    (stall recovery: 26 actions each) taken for the approach or goal, not only the steps the
+    handler decides. False is the original rule, under which an agent wedged during an approach
+    spent 135 steps on a 60-step cap (tuning split 108-0, recovery after recovery in place)."""
     rejected_radius: float = 1.0
     """A detection within this distance (m) of a rejected candidate does not retrigger."""
     bump_motion: float = 0.01

@@ -618,3 +618,37 @@ def test_point_along_a_polyline() -> None:
     assert np.allclose(point_along(start, path, 1.75), [1.0, 0.0, 0.75])
     assert np.allclose(point_along(start, path, 10.0), [1.0, 0.0, 2.0])
     assert np.allclose(point_along(start, path[:1], 1.0), [0.0, 0.0, 0.0])
+
+
+class WedgedKinematics(Kinematics):
+    """Turns work, forward moves do not: the body is wedged against something."""
+
+    def apply(self, a: Action) -> None:
+        if a is not Action.MOVE_FORWARD:
+            super().apply(a)
+
+
+def test_approach_cap_counts_stall_recovery_when_asked() -> None:
+    """A wedged agent approaching a target: the 60-step approach cap ends the approach within 60
+    actions (plus the recovery under way) when recovery actions count, much later otherwise."""
+    ends = {}
+    for counts in (True, False):
+        world = FakeWorld({0: np.array([0.0, 0.0, 8.0])})
+        world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=np.array([0.0, 0.5, -3.0]))
+        cfg = PolicyConfig(initial_spin=False, caps_count_scripted_actions=counts)
+        policy = NearestFrontierPolicy(StraightLinePlanner(), cfg)
+        policy.reset(TargetQuery("chair", ("chair",)))
+        kin = WedgedKinematics()
+        steps = 0
+        while steps < 400:
+            action = policy.act(kin.obs(), world)
+            if policy.mode is not Mode.APPROACH:
+                break
+            kin.apply(action)
+            world.detection = FakeDetection(score=0.0)
+            steps += 1
+        ends[counts] = steps
+        assert len(policy.rejected) == 1
+    recovery = len(policy.controller_config.recovery_actions)
+    assert ends[True] <= cfg.max_approach_steps + recovery  # a recovery under way is finished
+    assert ends[False] > cfg.max_approach_steps + recovery
