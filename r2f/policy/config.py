@@ -88,7 +88,10 @@ class PolicyConfig:
     the agent (traces of the tuning split's step-budget runs: ~100 of 500 steps were such
     re-orientation turns). Only frontiers within half a turn's worth of steps of the nearest are
     planned (no farther one can win); the rest keep their order. R2F's semantic choice is
-    unchanged; its nearest-frontier fallback and ties take the quickest."""
+    unchanged; its nearest-frontier fallback and ties take the quickest. Off: with R2F glimpse +
+    ``frontier_validity.connected`` on the first 164 tuning episodes it lost SR, -3.0 points
+    [-7.3, +0.6], SPL -0.9 [-3.0, +1.3] (benchmarks/RESULTS.md "Step-budget failures"): leaving
+    the frontier beside or behind for the one ahead sends the agent back for it later."""
     turn_cost_lookahead: float = 0.75
     """Distance (m) along a candidate's planned path to the point whose bearing gives the
     heading the agent must turn to (beyond the controller's 0.5 m pure-pursuit look-ahead)."""

@@ -56,14 +56,19 @@ class FrontierValidityConfig:
     qualifies, the nearest joined 2D floor frontier (:func:`connected_floor_frontiers`) is the
     goal at once -- a flat free/unknown boundary at the depth range has no 3D frontier voxels
     (k_u = 3) -- and only then the old last resorts (look around, every region, any floor
-    frontier): a room seen through a window may still be reachable by a door not yet mapped."""
+    frontier): a room seen through a window may still be reachable by a door not yet mapped.
+    Whole tuning split, R2F glimpse variant: SR 0.899 -> 0.929 (+3.0 points [+0.0, +6.4]), SPL
+    0.484 -> 0.503 (+1.9 [+0.2, +3.5]), step-budget runs 12 -> 8 (benchmarks/RESULTS.md
+    "Step-budget failures"). Off by default until the lead decides."""
     agent_radius: float = 0.5
     """FREE columns within this distance (m) of the agent seed its component: the floor right
-    below the camera can be unobserved, so the agent's own column may be UNKNOWN."""
+    below the camera can be unobserved, so the agent's own column may be UNKNOWN (the body's
+    radius plus a margin; set a priori, not tuned)."""
     min_unknown_area: float = 1.0
     """A 2D floor frontier cell counts for the ``connected`` fallback only when its unknown
     neighbour belongs to an unknown area of at least this size (m²): the pockets behind furniture
-    and in corners are not worth a walk."""
+    and in corners are not worth a walk (a square metre: a small room's worth; set a priori,
+    not tuned)."""
 
 
 def connected_to_agent(
