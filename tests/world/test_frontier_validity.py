@@ -97,13 +97,6 @@ def test_empty_inputs_and_bad_arguments() -> None:
 # -- connectivity in the own map (connected_to_agent, connected_floor_frontiers) ------------------
 
 
-def sealed_house_with_window() -> np.ndarray:
-    """6 x 6 m: inside (x > 0.1) free, its west wall at x in [0, 0.1) occupied over its whole
-    length except a door gap at z in [1.0, 2.0); outside (x in [-2, 0)) free air seen through
-    the window above the sill, far outside (x < -2) unknown."""
-    return house_with_window()
-
-
 def voxels(*xz: tuple[float, float]) -> np.ndarray:
     return np.array([[x, 0.8, z] for x, z in xz])
 
@@ -219,3 +212,26 @@ def test_connectivity_edge_cases() -> None:
         connected_to_agent(g, ORIGIN, RES, floor(0, 0), pts, np.array([0, 0]), 1, 0.5)
     with pytest.raises(ValueError, match="owners"):
         connected_to_agent(g, ORIGIN, RES, floor(0, 0), pts, np.array([3]), 1, 0.5)
+
+
+def test_world_model_region_voxels_follow_region_ids() -> None:
+    """The accessor the connectivity rule reads: every member voxel with its region's index in
+    ``region_ids`` order, on the real region clustering."""
+    from r2f.perception.label import LabelEncoder
+    from r2f.perception.text import MiniLMTextModel
+    from r2f.world.model import WorldConfig, WorldModel
+
+    world = WorldModel(
+        WorldConfig(), LabelEncoder(category_of={0: "Bed"}, text_model=MiniLMTextModel.shared())
+    )
+    assert world.region_voxels()[0].shape == (0, 3)
+    a = np.array([[x, 0.8, 0.0] for x in np.arange(0.0, 0.5, 0.1)])
+    b = np.array([[5.0, 0.8, z] for z in np.arange(0.0, 0.3, 0.1)])
+    world.regions.update(np.vstack([a, b]))
+    points, owners = world.region_voxels()
+    ids = world.region_ids()
+    assert len(ids) == 2 and len(points) == 8
+    for i, rid in enumerate(ids.tolist()):
+        region = world.regions.get(rid)
+        assert region is not None
+        assert np.allclose(np.sort(points[owners == i], axis=0), np.sort(region.voxels, axis=0))
