@@ -67,7 +67,9 @@ class PolicyConfig:
     """Whether ``max_approach_steps`` and ``max_steps_per_goal`` count the scripted actions
     (stall recovery: 26 actions each) taken for the approach or goal, not only the steps the
     handler decides. False is the original rule, under which an agent wedged during an approach
-    spent 135 steps on a 60-step cap (tuning split 108-0, recovery after recovery in place)."""
+    spent 135 steps on a 60-step cap (tuning split 108-0, recovery after recovery in place).
+    Off: on the whole tuning split (R2F glimpse + ``frontier_validity.connected``) it changed 3
+    episodes, SR -0.4 points [-1.9, +0.7], SPL -0.1 [-0.5, +0.3] (108-0 became a success)."""
     rejected_radius: float = 1.0
     """A detection within this distance (m) of a rejected candidate does not retrigger."""
     bump_motion: float = 0.01
