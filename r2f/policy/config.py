@@ -63,6 +63,13 @@ class PolicyConfig:
     """How the approach target is estimated from the detector's target points."""
     max_approach_steps: int = 60
     """Give up an approach (reject the candidate, resume exploring) after this many steps."""
+    caps_count_scripted_actions: bool = False
+    """Whether ``max_approach_steps`` and ``max_steps_per_goal`` count the scripted actions
+    (stall recovery: 26 actions each) taken for the approach or goal, not only the steps the
+    handler decides. False is the original rule, under which an agent wedged during an approach
+    spent 135 steps on a 60-step cap (tuning split 108-0, recovery after recovery in place).
+    Off: on the whole tuning split (R2F glimpse + ``frontier_validity.connected``) it changed 3
+    episodes, SR -0.4 points [-1.9, +0.7], SPL -0.1 [-0.5, +0.3] (108-0 became a success)."""
     rejected_radius: float = 1.0
     """A detection within this distance (m) of a rejected candidate does not retrigger."""
     bump_motion: float = 0.01
@@ -75,6 +82,21 @@ class PolicyConfig:
     min_floor_frontier_distance: float = 1.5
     """2D frontier cells closer than this (m) are ignored by the fallback: the floor right around
     the agent is below the camera's field of view and stays unknown."""
+    turn_cost: bool = False
+    """Rank candidate frontiers by the steps it takes to reach them, not by metres: the path
+    length in forward steps plus the turns in place to face the path's first heading (the point
+    ``turn_cost_lookahead`` along it). A turn costs a step like a move, and the step budget is what
+    big houses run out of: after a frontier vanishes the nearest one by metres is often behind
+    the agent (traces of the tuning split's step-budget runs: ~100 of 500 steps were such
+    re-orientation turns). Only frontiers within half a turn's worth of steps of the nearest are
+    planned (no farther one can win); the rest keep their order. R2F's semantic choice is
+    unchanged; its nearest-frontier fallback and ties take the quickest. Off: with R2F glimpse +
+    ``frontier_validity.connected`` on the first 164 tuning episodes it lost SR, -3.0 points
+    [-7.3, +0.6], SPL -0.9 [-3.0, +1.3] (benchmarks/RESULTS.md "Step-budget failures"): leaving
+    the frontier beside or behind for the one ahead sends the agent back for it later."""
+    turn_cost_lookahead: float = 0.75
+    """Distance (m) along a candidate's planned path to the point whose bearing gives the
+    heading the agent must turn to (beyond the controller's 0.5 m pure-pursuit look-ahead)."""
     max_planning_candidates: int = 8
     """At most this many candidate goals are tried (projection + planning) per selection."""
     distance_weight: float = 0.0

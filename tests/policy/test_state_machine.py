@@ -100,6 +100,11 @@ class FakeWorld:
     def navigability_grid(self) -> tuple[np.ndarray, np.ndarray, float, float]:
         return self.grid
 
+    def region_voxels(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each region's only member voxel is its centroid."""
+        ids = sorted(self.regions)
+        return self.region_centroids(), np.arange(len(ids), dtype=np.int64)
+
     def mark_visited(self, point: np.ndarray) -> None:
         self.visited.append(np.asarray(point))
 
@@ -463,6 +468,55 @@ def test_outside_frontier_stays_a_last_resort() -> None:
     assert [g.region_id for g in policy.trace.goals] == [0]
 
 
+@pytest.mark.parametrize("policy_cls", [NearestFrontierPolicy, R2FPolicy])
+def test_connected_rule_skips_the_window_frontier(policy_cls: Any) -> None:
+    """The outside frontier's free air is cut off from the agent by the wall's occupied cells in
+    the own map: the inside one is the goal."""
+    outside, inside = np.array([-1.0, 1.0, -0.5]), np.array([3.0, 1.0, -3.0])
+    world = FakeWorld({0: outside, 1: inside})
+    world.grid = window_wall_grid()
+    cfg = PolicyConfig(initial_spin=False)
+    cfg.frontier_validity.connected = True
+    policy = policy_cls(HousePlanner(), cfg)
+    policy.reset(TargetQuery("chair", ("chair",)))
+    policy.act(Kinematics((1.0, 0.0, 0.0)).obs(), world)
+    assert policy.trace.goals[0].region_id == 1
+    assert policy.trace.disconnected_frontiers == 1
+
+
+def room_beyond_range_grid() -> tuple[np.ndarray, np.ndarray, float, float]:
+    """The window wall of :func:`window_wall_grid`, and the part of the house beyond x = 4 m not
+    seen yet: a flat free/unknown boundary, which has no 3D frontier voxels."""
+    from r2f.mapping.occupancy import VoxelClass
+
+    g, origin, res, floor_y = window_wall_grid()
+    g = g.copy()
+    g[90:, :] = VoxelClass.UNKNOWN
+    g[50:90, [0, -1]] = VoxelClass.OCCUPIED  # the house's other walls
+    return g, origin, res, floor_y
+
+
+def test_connected_rule_walks_to_the_joined_floor_frontier_before_the_window() -> None:
+    """Only the window frontier is left as a region: with the connected rule the agent walks at
+    once to the 2D floor frontier at the edge of the unseen part of the house; without it, it
+    drives to the window frontier's projection onto the inside of the wall."""
+    outside = np.array([-1.0, 1.0, -0.5])
+    for connected in (True, False):
+        world = FakeWorld({0: outside})
+        world.grid = room_beyond_range_grid()
+        cfg = PolicyConfig(initial_spin=False)
+        cfg.frontier_validity.connected = connected
+        policy = NearestFrontierPolicy(HousePlanner(), cfg)
+        policy.reset(TargetQuery("chair", ("chair",)))
+        policy.act(Kinematics((1.0, 0.0, 0.0)).obs(), world)
+        goal = policy.trace.goals[0]
+        if connected:
+            assert goal.reason == "floor-frontier"
+            assert np.allclose(np.abs(goal.target[[0, 2]]), [3.95, 0.05])  # a nearest boundary cell
+        else:
+            assert goal.region_id == 0  # 1.3 m from its projection: an ordinary candidate
+
+
 class BedPlanner(StraightLinePlanner):
     """Open floor around a bed footprint x in [-1, 1], z in [-4.4, -2.0] (inflated by the body
     radius 0.2): a point inside projects to the nearest point of the inflated box's boundary."""
@@ -535,3 +589,67 @@ def test_screen_on_a_wall_is_approached_from_the_front() -> None:
         run(policy, world, Kinematics(), 1)
         assert policy.mode is Mode.APPROACH
         assert (policy._approach_point is not None and policy._approach_point[2] < -2.05) == behind
+
+
+@pytest.mark.parametrize(("behind", "ahead", "chosen_with_turn_cost"), [(2.0, 2.5, 1), (1.0, 5.0, 0)])
+def test_turn_cost_prefers_the_frontier_ahead_unless_the_one_behind_is_much_nearer(
+    behind: float, ahead: float, chosen_with_turn_cost: int
+) -> None:
+    """Facing +heading, a frontier ``behind`` m behind and one ``ahead`` m ahead: by metres the
+    one behind wins; by steps it costs 12 turns (180 deg at 15 deg) more, so it wins only when it
+    is more than 3 m (12 forward steps) nearer."""
+    forward = heading_vector(0.0)
+    for turn_cost, chosen in ((False, 0), (True, chosen_with_turn_cost)):
+        world = FakeWorld(
+            {0: -behind * forward + np.array([0, 1.0, 0]), 1: ahead * forward + np.array([0, 1.0, 0])}
+        )
+        cfg = PolicyConfig(initial_spin=False, turn_cost=turn_cost)
+        policy = NearestFrontierPolicy(StraightLinePlanner(), cfg)
+        policy.reset(TargetQuery("chair", ("chair",)))
+        policy.act(Kinematics().obs(), world)
+        assert policy.trace.goals[0].region_id == chosen, (turn_cost, behind, ahead)
+
+
+def test_point_along_a_polyline() -> None:
+    from r2f.policy.base import point_along
+
+    start = np.zeros(3)
+    path = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0, 2.0]])
+    assert np.allclose(point_along(start, path, 0.5), [0.5, 0.0, 0.0])
+    assert np.allclose(point_along(start, path, 1.75), [1.0, 0.0, 0.75])
+    assert np.allclose(point_along(start, path, 10.0), [1.0, 0.0, 2.0])
+    assert np.allclose(point_along(start, path[:1], 1.0), [0.0, 0.0, 0.0])
+
+
+class WedgedKinematics(Kinematics):
+    """Turns work, forward moves do not: the body is wedged against something."""
+
+    def apply(self, a: Action) -> None:
+        if a is not Action.MOVE_FORWARD:
+            super().apply(a)
+
+
+def test_approach_cap_counts_stall_recovery_when_asked() -> None:
+    """A wedged agent approaching a target: the 60-step approach cap ends the approach within 60
+    actions (plus the recovery under way) when recovery actions count, much later otherwise."""
+    ends = {}
+    for counts in (True, False):
+        world = FakeWorld({0: np.array([0.0, 0.0, 8.0])})
+        world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=np.array([0.0, 0.5, -3.0]))
+        cfg = PolicyConfig(initial_spin=False, caps_count_scripted_actions=counts)
+        policy = NearestFrontierPolicy(StraightLinePlanner(), cfg)
+        policy.reset(TargetQuery("chair", ("chair",)))
+        kin = WedgedKinematics()
+        steps = 0
+        while steps < 400:
+            action = policy.act(kin.obs(), world)
+            if policy.mode is not Mode.APPROACH:
+                break
+            kin.apply(action)
+            world.detection = FakeDetection(score=0.0)
+            steps += 1
+        ends[counts] = steps
+        assert len(policy.rejected) == 1
+    recovery = len(policy.controller_config.recovery_actions)
+    assert ends[True] <= cfg.max_approach_steps + recovery  # a recovery under way is finished
+    assert ends[False] > cfg.max_approach_steps + recovery
