@@ -195,7 +195,8 @@ class ParserConfig:
         "find", "locate", "go", "walk", "move", "head", "navigate", "approach", "reach",
         "get", "look", "search", "stop", "come", "proceed", "travel", "seek", "spot", "see",
         "identify", "visit", "return", "drive", "run", "bring", "take", "lead", "guide",
-        "stand", "wait", "park", "turn", "enter", "explore", "check",
+        "stand", "wait", "park", "turn", "enter", "explore", "check", "rest", "sit", "stay",
+        "halt", "pause",
     })  # fmt: skip
     goal_prepositions: frozenset[str] = frozenset({
         "to", "towards", "toward", "at", "for", "into", "up", "over", "until", "till", "by",
@@ -399,9 +400,29 @@ class InstructionParser:
             return not (tok.pos_ == "VERB" and tok.dep_ in ("nsubj", "nsubjpass"))
         if tok.dep_ == "conj" and tok.head.pos_ in ("NOUN", "PROPN") and tok.pos_ in ("VERB", "ADJ", "X"):
             return True
+        if self._list_continuation(tok):
+            return True
         if tok.dep_ == "ROOT" and len([t for t in tok.doc if t.is_alpha]) == 1:
             return True
         return False
+
+    def _list_continuation(self, tok: Any) -> bool:
+        """The last item of a noun list that the tagger read as a verb or adjective and hung on a
+        verb: "next to a counter and lettuce", "near a house plant, a safe and the tissue box".
+        A conjunct with no dependents of its own, right after "and" / "or" / "," (and articles)
+        that follow a noun, whose word is a WordNet noun, is that noun (further conjuncts may
+        hang on it)."""
+        if tok.dep_ != "conj" or tok.pos_ not in ("VERB", "ADJ") or self._is_navigation_verb(tok):
+            return False  # "go to the sofa and stop": a second instruction, not an object
+        if any(c.dep_ not in ("cc", "conj", "punct") for c in tok.children):
+            return False  # a verb or adjective with objects or modifiers of its own
+        j = tok.i - 1
+        while j >= 0 and tok.doc[j].pos_ == "DET":
+            j -= 1
+        if j < 1 or tok.doc[j].lower_ not in ("and", "or", ","):
+            return False
+        prev = tok.doc[j - 1]
+        return prev.pos_ in ("NOUN", "PROPN") and self._has_noun(tok.lower_)
 
     @staticmethod
     def _coordinated_modifier(tok: Any) -> bool:
@@ -485,6 +506,12 @@ class InstructionParser:
                 stack.extend(c for c in t.children if c.i < head.i)
         return sorted(out, key=lambda t: t.i)
 
+    def _leading_verb(self, tok: Any) -> bool:
+        """A navigation verb opening the instruction that the tagger made part of the noun
+        phrase ("locate bed located close to ..." with "locate" as a compound of "bed")."""
+        before = tok.doc[tok.i - 1].lower_ if tok.i > 0 else None
+        return self._is_navigation_verb(tok) and (before is None or before in ("please", ",", "then"))
+
     @staticmethod
     def _join(tokens: list[Any]) -> str:
         parts: list[str] = []
@@ -511,6 +538,7 @@ class InstructionParser:
             for t in sorted([*self._modifiers(head), *(pre or [])], key=lambda t: t.i)
             if t.lower_ not in self.config.ignored_modifiers
             and t.lower_ not in self.config.direction_attributes
+            and not self._leading_verb(t)
         ]
         # drop a dangling hyphen left by a filtered neighbour
         mods = [t for k, t in enumerate(mods) if t.text != "-" or (0 < k < len(mods) - 1)]
@@ -813,7 +841,8 @@ class InstructionParser:
             for c in v.children:  # "find the mirror hanging above ...": mirror parsed as nsubj of "hanging"
                 if c.dep_ in ("ccomp", "xcomp") and c.i in phrases:
                     goals.append(c.i)  # "find the tv stand close to ...": the compound itself
-                elif c.dep_ in ("ccomp", "xcomp") and not self._is_navigation_verb(c):
+                elif c.dep_ in ("ccomp", "xcomp") and (not self._is_navigation_verb(c) or c.tag_ == "VBN"):
+                    # "find the television located near ...": a participle describes its subject
                     goals.extend(
                         g.i for g in c.children if g.dep_ in ("nsubj", "nsubjpass") and g.i in phrases
                     )

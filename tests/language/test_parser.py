@@ -191,3 +191,27 @@ def test_fallback_survives_internal_errors(monkeypatch: pytest.MonkeyPatch) -> N
     monkeypatch.setattr(mod, "default_parser", no_parser)
     p = parse_instruction_or_fallback("Go to the bed near the window")
     assert p.fallback and p.target.text == "go to the bed near the window"
+
+
+@pytest.mark.parametrize(
+    ("text", "target", "landmarks"),
+    [
+        # a leading navigation verb the tagger glued onto the target
+        ("locate bed located close to the baseball bat", "bed", ["baseball bat"]),
+        ("locate house plant located next to the chair, desk lamp, and a dining table", "house plant",
+         ["chair", "desk lamp", "dining table"]),
+        # "located" after the object describes it: its subject is the goal, not the list's noun
+        ("find the television located near the bottle, a dining table, and a ladle", "television",
+         ["bottle", "dining table", "ladle"]),
+        # the last item of a list tagged as a verb
+        ("search for the tv that is next to a counter and lettuce", "tv", ["counter", "lettuce"]),
+        ("walk to a toilet near laundry hamper and painting", "toilet", ["laundry hamper", "painting"]),
+        # ... but a second instruction after "and" is no object
+        ("go to the sofa and stop", "sofa", []),
+        ("approach the toilet near the sink and rest", "toilet", ["sink"]),
+        ("find the sofa near the table and open the window", "sofa", ["table", "window"]),
+    ],
+)  # fmt: skip
+def test_people_phrasing_rules(text: str, target: str, landmarks: list[str]) -> None:
+    p = parse_instruction(text)
+    assert row_correct(p.target.text, p.landmark_texts, target, landmarks), (p.target.text, p.landmark_texts)
