@@ -97,6 +97,22 @@ class VLNConfig:
     min_valid_depth_fraction: float = 0.5
     """A patch enters the landmark map only when this fraction of its pixels has in-range depth
     (a patch on a far object's edge must not put the landmark on the wall behind it)."""
+    exclude_target_lookalikes: bool = False
+    """Spatial verification: a patch is landmark evidence only when it is more similar to the
+    landmark than to the target phrase. A landmark word close to the target's ("stool" ~ "chair"
+    0.82 in all-MiniLM-L6-v2 space, and WordNet's variant "toilet" of "stool") otherwise finds
+    its landmark on every instance of the target, so any distractor is "next to" it."""
+    prefer_better_supported: bool = False
+    """Spatial verification: before stopping at a confirmed instance, approach another known
+    instance that strictly more landmarks support (and that has visits left): the instruction
+    describes one instance, and the one with more of its landmarks around it is that one more
+    likely."""
+    clear_radius: float = 0.0
+    """Spatial verification: when an instance is rejected after its sweep and look-around, the
+    other known instances within this planar distance (m) of its centroid that the map does not
+    support are rejected with it (the look-around already saw their surroundings: the chairs of a
+    dining set share them); they are retried like any rejected instance when landmark evidence
+    appears around them. 0 turns it off."""
 
 
 class R2FVLNPolicy(R2FPolicy):
@@ -210,6 +226,10 @@ class R2FVLNPolicy(R2FPolicy):
         for i in range(len(self.landmark_embeddings)):
             per[:, i] = flat[:, self._owner == i].max(axis=1)
         seen = per >= self.spatial_verifier.config.tau_l
+        if self.vln_config.exclude_target_lookalikes and seen.any():
+            q = np.asarray(world.query_embedding, dtype=np.float32)
+            target_sim = (np.asarray(fm.features, dtype=np.float32).reshape(h * w, -1) @ q.T).max(axis=1)
+            seen &= per > target_sim[:, None]
         if seen.any():
             points, valid = patch_world_points(
                 obs, fm, world.detector.config.r_max, self.vln_config.min_valid_depth_fraction
@@ -242,6 +262,42 @@ class R2FVLNPolicy(R2FPolicy):
                 out.append((float(res.passed.sum()), float(finite.sum()) if finite.size else 0.0, k))
         out.sort(reverse=True)
         return [k for _, _, k in out]
+
+    def _better_supported_instance(self, n_passed: int) -> int | None:
+        """A known instance other than the current one with more than ``n_passed`` landmarks
+        supported and visits left (the best such), or None."""
+        best: tuple[int, float, int] | None = None
+        for k, inst in enumerate(self.landmark_map.instances):
+            if k == self.current_instance or inst.visits >= self.vln_config.max_visits:
+                continue
+            res = self._supported(k)
+            n = int(res.passed.sum())
+            if n > n_passed:
+                finite = res.scores[np.isfinite(res.scores)]
+                key = (n, float(finite.sum()), k)
+                if best is None or key[:2] > best[:2]:
+                    best = key
+        return None if best is None else best[2]
+
+    def _reject_unsupported_neighbours(self) -> None:
+        """``clear_radius``: reject, with the current instance, the unsupported known instances
+        around it (their surroundings were just looked at)."""
+        r = self.vln_config.clear_radius
+        k = self.current_instance
+        if r <= 0.0 or k is None:
+            return
+        lm = self.landmark_map
+        centre = lm.instances[k].centroid
+        for j, inst in enumerate(lm.instances):
+            if j == k or inst.rejected:
+                continue
+            if float(np.linalg.norm((inst.centroid - centre)[[0, 2]])) > r or self._supported(j).confirmed:
+                continue
+            inst.rejected = True
+            inst.evidence_at_rejection = lm.version
+            inst.visits = max(inst.visits, 1)
+            self.rejected.append(inst.anchor())
+            log.debug("instance %d rejected with its neighbour %d", j, k)
 
     def _approach_supported_instance(self) -> bool:
         """While exploring: approach a known instance the map now supports (a retry of a rejected
@@ -414,8 +470,15 @@ class R2FVLNPolicy(R2FPolicy):
         self.candidate = None
         world.detector.reset()
         if not result.confirmed:
+            if self._spatial:
+                self._reject_unsupported_neighbours()
             self.reject_candidate(point)
             return self._select_goal(obs, world)
+        if self._spatial and self.vln_config.prefer_better_supported:
+            better = self._better_supported_instance(int(result.passed.sum()))
+            if better is not None:
+                self._begin_instance_approach(better, "more landmarks than the confirmed one")
+                return self._approach(obs, world)
         if self.vln_config.verify_at_detection:
             self.begin_approach(point, self.candidate_measured)
             return self._approach(obs, world)

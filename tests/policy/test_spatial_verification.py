@@ -6,6 +6,8 @@ label encoder, :class:`LandmarkMap` and the policy's ranking and retry logic.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -14,7 +16,8 @@ from r2f.perception.label import LabelEncoder
 from r2f.policy.base import Mode
 from r2f.policy.config import PolicyConfig
 from r2f.policy.verification import LandmarkMap, LandmarkMapConfig, LandmarkVerifier, VerificationConfig
-from r2f.policy.vln import R2FVLNPolicy
+from r2f.policy.vln import R2FVLNPolicy, VLNConfig
+from r2f.types import CameraIntrinsics, FeatureMap, Observation
 from tests.policy.test_state_machine import StraightLinePlanner
 
 
@@ -136,3 +139,110 @@ def test_ranking_prefers_the_instance_the_map_supports(encoder: LabelEncoder) ->
     world_point = lm.instances[b].anchor()
     policy.on_candidate(None, None, world_point, True)  # type: ignore[arg-type]
     assert policy.mode is Mode.APPROACH and policy.current_instance == a
+
+
+def _frame(encoder: LabelEncoder, labels: list[list[str]], depth_m: float = 2.0) -> tuple[Observation, FeatureMap]:
+    """An observation looking along -Z from the origin whose feature cells are the label encoder's
+    features of ``labels`` (rows x cols of label texts), every pixel at ``depth_m``."""
+    rows, cols = len(labels), len(labels[0])
+    H, W = 4 * rows, 4 * cols
+    feats = np.stack([encoder.encode_text(row) for row in labels]).astype(np.float32)
+    pose = np.eye(4)
+    pose[:3, :3] = np.diag([1.0, -1.0, -1.0])  # OpenCV camera (x right, y down, z forward) facing -Z
+    pose[1, 3] = 1.25
+    obs = Observation(
+        rgb=np.zeros((H, W, 3), dtype=np.uint8),
+        depth=np.full((H, W), depth_m, dtype=np.float32),
+        pose=pose,
+        intrinsics=CameraIntrinsics.from_hfov(W, H, 79.0),
+        agent_position=np.zeros(3),
+        agent_yaw=0.0,
+    )
+    return obs, FeatureMap(feats, H, W)
+
+
+def _world(encoder: LabelEncoder, fm: FeatureMap, query: str) -> SimpleNamespace:
+    """The parts of a world model that the landmark map reads: this frame's features, the target
+    phrase's embedding, the detector's range and no detection."""
+    return SimpleNamespace(
+        features=fm,
+        query_embedding=encoder.encode_text([query]),
+        detector=SimpleNamespace(config=SimpleNamespace(r_max=3.5)),
+        detection=None,
+    )
+
+
+@pytest.mark.parametrize("exclude", [False, True])
+def test_target_lookalike_patches_are_no_landmark_evidence(encoder: LabelEncoder, exclude: bool) -> None:
+    """"the tv next to a tv stand": the television itself scores "tv stand" above the spatial
+    threshold; with ``exclude_target_lookalikes`` only the stand's patch is landmark evidence."""
+    vln = VLNConfig(exclude_target_lookalikes=exclude)
+    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
+    policy.reset(understand_query("the tv next to a tv stand", instruction=True))
+    obs, fm = _frame(encoder, [["television", "tv stand"], ["wall", "floor"]])
+    tv_as_stand = float((policy.landmark_embeddings[0] @ fm.features[0, 0]).max())
+    assert tv_as_stand >= policy.spatial_verifier.config.tau_l  # the look-alike the rule is for
+    policy._update_landmark_map(obs, _world(encoder, fm, "tv"))  # type: ignore[arg-type]
+    evidence = policy.landmark_map.landmarks[0]
+    assert len(evidence) == (1 if exclude else 2)
+    # The stand's patch (top right) is always kept: right of the camera axis, 2 m ahead.
+    best = evidence.points[np.argmax(evidence.scores)]
+    assert best[0] > 0 and best[2] == pytest.approx(-2.0, abs=0.01)
+    assert evidence.scores.max() == pytest.approx(1.0, abs=1e-5)
+
+
+def test_better_supported_instance_is_preferred_to_the_confirmed_one(encoder: LabelEncoder) -> None:
+    vln = VLNConfig(prefer_better_supported=True)
+    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
+    policy.reset(understand_query("the bed near the lamp and the dresser", instruction=True))
+    lm = policy.landmark_map
+    a = lm.add_target_points(_blob((0.0, 0.5, -3.0)))[0]
+    b = lm.add_target_points(_blob((0.0, 0.5, -9.0)))[0]
+    lm.add_landmark_points(0, np.array([[1.0, 1.0, -3.5]]), np.array([1.0]))  # lamp near a
+    policy.current_instance = a
+    assert policy._supported(a).confirmed  # the paper's rule: one landmark is enough
+    assert policy._better_supported_instance(1) is None  # b has none
+    lm.add_landmark_points(0, np.array([[1.0, 1.0, -9.5]]), np.array([1.0]))
+    assert policy._better_supported_instance(1) is None  # b ties with a: a stays
+    lm.add_landmark_points(1, np.array([[-1.0, 0.6, -9.0]]), np.array([0.9]))
+    assert policy._better_supported_instance(1) == b  # lamp and dresser beat the lamp alone
+    assert policy._better_supported_instance(2) is None
+    lm.instances[b].visits = vln.max_visits
+    assert policy._better_supported_instance(1) is None  # no visits left at b
+
+
+def test_rejection_clears_the_unsupported_neighbours(encoder: LabelEncoder) -> None:
+    """A dining set: chairs 0.7 m apart share their surroundings; one look-around rejects them
+    all, and a landmark seen later next to one of them brings it back."""
+    vln = VLNConfig(clear_radius=1.5)
+    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
+    policy.reset(understand_query("the chair near the lamp and the plant", instruction=True))
+    lm = policy.landmark_map
+    a = lm.add_target_points(_blob((0.0, 0.5, -3.0), spread=0.2))[0]
+    b = lm.add_target_points(_blob((0.7, 0.5, -3.0), spread=0.2))[0]
+    c = lm.add_target_points(_blob((0.0, 0.5, -4.3), spread=0.2))[0]
+    far = lm.add_target_points(_blob((0.0, 0.5, -8.0), spread=0.2))[0]
+    assert len(lm.instances) == 4
+    lm.add_landmark_points(1, np.array([[-2.0, 0.5, -5.0]]), np.array([1.0]))  # plant near c only
+    assert policy._supported(c).confirmed and not policy._supported(b).confirmed
+    policy.current_instance = a
+    policy._reject_unsupported_neighbours()
+    policy.reject_candidate(lm.instances[a].anchor())
+    assert lm.instances[a].rejected and lm.instances[b].rejected
+    assert not lm.instances[c].rejected  # supported: it is not rejected with a
+    assert not lm.instances[far].rejected  # beyond clear_radius
+    assert policy._is_rejected(lm.instances[b].anchor())  # the detector does not fire there
+    assert policy._rank_instances() == [c]
+    lm.add_landmark_points(0, np.array([[1.5, 1.0, -2.0]]), np.array([1.0]))  # a lamp next to b
+    assert b in policy._rank_instances()
+
+
+def test_neighbours_are_kept_without_clear_radius(encoder: LabelEncoder) -> None:
+    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False))
+    policy.reset(understand_query("the chair near the lamp", instruction=True))
+    lm = policy.landmark_map
+    a = lm.add_target_points(_blob((0.0, 0.5, -3.0), spread=0.2))[0]
+    b = lm.add_target_points(_blob((0.7, 0.5, -3.0), spread=0.2))[0]
+    policy.current_instance = a
+    policy._reject_unsupported_neighbours()
+    assert not lm.instances[b].rejected
