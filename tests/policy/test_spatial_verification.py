@@ -141,7 +141,9 @@ def test_ranking_prefers_the_instance_the_map_supports(encoder: LabelEncoder) ->
     assert policy.mode is Mode.APPROACH and policy.current_instance == a
 
 
-def _frame(encoder: LabelEncoder, labels: list[list[str]], depth_m: float = 2.0) -> tuple[Observation, FeatureMap]:
+def _frame(
+    encoder: LabelEncoder, labels: list[list[str]], depth_m: float = 2.0
+) -> tuple[Observation, FeatureMap]:
     """An observation looking along -Z from the origin whose feature cells are the label encoder's
     features of ``labels`` (rows x cols of label texts), every pixel at ``depth_m``."""
     rows, cols = len(labels), len(labels[0])
