@@ -107,6 +107,14 @@ class VLNConfig:
     instance that strictly more landmarks support (and that has visits left): the instruction
     describes one instance, and the one with more of its landmarks around it is that one more
     likely."""
+    prefer_nearest_to_landmarks: bool = False
+    """Spatial verification: among instances that the same number of landmarks supports, the one
+    whose supporting landmark sightings are nearest (summed planar distance from its centroid)
+    ranks first (instead of the summed similarity, which ties at 1.0 for exact label matches),
+    and before stopping, a known instance within ``landmark_map.relation_radius`` of the
+    confirmed one that is as well supported and nearer its landmarks is approached instead: the
+    chairs of a dining set all lie within the radius of a laptop on the table; "the chair next
+    to the laptop" is the one nearest it."""
     clear_radius: float = 0.0
     """Spatial verification: when an instance is rejected after its sweep and look-around, the
     other known instances within this planar distance (m) of its centroid that the map does not
@@ -246,11 +254,49 @@ class R2FVLNPolicy(R2FPolicy):
         scores = self.landmark_map.instance_support(k)
         return self.spatial_verifier.decide_scores(scores, 1)
 
+    def _landmark_distance(self, k: int, passed: NDArray[np.bool_]) -> float:
+        """Summed planar distance from instance ``k`` to its nearest sighting of each landmark in
+        ``passed`` (those within the radius)."""
+        d = self.landmark_map.instance_distances(k, self.spatial_verifier.config.tau_l)
+        return float(d[passed].sum())
+
+    def _support_key(self, k: int, res: VerificationResult) -> tuple[int, float]:
+        """Ranking key of instance ``k`` (larger is better): landmarks passing, then nearness to
+        them (``prefer_nearest_to_landmarks``) or their summed similarity."""
+        if self.vln_config.prefer_nearest_to_landmarks:
+            return int(res.passed.sum()), -self._landmark_distance(k, res.passed)
+        finite = res.scores[np.isfinite(res.scores)]
+        return int(res.passed.sum()), float(finite.sum()) if finite.size else 0.0
+
+    def _nearer_instance(self, n_passed: int) -> int | None:
+        """``prefer_nearest_to_landmarks``: a known instance within the relation radius of the
+        current one, with visits left, at least ``n_passed`` landmarks supported and nearer to
+        them than the current one (the nearest such), or None."""
+        k = self.current_instance
+        assert k is not None
+        lm = self.landmark_map
+        res_k = self._supported(k)
+        own = self._landmark_distance(k, res_k.passed)
+        centre = lm.instances[k].centroid
+        best: tuple[float, int] | None = None
+        for j, inst in enumerate(lm.instances):
+            if j == k or inst.visits >= self.vln_config.max_visits:
+                continue
+            if float(np.linalg.norm((inst.centroid - centre)[[0, 2]])) > lm.config.relation_radius:
+                continue
+            res = self._supported(j)
+            if int(res.passed.sum()) < n_passed:
+                continue
+            d = self._landmark_distance(j, res.passed & res_k.passed)
+            if d < own and (best is None or d < best[0]):
+                best = (d, j)
+        return None if best is None else best[1]
+
     def _rank_instances(self) -> list[int]:
         """Known target instances the map's landmark evidence supports and that may still be
         visited, best supported first."""
         lm = self.landmark_map
-        out: list[tuple[float, float, int]] = []
+        out: list[tuple[tuple[int, float], int]] = []
         for k, inst in enumerate(lm.instances):
             if inst.visits >= self.vln_config.max_visits:
                 continue
@@ -258,10 +304,9 @@ class R2FVLNPolicy(R2FPolicy):
                 continue
             res = self._supported(k)
             if res.confirmed:
-                finite = res.scores[np.isfinite(res.scores)]
-                out.append((float(res.passed.sum()), float(finite.sum()) if finite.size else 0.0, k))
+                out.append((self._support_key(k, res), k))
         out.sort(reverse=True)
-        return [k for _, _, k in out]
+        return [k for _, k in out]
 
     def _better_supported_instance(self, n_passed: int) -> int | None:
         """A known instance other than the current one with more than ``n_passed`` landmarks
@@ -273,11 +318,10 @@ class R2FVLNPolicy(R2FPolicy):
             res = self._supported(k)
             n = int(res.passed.sum())
             if n > n_passed:
-                finite = res.scores[np.isfinite(res.scores)]
-                key = (n, float(finite.sum()), k)
+                key = (*self._support_key(k, res), k)
                 if best is None or key[:2] > best[:2]:
                     best = key
-        return None if best is None else best[2]
+        return None if best is None else int(best[2])
 
     def _reject_unsupported_neighbours(self) -> None:
         """``clear_radius``: reject, with the current instance, the unsupported known instances
@@ -478,6 +522,11 @@ class R2FVLNPolicy(R2FPolicy):
             better = self._better_supported_instance(int(result.passed.sum()))
             if better is not None:
                 self._begin_instance_approach(better, "more landmarks than the confirmed one")
+                return self._approach(obs, world)
+        if self._spatial and self.vln_config.prefer_nearest_to_landmarks:
+            nearer = self._nearer_instance(int(result.passed.sum()))
+            if nearer is not None:
+                self._begin_instance_approach(nearer, "nearer the landmarks than the confirmed one")
                 return self._approach(obs, world)
         if self.vln_config.verify_at_detection:
             self.begin_approach(point, self.candidate_measured)

@@ -248,3 +248,31 @@ def test_neighbours_are_kept_without_clear_radius(encoder: LabelEncoder) -> None
     policy.current_instance = a
     policy._reject_unsupported_neighbours()
     assert not lm.instances[b].rejected
+
+
+@pytest.mark.parametrize("nearest", [False, True])
+def test_instance_nearest_its_landmark_goes_first(encoder: LabelEncoder, nearest: bool) -> None:
+    """"the chair next to the laptop": every chair of a dining set is within the radius of the
+    laptop on the table; with ``prefer_nearest_to_landmarks`` the one nearest it ranks first and
+    is preferred to a confirmed neighbour farther from it."""
+    vln = VLNConfig(prefer_nearest_to_landmarks=nearest)
+    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
+    policy.reset(understand_query("the chair next to the laptop", instruction=True))
+    lm = policy.landmark_map
+    far_chair = lm.add_target_points(_blob((0.0, 0.5, -3.0), spread=0.2))[0]
+    near_chair = lm.add_target_points(_blob((1.3, 0.5, -3.0), spread=0.2))[0]
+    other_room = lm.add_target_points(_blob((1.0, 0.5, -9.0), spread=0.2))[0]
+    assert len({far_chair, near_chair, other_room}) == 3
+    # Two laptop sightings: a weaker one nearer the far chair, the exact one beside the near chair.
+    lm.add_landmark_points(0, np.array([[-1.1, 0.8, -3.0]]), np.array([0.95]))
+    lm.add_landmark_points(0, np.array([[1.8, 0.8, -3.0]]), np.array([1.0]))
+    lm.add_landmark_points(0, np.array([[1.0, 0.8, -8.8]]), np.array([0.99]))  # 0.2 m from its chair
+    assert all(policy._supported(k).confirmed for k in (far_chair, near_chair, other_room))
+    policy.current_instance = far_chair
+    if nearest:
+        assert policy._rank_instances() == [other_room, near_chair, far_chair]
+        assert policy._nearer_instance(1) == near_chair  # the other room is beyond the radius
+        policy.current_instance = near_chair
+        assert policy._nearer_instance(1) is None  # already the nearest: stop here
+    else:  # summed similarity: the exact sightings first
+        assert policy._rank_instances() == [near_chair, far_chair, other_room]
