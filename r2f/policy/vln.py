@@ -115,6 +115,13 @@ class VLNConfig:
     confirmed one that is as well supported and nearer its landmarks is approached instead: the
     chairs of a dining set all lie within the radius of a laptop on the table; "the chair next
     to the laptop" is the one nearest it."""
+    min_instance_voxels: int = 0
+    """Spatial verification: a confirmed instance is stopped at only when the map holds at least
+    this many target voxels (``landmark_map.voxel_size`` cubes) of it by then; fewer, after the
+    approach and the sweep at it, means the detector fired on something the target phrase only
+    resembles (a stop where no instance of the category stands), and it is rejected. Found on the
+    tuning split: the wrong stops with no target instance near them were at instances of 1-3
+    voxels. 0 turns it off (not measured on the whole split)."""
     clear_radius: float = 0.0
     """Spatial verification: when an instance is rejected after its sweep and look-around, the
     other known instances within this planar distance (m) of its centroid that the map does not
@@ -323,6 +330,12 @@ class R2FVLNPolicy(R2FPolicy):
                     best = key
         return None if best is None else int(best[2])
 
+    def _too_few_target_voxels(self) -> bool:
+        """``min_instance_voxels``: whether the current instance has too few target voxels."""
+        k = self.current_instance
+        n = self.vln_config.min_instance_voxels
+        return n > 0 and k is not None and len(self.landmark_map.instances[k].points) < n
+
     def _reject_unsupported_neighbours(self) -> None:
         """``clear_radius``: reject, with the current instance, the unsupported known instances
         around it (their surroundings were just looked at)."""
@@ -475,7 +488,7 @@ class R2FVLNPolicy(R2FPolicy):
             if k != self.current_instance:
                 self.current_instance = k
                 self.landmark_map.instances[k].visits += 1
-            if self._supported(self.current_instance).confirmed:
+            if self._supported(self.current_instance).confirmed and not self._too_few_target_voxels():
                 # The map already holds the evidence: no sweep needed.
                 return self._finish_verification(obs, world, self.target_point)
         self._begin_verification(self.target_point, keep_evidence=True)
@@ -509,6 +522,10 @@ class R2FVLNPolicy(R2FPolicy):
                 return self.sweep.popleft()
         else:
             result = self.verifier.decide()
+        if self._spatial and result.confirmed and self._too_few_target_voxels():
+            result = dataclasses.replace(
+                result, confirmed=False, reason=result.reason + ", too few target voxels"
+            )
         self.verifications.append(result)
         log.debug("verification at %s: %s", point, result.reason)
         self.candidate = None

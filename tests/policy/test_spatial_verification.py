@@ -17,7 +17,7 @@ from r2f.policy.base import Mode
 from r2f.policy.config import PolicyConfig
 from r2f.policy.verification import LandmarkMap, LandmarkMapConfig, LandmarkVerifier, VerificationConfig
 from r2f.policy.vln import R2FVLNPolicy, VLNConfig
-from r2f.types import CameraIntrinsics, FeatureMap, Observation
+from r2f.types import Action, CameraIntrinsics, FeatureMap, Observation
 from tests.policy.test_state_machine import StraightLinePlanner
 
 
@@ -164,12 +164,12 @@ def _frame(
 
 
 def _world(encoder: LabelEncoder, fm: FeatureMap, query: str) -> SimpleNamespace:
-    """The parts of a world model that the landmark map reads: this frame's features, the target
-    phrase's embedding, the detector's range and no detection."""
+    """The parts of a world model that the landmark map and a stop read: this frame's features,
+    the target phrase's embedding, the detector's range (and reset) and no detection."""
     return SimpleNamespace(
         features=fm,
         query_embedding=encoder.encode_text([query]),
-        detector=SimpleNamespace(config=SimpleNamespace(r_max=3.5)),
+        detector=SimpleNamespace(config=SimpleNamespace(r_max=3.5), reset=lambda: None),
         detection=None,
     )
 
@@ -276,3 +276,30 @@ def test_instance_nearest_its_landmark_goes_first(encoder: LabelEncoder, nearest
         assert policy._nearer_instance(1) is None  # already the nearest: stop here
     else:  # summed similarity: the exact sightings first
         assert policy._rank_instances() == [near_chair, far_chair, other_room]
+
+
+@pytest.mark.parametrize("min_voxels", [0, 5])
+def test_instance_of_a_few_target_voxels_is_not_stopped_at_without_a_closer_look(
+    encoder: LabelEncoder, min_voxels: int
+) -> None:
+    """The detector fired on 2 voxels next to a lamp: with ``min_instance_voxels`` the agent sweeps
+    there instead of stopping on the map's support alone; a real instance of many voxels stops."""
+    vln = VLNConfig(min_instance_voxels=min_voxels)
+    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
+    policy.reset(understand_query("the bed near the lamp", instruction=True))
+    lm = policy.landmark_map
+    k = lm.add_target_points(np.array([[0.0, 0.5, -2.0], [0.25, 0.5, -2.0]]))[0]
+    lm.add_landmark_points(0, np.array([[1.0, 1.0, -2.0]]), np.array([1.0]))
+    assert len(lm.instances[k].points) == 2 and policy._supported(k).confirmed
+    obs, fm = _frame(encoder, [["bed", "lamp"], ["wall", "floor"]])
+    world = _world(encoder, fm, "bed")
+    policy.current_instance = k
+    policy.begin_approach(lm.instances[k].anchor(), True)
+    action = policy.at_target(obs, world, "target reached")  # type: ignore[arg-type]
+    if min_voxels == 0:
+        assert action is Action.STOP and policy.trace.stop_reason.endswith("landmarks verified")
+    else:
+        assert action is not Action.STOP and policy.mode is Mode.VERIFY
+        assert policy._too_few_target_voxels()
+        lm.add_target_points(_blob((0.1, 0.5, -2.0), n=5, spread=0.4))  # the bed shows up close by
+        assert not policy._too_few_target_voxels()
