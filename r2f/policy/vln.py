@@ -20,6 +20,10 @@ distance, at any time, rather than whether it shows up in the frames of a sweep.
   already in the map supports is approached first, not the one just detected;
 * retries: a rejected instance whose surroundings later show a landmark is approached again
   (at most ``max_visits`` times in all).
+
+Optional rules, off by default (``VLNConfig``; benchmarks/RESULTS.md, "R2F-VLN on the whole
+tuning split"): ``exclude_target_lookalikes``, ``prefer_better_supported``,
+``prefer_nearest_to_landmarks``, ``min_instance_voxels`` and ``clear_radius``.
 """
 
 from __future__ import annotations
