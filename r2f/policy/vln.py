@@ -125,7 +125,8 @@ class VLNConfig:
     approach and the sweep at it, means the detector fired on something the target phrase only
     resembles (a stop where no instance of the category stands), and it is rejected. Found on the
     tuning split: the wrong stops with no target instance near them were at instances of 1-3
-    voxels. 0 turns it off (not measured on the whole split)."""
+    voxels. 0 turns it off. With 5 (with rules exclude/prefer, whole tuning split): wrong stops 34
+    -> 21 but step-budget runs 48 -> 60, SR +0.7 points [-4.2, +5.6] (benchmarks/RESULTS.md)."""
     clear_radius: float = 0.0
     """Spatial verification: when an instance is rejected after its sweep and look-around, the
     other known instances within this planar distance (m) of its centroid that the map does not
