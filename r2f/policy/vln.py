@@ -20,6 +20,10 @@ distance, at any time, rather than whether it shows up in the frames of a sweep.
   already in the map supports is approached first, not the one just detected;
 * retries: a rejected instance whose surroundings later show a landmark is approached again
   (at most ``max_visits`` times in all).
+
+Optional rules, off by default (``VLNConfig``; benchmarks/RESULTS.md, "R2F-VLN on the whole
+tuning split"): ``exclude_target_lookalikes``, ``prefer_better_supported``,
+``prefer_nearest_to_landmarks``, ``min_instance_voxels`` and ``clear_radius``.
 """
 
 from __future__ import annotations
@@ -97,6 +101,38 @@ class VLNConfig:
     min_valid_depth_fraction: float = 0.5
     """A patch enters the landmark map only when this fraction of its pixels has in-range depth
     (a patch on a far object's edge must not put the landmark on the wall behind it)."""
+    exclude_target_lookalikes: bool = False
+    """Spatial verification: a patch is landmark evidence only when it is more similar to the
+    landmark than to the target phrase. A landmark word close to the target's ("stool" ~ "chair"
+    0.82 in all-MiniLM-L6-v2 space, and WordNet's variant "toilet" of "stool") otherwise finds
+    its landmark on every instance of the target, so any distractor is "next to" it."""
+    prefer_better_supported: bool = False
+    """Spatial verification: before stopping at a confirmed instance, approach another known
+    instance that strictly more landmarks support (and that has visits left): the instruction
+    describes one instance, and the one with more of its landmarks around it is that one more
+    likely."""
+    prefer_nearest_to_landmarks: bool = False
+    """Spatial verification: among instances that the same number of landmarks supports, the one
+    whose supporting landmark sightings are nearest (summed planar distance from its centroid)
+    ranks first (instead of the summed similarity, which ties at 1.0 for exact label matches),
+    and before stopping, a known instance within ``landmark_map.relation_radius`` of the
+    confirmed one that is as well supported and nearer its landmarks is approached instead: the
+    chairs of a dining set all lie within the radius of a laptop on the table; "the chair next
+    to the laptop" is the one nearest it."""
+    min_instance_voxels: int = 0
+    """Spatial verification: a confirmed instance is stopped at only when the map holds at least
+    this many target voxels (``landmark_map.voxel_size`` cubes) of it by then; fewer, after the
+    approach and the sweep at it, means the detector fired on something the target phrase only
+    resembles (a stop where no instance of the category stands), and it is rejected. Found on the
+    tuning split: the wrong stops with no target instance near them were at instances of 1-3
+    voxels. 0 turns it off. With 5 (with rules exclude/prefer, whole tuning split): wrong stops 34
+    -> 21 but step-budget runs 48 -> 60, SR +0.7 points [-4.2, +5.6] (benchmarks/RESULTS.md)."""
+    clear_radius: float = 0.0
+    """Spatial verification: when an instance is rejected after its sweep and look-around, the
+    other known instances within this planar distance (m) of its centroid that the map does not
+    support are rejected with it (the look-around already saw their surroundings: the chairs of a
+    dining set share them); they are retried like any rejected instance when landmark evidence
+    appears around them. 0 turns it off."""
 
 
 class R2FVLNPolicy(R2FPolicy):
@@ -210,6 +246,10 @@ class R2FVLNPolicy(R2FPolicy):
         for i in range(len(self.landmark_embeddings)):
             per[:, i] = flat[:, self._owner == i].max(axis=1)
         seen = per >= self.spatial_verifier.config.tau_l
+        if self.vln_config.exclude_target_lookalikes and seen.any():
+            q = np.asarray(world.query_embedding, dtype=np.float32)
+            target_sim = (np.asarray(fm.features, dtype=np.float32).reshape(h * w, -1) @ q.T).max(axis=1)
+            seen &= per > target_sim[:, None]
         if seen.any():
             points, valid = patch_world_points(
                 obs, fm, world.detector.config.r_max, self.vln_config.min_valid_depth_fraction
@@ -226,11 +266,49 @@ class R2FVLNPolicy(R2FPolicy):
         scores = self.landmark_map.instance_support(k)
         return self.spatial_verifier.decide_scores(scores, 1)
 
+    def _landmark_distance(self, k: int, passed: NDArray[np.bool_]) -> float:
+        """Summed planar distance from instance ``k`` to its nearest sighting of each landmark in
+        ``passed`` (those within the radius)."""
+        d = self.landmark_map.instance_distances(k, self.spatial_verifier.config.tau_l)
+        return float(d[passed].sum())
+
+    def _support_key(self, k: int, res: VerificationResult) -> tuple[int, float]:
+        """Ranking key of instance ``k`` (larger is better): landmarks passing, then nearness to
+        them (``prefer_nearest_to_landmarks``) or their summed similarity."""
+        if self.vln_config.prefer_nearest_to_landmarks:
+            return int(res.passed.sum()), -self._landmark_distance(k, res.passed)
+        finite = res.scores[np.isfinite(res.scores)]
+        return int(res.passed.sum()), float(finite.sum()) if finite.size else 0.0
+
+    def _nearer_instance(self, n_passed: int) -> int | None:
+        """``prefer_nearest_to_landmarks``: a known instance within the relation radius of the
+        current one, with visits left, at least ``n_passed`` landmarks supported and nearer to
+        them than the current one (the nearest such), or None."""
+        k = self.current_instance
+        assert k is not None
+        lm = self.landmark_map
+        res_k = self._supported(k)
+        own = self._landmark_distance(k, res_k.passed)
+        centre = lm.instances[k].centroid
+        best: tuple[float, int] | None = None
+        for j, inst in enumerate(lm.instances):
+            if j == k or inst.visits >= self.vln_config.max_visits:
+                continue
+            if float(np.linalg.norm((inst.centroid - centre)[[0, 2]])) > lm.config.relation_radius:
+                continue
+            res = self._supported(j)
+            if int(res.passed.sum()) < n_passed:
+                continue
+            d = self._landmark_distance(j, res.passed & res_k.passed)
+            if d < own and (best is None or d < best[0]):
+                best = (d, j)
+        return None if best is None else best[1]
+
     def _rank_instances(self) -> list[int]:
         """Known target instances the map's landmark evidence supports and that may still be
         visited, best supported first."""
         lm = self.landmark_map
-        out: list[tuple[float, float, int]] = []
+        out: list[tuple[tuple[int, float], int]] = []
         for k, inst in enumerate(lm.instances):
             if inst.visits >= self.vln_config.max_visits:
                 continue
@@ -238,10 +316,50 @@ class R2FVLNPolicy(R2FPolicy):
                 continue
             res = self._supported(k)
             if res.confirmed:
-                finite = res.scores[np.isfinite(res.scores)]
-                out.append((float(res.passed.sum()), float(finite.sum()) if finite.size else 0.0, k))
+                out.append((self._support_key(k, res), k))
         out.sort(reverse=True)
-        return [k for _, _, k in out]
+        return [k for _, k in out]
+
+    def _better_supported_instance(self, n_passed: int) -> int | None:
+        """A known instance other than the current one with more than ``n_passed`` landmarks
+        supported and visits left (the best such), or None."""
+        best: tuple[int, float, int] | None = None
+        for k, inst in enumerate(self.landmark_map.instances):
+            if k == self.current_instance or inst.visits >= self.vln_config.max_visits:
+                continue
+            res = self._supported(k)
+            n = int(res.passed.sum())
+            if n > n_passed:
+                key = (*self._support_key(k, res), k)
+                if best is None or key[:2] > best[:2]:
+                    best = key
+        return None if best is None else int(best[2])
+
+    def _too_few_target_voxels(self) -> bool:
+        """``min_instance_voxels``: whether the current instance has too few target voxels."""
+        k = self.current_instance
+        n = self.vln_config.min_instance_voxels
+        return n > 0 and k is not None and len(self.landmark_map.instances[k].points) < n
+
+    def _reject_unsupported_neighbours(self) -> None:
+        """``clear_radius``: reject, with the current instance, the unsupported known instances
+        around it (their surroundings were just looked at)."""
+        r = self.vln_config.clear_radius
+        k = self.current_instance
+        if r <= 0.0 or k is None:
+            return
+        lm = self.landmark_map
+        centre = lm.instances[k].centroid
+        for j, inst in enumerate(lm.instances):
+            if j == k or inst.rejected:
+                continue
+            if float(np.linalg.norm((inst.centroid - centre)[[0, 2]])) > r or self._supported(j).confirmed:
+                continue
+            inst.rejected = True
+            inst.evidence_at_rejection = lm.version
+            inst.visits = max(inst.visits, 1)
+            self.rejected.append(inst.anchor())
+            log.debug("instance %d rejected with its neighbour %d", j, k)
 
     def _approach_supported_instance(self) -> bool:
         """While exploring: approach a known instance the map now supports (a retry of a rejected
@@ -375,7 +493,7 @@ class R2FVLNPolicy(R2FPolicy):
             if k != self.current_instance:
                 self.current_instance = k
                 self.landmark_map.instances[k].visits += 1
-            if self._supported(self.current_instance).confirmed:
+            if self._supported(self.current_instance).confirmed and not self._too_few_target_voxels():
                 # The map already holds the evidence: no sweep needed.
                 return self._finish_verification(obs, world, self.target_point)
         self._begin_verification(self.target_point, keep_evidence=True)
@@ -409,13 +527,29 @@ class R2FVLNPolicy(R2FPolicy):
                 return self.sweep.popleft()
         else:
             result = self.verifier.decide()
+        if self._spatial and result.confirmed and self._too_few_target_voxels():
+            result = dataclasses.replace(
+                result, confirmed=False, reason=result.reason + ", too few target voxels"
+            )
         self.verifications.append(result)
         log.debug("verification at %s: %s", point, result.reason)
         self.candidate = None
         world.detector.reset()
         if not result.confirmed:
+            if self._spatial:
+                self._reject_unsupported_neighbours()
             self.reject_candidate(point)
             return self._select_goal(obs, world)
+        if self._spatial and self.vln_config.prefer_better_supported:
+            better = self._better_supported_instance(int(result.passed.sum()))
+            if better is not None:
+                self._begin_instance_approach(better, "more landmarks than the confirmed one")
+                return self._approach(obs, world)
+        if self._spatial and self.vln_config.prefer_nearest_to_landmarks:
+            nearer = self._nearer_instance(int(result.passed.sum()))
+            if nearer is not None:
+                self._begin_instance_approach(nearer, "nearer the landmarks than the confirmed one")
+                return self._approach(obs, world)
         if self.vln_config.verify_at_detection:
             self.begin_approach(point, self.candidate_measured)
             return self._approach(obs, world)
