@@ -81,7 +81,10 @@ log = logging.getLogger("r2f")
 
 PresetOption = Annotated[
     str | None,
-    typer.Option("--preset", help="Configuration preset: paper (default), authors_code, habitat or ours."),
+    typer.Option(
+        "--preset", help="Configuration preset: ours (default: the paper plus measured changes), paper, "
+        "authors_code or habitat.",
+    ),
 ]
 ConfigOption = Annotated[
     Path | None,

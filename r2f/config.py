@@ -43,6 +43,7 @@ from r2f.sim.config import SimConfig
 from r2f.world.detector import DetectorConfig
 
 __all__ = [
+    "DEFAULT_PRESET",
     "DERIVED",
     "PRESETS",
     "SHORTCUTS",
@@ -133,22 +134,28 @@ def _habitat() -> ExperimentConfig:
 
 
 def _ours() -> ExperimentConfig:
-    # Semantic Ray Frontiers scored by their most query-like ray, as a relevancy against plain
-    # structure, and only where that relevancy is positive (elsewhere R2F falls back to the
-    # nearest frontier). Measured on the tuning split: benchmarks/RESULTS.md, issue 11.
+    # The paper's agent with this project's measured changes: a ray frontier bin keeps its
+    # most query-like ray (max pooling) and counts as evidence only where that ray reached the
+    # detector's own threshold tau_g (a glimpse of the target beyond depth range; elsewhere R2F
+    # explores the nearest frontier), and frontier goals must be reachable in the own map.
+    # Measured on the tuning and untuned splits: benchmarks/RESULTS.md, issue 11.
     cfg = ExperimentConfig(preset="ours")
     a = cfg.agent
-    a.world.ray_frontiers = dataclasses.replace(
-        a.world.ray_frontiers, pooling="max", relevancy="auto", min_score=0.0
-    )
-    a.world.canonical_phrases = ("floor", "wall", "ceiling", "door", "window")
+    a.world.ray_frontiers = dataclasses.replace(a.world.ray_frontiers, pooling="max")
+    a.world.glimpse_evidence = True
+    # Frontier goals must be joined to the agent by free floor of its own map (frontiers seen
+    # through windows are not), for every policy.
+    a.state_machine.frontier_validity = dataclasses.replace(a.state_machine.frontier_validity, connected=True)
     return cfg
 
 
 PRESETS = {"paper": _paper, "authors_code": _authors_code, "habitat": _habitat, "ours": _ours}
 """Named presets, each a composition of the leaf presets of its groups: ``paper`` (the paper's
 values), ``authors_code`` (the authors' released code), ``habitat`` (habitat-lab ObjectNav),
-``ours`` (the paper plus this project's measured changes to the semantic prior)."""
+``ours`` (the paper plus this project's measured change to the semantic prior; the default)."""
+
+DEFAULT_PRESET = "ours"
+"""The preset a run starts from when none is named (``--preset paper`` reproduces the paper)."""
 
 
 def preset(name: str) -> ExperimentConfig:
@@ -169,7 +176,7 @@ def compose(
     (:data:`SHORTCUTS`, values not None), then ``key.path=value`` overrides.
 
     The file's ``preset`` key picks the base preset when ``preset_name`` is None (a saved
-    ``config.yaml`` therefore reloads onto its own preset); default ``paper``.
+    ``config.yaml`` therefore reloads onto its own preset); default :data:`DEFAULT_PRESET`.
 
     Raises:
         ConfigError: unknown preset, unreadable or malformed file, unknown key, wrong type, a
@@ -179,7 +186,7 @@ def compose(
     base_name = preset_name
     if base_name is None and file_layer is not None and "preset" in file_layer:
         base_name = str(file_layer["preset"])
-    cfg = preset(base_name or "paper")
+    cfg = preset(base_name or DEFAULT_PRESET)
     if file_layer is not None:
         cfg = _merge(cfg, str(config_file), file_layer)
     unknown = sorted(set(shortcuts or {}) - set(SHORTCUTS))

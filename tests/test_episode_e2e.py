@@ -49,6 +49,16 @@ def four_room_bed_episode(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return generated_objectnav_file(tmp_path_factory.mktemp("e2e_rooms"), seed=7, n_rooms=4, per_house=3)
 
 
+RELEVANCY = [
+    "agent.world.ray_frontiers.pooling=max",
+    "agent.world.ray_frontiers.relevancy=auto",
+    "agent.world.ray_frontiers.min_score=0.0",
+    "agent.world.canonical_phrases=[floor,wall,ceiling,door,window]",
+]
+"""Ray-frontier bins scored by their most query-like ray as a relevancy against plain structure,
+evidence only where it is positive: the scoring under which room context carries a prior."""
+
+
 def _run_one(episode_file: Path, policy: str, preset: str, overrides: list[str], episode_id: str) -> dict:
     cfg = experiment_config(
         preset,
@@ -68,10 +78,13 @@ def test_room_context_takes_r2f_to_the_bed_on_a_shorter_path_than_nearest_fronti
 ) -> None:
     """Issue 11: rays into the bedroom carry "bedroom floor/wall", which scores above plain structure
     for "bed", so R2F (preset ``ours``) heads for the bedroom while nearest-frontier explores the
-    closer rooms first; without room context R2F has no such evidence and wanders."""
+    closer rooms first; without room context R2F has no such evidence and wanders. (Relevancy
+scoring, :data:`RELEVANCY`; the default ``ours`` takes evidence only from glimpses of the target.)"""
     nf = _run_one(four_room_bed_episode, "nearest-frontier", "paper", [], "0-2")
-    with_rooms = _run_one(four_room_bed_episode, "r2f", "ours", ["agent.encoder.room_context=true"], "0-2")
-    without = _run_one(four_room_bed_episode, "r2f", "ours", ["agent.encoder.room_context=false"], "0-2")
+    rooms_on = [*RELEVANCY, "agent.encoder.room_context=true"]
+    rooms_off = [*RELEVANCY, "agent.encoder.room_context=false"]
+    with_rooms = _run_one(four_room_bed_episode, "r2f", "paper", rooms_on, "0-2")
+    without = _run_one(four_room_bed_episode, "r2f", "paper", rooms_off, "0-2")
     assert nf["object_category"] == "bed"
     assert with_rooms["success"] and nf["success"]
     assert with_rooms["path_length"] < nf["path_length"] - 1.0, (with_rooms["path_length"], nf["path_length"])

@@ -59,7 +59,9 @@ class FrontierValidityConfig:
     frontier): a room seen through a window may still be reachable by a door not yet mapped.
     Whole tuning split, R2F glimpse variant: SR 0.899 -> 0.929 (+3.0 points [+0.0, +6.4]), SPL
     0.484 -> 0.503 (+1.9 [+0.2, +3.5]), step-budget runs 12 -> 8 (benchmarks/RESULTS.md
-    "Step-budget failures"). Off by default until the lead decides."""
+    "Step-budget failures"); nearest-frontier SR 0.891 -> 0.925, SPL 0.480 -> 0.502. On in the
+    preset ``ours`` (the default preset, :mod:`r2f.config`); the untuned split's figures are in
+    RESULTS.md."""
     agent_radius: float = 0.5
     """FREE columns within this distance (m) of the agent seed its component: the floor right
     below the camera can be unobserved, so the agent's own column may be UNKNOWN (the body's

@@ -45,7 +45,7 @@ class TargetConfig:
     their centres); not 0, so stray boundary patches do not stretch it."""
     max_points: int = 4000
     """The refinement keeps at most this many most recent target points."""
-    strongest_evidence: float | None = None
+    strongest_evidence: float | None = 0.5
     """Follow the strongest sighting of the approach. With a value ``f`` in [0, 1], a frame's
     argmax patch moves the target (a measured patch re-anchors it, a beyond-range one sends
     the approach back along its ray) only when its score is at least
@@ -55,7 +55,9 @@ class TargetConfig:
     the near surface it has depth for becomes the "measured" target and the agent stops there,
     4-6 m short (dev_tune, 6 of 9 wrong-place stops of the glimpse variant). Scaled between
     the encoder's own ``tau_g`` and the best score, ``f`` is the same for any encoder. None:
-    the latest measured argmax patch anchors the target, whatever its score (before)."""
+    the latest measured argmax patch anchors the target, whatever its score. 0.5: halfway,
+    so a half-covered patch never outranks a fully covered one; on dev_tune it fixed the one
+    wrong-place stop that ``DetectorConfig.min_valid_fraction`` 0.5 left (266 of 267 ties)."""
     square_footprint_prior: bool = True
     """Estimate the part of the object hidden behind its visible face: seen from the camera, the
     object is assumed at least as deep as its visible extent is wide (a square footprint), so

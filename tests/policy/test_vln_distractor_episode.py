@@ -3,7 +3,8 @@ does not (issue 12).
 
 A generated 4-room house (seed 16) with two armchairs; the instruction names the one "in front
 of pans". R2F stops at the first armchair it detects (a false-positive stop at the other one);
-R2F-VLN's landmark map rejects it and reaches the right one.
+R2F-VLN's landmark map rejects it and reaches the right one (in 363 of the 500 steps with the
+default preset).
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ def test_r2f_vln_solves_a_distractor_episode_that_r2f_does_not(tmp_path: Path) -
             episodes=episodes,
             policy=policy,
             planning="navmesh",
-            max_steps=250,
+            max_steps=500,  # the evaluations' budget
             seed=0,
         )
         records[policy] = EpisodeRunnerFactory(cfg)()(ep)
