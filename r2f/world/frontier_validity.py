@@ -116,15 +116,23 @@ def connected_to_agent(
     labels, agent_component = _agent_component(free, origin_xz, resolution, agent_position, agent_radius)
     if not agent_component.any():
         return out
-    origin = np.asarray(origin_xz, dtype=np.float64)
-    nx, nz = free.shape
-    cells = np.floor((pts - origin) / resolution).astype(np.int64)
-    inside = (cells[:, 0] >= 0) & (cells[:, 0] < nx) & (cells[:, 1] >= 0) & (cells[:, 1] < nz)
+    cells, inside = _grid_cells(pts, origin_xz, resolution, free.shape)
     hit = np.zeros(len(pts), dtype=bool)
     ci = cells[inside]
     hit[inside] = agent_component[labels[ci[:, 0], ci[:, 1]]]  # label 0 (not FREE) is never set
     out[np.unique(own[hit])] = True
     return out
+
+
+def _grid_cells(
+    points_xz: NDArray[np.float64], origin_xz: NDArray[np.float64], resolution: float, shape: tuple[int, ...]
+) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+    """Grid cells (..., 2) of world (x, z) points (..., 2) and whether each lies inside a grid of
+    ``shape`` (nx, nz) whose cell (0, 0) has its corner at ``origin_xz``."""
+    cells = np.floor((points_xz - np.asarray(origin_xz, dtype=np.float64)) / resolution).astype(np.int64)
+    nx, nz = shape[0], shape[1]
+    inside = (cells[..., 0] >= 0) & (cells[..., 0] < nx) & (cells[..., 1] >= 0) & (cells[..., 1] < nz)
+    return cells, inside
 
 
 def _agent_component(
@@ -220,9 +228,7 @@ def segments_blocked(
     n = max(2, int(np.ceil(longest / sample_step)) + 1)
     t = np.linspace(0.0, 1.0, n)
     pts = a[:, None, :] + t[None, :, None] * (b - a)[:, None, :]  # (M, n, 2)
-    cells = np.floor((pts - np.asarray(origin_xz, dtype=np.float64)) / resolution).astype(np.int64)
-    nx, nz = classes.shape
-    inside = (cells[..., 0] >= 0) & (cells[..., 0] < nx) & (cells[..., 1] >= 0) & (cells[..., 1] < nz)
+    cells, inside = _grid_cells(pts, origin_xz, resolution, classes.shape)
     occupied = np.zeros(inside.shape, dtype=bool)
     ci = cells[inside]
     occupied[inside] = classes[ci[:, 0], ci[:, 1]] == VoxelClass.OCCUPIED

@@ -131,7 +131,6 @@ class TargetEstimate:
     def _strong_enough(self, det: Detection) -> bool:
         """Whether ``det``'s argmax may move the target (:attr:`TargetConfig.strongest_evidence`)."""
         f = self.config.strongest_evidence
-        self.best_score = max(self.best_score, det.score)
         if f is None or not math.isfinite(det.tau_g):
             return True
         return det.score >= det.tau_g + f * (self.best_score - det.tau_g)
@@ -145,6 +144,7 @@ class TargetEstimate:
         frames strong enough move it, and a beyond-range sighting stronger than the anchor
         sends the approach back along its ray.
         """
+        self.best_score = max(self.best_score, det.score)
         strong = self._strong_enough(det)
         if det.depth_valid and det.goal_point is not None:
             if strong:
