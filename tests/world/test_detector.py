@@ -136,3 +136,21 @@ def test_mismatched_feature_map_raises() -> None:
     bad = FeatureMap(fm.features, H * 2, W * 2)
     with pytest.raises(ValueError):
         GoalDetector(tau_g=0.14).update(_obs(np.full((H, W), 1.0), np.eye(4)), bad, t)
+
+
+def test_a_mostly_out_of_range_patch_does_not_measure_the_target() -> None:
+    """A far target over a sliver of a near door frame: a quarter of the argmax patch in range. Its
+    median depth would put the target on the frame, so by default the detection is beyond range
+    (``min_valid_fraction`` 0.5); with the old 0.1 it was "measured" at the frame."""
+    pose = camera_pose([0.0, 0.0, 0.0], 0.0, 1.25)
+    fm, t = _features(0.95)
+    rows, cols = H // GH, W // GW
+    depth = np.full((H, W), np.inf)
+    r, c = 1, 2
+    block = depth[r * rows : (r + 1) * rows, c * cols : (c + 1) * cols]
+    block[:, : cols // 4] = 1.2  # the near frame's pixels
+    default = GoalDetector(tau_g=0.5).update(_obs(depth, pose), fm, t)
+    assert DetectorConfig().min_valid_fraction == 0.5
+    assert not default.depth_valid and default.goal_point is None
+    old = GoalDetector(DetectorConfig(min_valid_fraction=0.1), tau_g=0.5).update(_obs(depth, pose), fm, t)
+    assert old.depth_valid and old.distance < 1.3
