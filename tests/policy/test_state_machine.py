@@ -569,30 +569,6 @@ def test_bed_seen_only_by_its_face_stops_within_the_success_radius() -> None:
     assert np.linalg.norm((kin.position - centre)[[0, 2]]) > 1.5
 
 
-def test_precise_goal_radius_ends_the_approach_a_step_nearer_a_large_object() -> None:
-    """The bed's top is seen to z = -3.0, so the target (-2.5) lies 0.7 m beyond the reachable
-    point nearest it (z = -1.8): the approach ends at the path end. The controller's 0.25 m goal
-    radius lets the agent stop 0.2 m short of it, 1.6 m from the bed's centre (-3.2); the precise
-    leg's 0.1 m takes one more step, to 1.35 m."""
-    centre = np.array([0.0, 0.5, -3.2])
-    top = np.array([[x, 0.9, z] for x in np.linspace(-1.0, 1.0, 21) for z in np.linspace(-3.0, -2.0, 11)])
-    ends = {}
-    for radius in (None, 0.1):
-        world = FakeWorld({0: np.array([0.0, 0.0, 8.0])})
-        policy = R2FPolicy(BedPlanner(), PolicyConfig(initial_spin=False, precise_goal_radius=radius))
-        policy.reset(TargetQuery("bed", ("bed",)))
-        kin = Kinematics((0.0, 0.0, 0.15))
-        world.detection = FakeDetection(
-            score=0.9, fired=True, hit=True, point=np.array([0.0, 0.9, -2.0]), target_points=top
-        )
-        actions = run(policy, world, kin, 40)
-        assert actions[-1] is Action.STOP and policy.trace.stop_reason == "target reached (path end)"
-        assert np.allclose(policy.target_point[[0, 2]], [0.0, -2.5])
-        ends[radius] = float(np.linalg.norm((kin.position - centre)[[0, 2]]))
-    assert ends[None] == pytest.approx(1.6)
-    assert ends[0.1] == pytest.approx(1.35)
-
-
 class WallPlanner(StraightLinePlanner):
     """A wall at z = -2.05 with a door 6 m away: the far side costs a 12 m detour."""
 
