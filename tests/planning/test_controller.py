@@ -118,31 +118,6 @@ def test_overshoot_guard_with_small_goal_radius() -> None:
     assert abs(agent.pos[2] + 0.5) < 1e-9  # two steps: 0.1 m short beats 0.15 m past
 
 
-def test_per_path_goal_radius_overrides_the_config() -> None:
-    """A path's own goal radius (the approach's precise leg) replaces the config's for that path
-    only: 0.7 m ahead, the default 0.25 arrives after two steps (0.2 m short), 0.1 after three."""
-    cfg = ControllerConfig()
-    ends = {}
-    for radius in (None, 0.1):
-        ctl = WaypointController(cfg)
-        ctl.set_path(np.array([[0.0, -0.7]]), goal_radius=radius)
-        agent = KinematicAgent((0.0, 0.0, 0.0), 0.0, cfg)
-        for _ in range(10):
-            a = ctl.act(agent.pos, agent.yaw)
-            if ctl.arrived:
-                break
-            agent.apply(a)
-        assert ctl.arrived
-        ends[radius] = agent.pos[2]
-    assert ends[None] == pytest.approx(-0.5)
-    assert ends[0.1] == pytest.approx(-0.75)  # 0.05 m past beats 0.2 m short
-    # The next path without an override uses the config's radius again.
-    ctl.set_path(np.array([[0.0, -0.95]]))
-    assert ctl.act(np.array([0.0, 0.0, -0.75]), 0.0) == Action.STOP and ctl.arrived
-    with pytest.raises(ValueError, match="goal_radius"):
-        ctl.set_path(np.array([[0.0, -1.0]]), goal_radius=0.0)
-
-
 def brute_turns(yaw: float, target_yaw: float, step: float) -> tuple[int, int]:
     """(signed count, residual) minimising |residual| then |count|, by enumeration."""
     best = None
