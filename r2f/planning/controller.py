@@ -91,33 +91,25 @@ class WaypointController:
         self._wps = np.zeros((0, 2))
         self._prev: NDArray[np.float64] | None = None
         self._arrived = False
-        self._goal_radius = self.config.goal_radius
 
     def reset(self) -> None:
         """Forget the path (``arrived`` is False, :meth:`act` returns STOP)."""
         self._wps = np.zeros((0, 2))
         self._prev = None
         self._arrived = False
-        self._goal_radius = self.config.goal_radius
 
-    def set_path(self, waypoints: ArrayLike, goal_radius: float | None = None) -> None:
-        """Follow ``waypoints`` (N, 3) world XYZ or (N, 2) XZ, N >= 1; the last is the goal.
-
-        ``goal_radius`` (m) replaces the config's for this path (None: the config's).
-        """
+    def set_path(self, waypoints: ArrayLike) -> None:
+        """Follow ``waypoints`` (N, 3) world XYZ or (N, 2) XZ, N >= 1; the last is the goal."""
         wps = _xz_rows(waypoints)
         if len(wps) == 0:
             raise ValueError("set_path needs at least one waypoint")
-        if goal_radius is not None and not goal_radius > 0:
-            raise ValueError(f"goal_radius must be positive, got {goal_radius}")
         self._wps = wps
         self._prev = wps[0].copy()
         self._arrived = False
-        self._goal_radius = self.config.goal_radius if goal_radius is None else goal_radius
 
     @property
     def arrived(self) -> bool:
-        """True once the agent got within the goal radius of the final waypoint."""
+        """True once the agent got within ``goal_radius`` of the final waypoint."""
         return self._arrived
 
     @property
@@ -177,7 +169,7 @@ class WaypointController:
         self._advance(pos)
         goal = self._wps[-1]
         dgoal = float(np.hypot(*(goal - pos)))
-        if dgoal <= self._goal_radius:
+        if dgoal <= cfg.goal_radius:
             self._arrived = True
             return Action.STOP
         target = self.carrot(pos)

@@ -543,10 +543,6 @@ class FrontierNavigationPolicy(abc.ABC):
             return hidden
         return None
 
-    def _leg_goal_radius(self) -> float | None:
-        """The controller's goal radius for the current approach leg (None: the config's)."""
-        return self.config.precise_goal_radius if self.precise_approach else None
-
     def _approach(self, obs: Observation, world: WorldModel) -> Action:
         assert self.target_point is not None
         self.approach_steps += 1
@@ -580,7 +576,7 @@ class FrontierNavigationPolicy(abc.ABC):
                     return self.at_target(obs, world, "target reached (unreachable surface)")
                 self.reject_candidate(self.target_point)
                 return self._select_goal(obs, world)
-            self.controller.set_path(self.path, goal_radius=self._leg_goal_radius())
+            self.controller.set_path(self.path)
         action = self.controller.act(obs.agent_position, obs.agent_yaw)
         if self.controller.arrived and not self.precise_approach and self.target_measured:
             # The margin-keeping path ended: the last bit as close as the body allows.
@@ -588,7 +584,7 @@ class FrontierNavigationPolicy(abc.ABC):
             path = self.planner.plan(obs.agent_position, goal, precise=True)
             if path is not None and len(path) > 1:
                 self.path = path
-                self.controller.set_path(path, goal_radius=self._leg_goal_radius())
+                self.controller.set_path(path)
                 action = self.controller.act(obs.agent_position, obs.agent_yaw)
         if self.controller.arrived:
             if dist <= self.config.accept_distance and self.target_measured:

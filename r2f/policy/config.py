@@ -46,14 +46,6 @@ class PolicyConfig:
     path ends first, see ``accept_distance``). 0.25 (the controller's goal radius) together with
     ``approach_hidden_centre`` was measured on the whole tuning split: SR -0.7 points [-3.0, +1.1],
     stops too far 7 -> 9 (benchmarks/RESULTS.md "Geometry of the failures"), so 0.5 stays."""
-    precise_goal_radius: float | None = None
-    """Goal radius (m) of the last, as-close-as-the-body-allows leg of an approach (the path to
-    the reachable point nearest the target); None keeps the controller's ``goal_radius`` (0.25,
-    one forward step). A large object's centre lies behind its visible face, so the stop at the
-    end of a bed counts from ~1.2 m away before this slack: with the controller's 0.25 the agent
-    may end a whole step short of the nearest reachable point (tuning split 3-0, 62-2: 0.15 and
-    0.20 m short, 1.62 and 1.70 m from the bed's centre). Below half a step the controller's
-    overshoot guard stops where one more step gets no closer."""
     accept_distance: float = 1.5
     """When the approach path ends (at the reachable point closest to the target) farther than
     ``stop_distance`` from a measured target point, STOP anyway within this distance (wall-mounted
