@@ -10,7 +10,8 @@ this tree's; each round alternates which side runs first, so both see the same m
   tree's threaded kernel (``OccupancyConfig.parallel``) as "new" against this tree's serial
   one as "old" (CPU times then count the calling thread only).
 * ``label``: :meth:`LabelEncoder.encode_semantic` on the semantic frames of the demo episode
-  (the frames ``r2f bench step`` sees); asserts identical features.
+  (the frames ``r2f bench step`` sees); asserts identical features. Warm: every id already
+  resolved; ``cold``: each round starts like an episode, with no id resolved.
 * ``raster``: :meth:`Rasterizer.render` on that episode's camera poses; asserts identical rgb,
   depth and semantics.
 
@@ -181,7 +182,30 @@ def bench_label(old_tree: Path, rounds: int, sems: list[Any], enc: Any) -> dict[
     res = _alternate(
         rounds, {k: (lambda i, e=e: e.encode_semantic(sems[i])) for k, e in encs.items()}, len(sems)
     )
-    return {"frames": len(sems), "rounds": rounds, "identical_features": True, **res, **_ratio(res)}
+    # Cold: each round starts like an episode, no instance id resolved yet (the texts stay
+    # embedded), so the frames where new objects come into view resolve their ids.
+    cold_encs = {
+        "old": old.LabelEncoder(category_of=enc._category_of, text_model=enc.text_model),
+        "new": type(enc)(category_of=enc._category_of, text_model=enc.text_model),
+    }
+
+    def cold_call(i: int, e: Any) -> Any:
+        if i == 0:
+            e.reset(category_of=enc._category_of)
+        return e.encode_semantic(sems[i])
+
+    for a, b in zip(*([cold_call(i, e) for i in range(len(sems))] for e in cold_encs.values()), strict=True):
+        if not np.array_equal(a, b):
+            raise SystemExit("label (cold): old and new features differ")
+    cold = _alternate(rounds, {k: (lambda i, e=e: cold_call(i, e)) for k, e in cold_encs.items()}, len(sems))
+    return {
+        "frames": len(sems),
+        "rounds": rounds,
+        "identical_features": True,
+        **res,
+        **_ratio(res),
+        "cold": {**cold, **_ratio(cold)},
+    }
 
 
 def bench_raster(old_tree: Path, rounds: int, poses: list[Any], ren: Any) -> dict[str, Any]:

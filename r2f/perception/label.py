@@ -123,6 +123,20 @@ def _patch_row_weights(sem, lut, cell_rows, cell_cols, gw, n_cells, n_rows):
     return True, out, used
 
 
+@nb.njit(cache=True, nogil=True)
+def _unresolved_entries(sem, lut):
+    """Lookup-table entries (``id + 1``, increasing) of the ids of an (H, W) id image that are
+    not resolved yet (``lut[id + 1] < 0``); every ``id + 1`` must be a valid index of ``lut``."""
+    h, w = sem.shape
+    missing = np.zeros(lut.shape[0], dtype=np.bool_)
+    for v in range(h):
+        for u in range(w):
+            i = sem[v, u] + 1
+            if lut[i] < 0:
+                missing[i] = True
+    return np.flatnonzero(missing)
+
+
 _BLAS_CONTROLLER: Any = None
 
 
@@ -292,28 +306,24 @@ class LabelEncoder(DenseEncoder):
         inv = {r: t for t, r in self._text_rows.items()}
         return [inv[r] for r in rows]
 
-    def _pixel_rows(self, sem: NDArray[np.integer]) -> NDArray[np.int64]:
-        """Row of the embedding table (H*W,) for each pixel.
+    def _resolve_new_ids(self, sem: NDArray[np.integer]) -> bool:
+        """Resolve the ids of ``sem`` (H, W) that the lookup table (id + 1 -> row, -1 = not
+        resolved yet) does not know, growing it on demand, in increasing id order. False (and
+        nothing done) when an id lies outside the table's range (``max_lut_id``)."""
+        lo, hi = int(sem.min()), int(sem.max())
+        if lo < -1 or hi >= self.config.max_lut_id:
+            return False
+        if hi + 2 > len(self._lut):
+            grown = np.full(max(hi + 2, 2 * len(self._lut)), -1, dtype=np.int64)
+            grown[: len(self._lut)] = self._lut
+            self._lut = grown
+        for i in _unresolved_entries(sem, self._lut):
+            self._lut[i] = self._row_for_id(int(i) - 1)
+        return True
 
-        Small ids go through a persistent lookup table (id + 1 -> row, -1 = not
-        resolved yet), grown on demand; only ids never seen before are resolved.
-        """
-        flat = sem.reshape(-1)
-        lo, hi = int(flat.min()), int(flat.max())
-        if lo >= -1 and hi < self.config.max_lut_id:
-            if hi + 2 > len(self._lut):
-                grown = np.full(max(hi + 2, 2 * len(self._lut)), -1, dtype=np.int64)
-                grown[: len(self._lut)] = self._lut
-                self._lut = grown
-            shifted = flat + 1  # -1 -> 0
-            rows = self._lut[shifted]
-            missing = rows < 0
-            if missing.any():
-                for i in np.unique(shifted[missing]):
-                    self._lut[i] = self._row_for_id(int(i) - 1)
-                rows = self._lut[shifted]
-            return rows
-        uniq, inv = np.unique(flat, return_inverse=True)
+    def _pixel_rows(self, sem: NDArray[np.integer]) -> NDArray[np.int64]:
+        """Row of the embedding table (H*W,) for each pixel, for ids outside the lookup table."""
+        uniq, inv = np.unique(sem.reshape(-1), return_inverse=True)
         table = np.array([self._row_for_id(int(i)) for i in uniq], dtype=np.int64)
         return table[inv.reshape(-1)]
 
@@ -325,10 +335,12 @@ class LabelEncoder(DenseEncoder):
         gh, gw, cell_rows, cell_cols = self._cell_index(hi, wi)
         sem = semantic if semantic.dtype in (np.int32, np.int64) else semantic.astype(np.int64)
         # One pass over the pixels when every id is already in the lookup table (the usual
-        # case after the first frames); otherwise resolve the new ids first.
-        ok, weights, used = _patch_row_weights(
-            np.ascontiguousarray(sem), self._lut, cell_rows, cell_cols, gw, gh * gw, len(self._table)
-        )
+        # case after the first frames); otherwise resolve the new ids and pass again.
+        sem = np.ascontiguousarray(sem)
+        index = (cell_rows, cell_cols, gw, gh * gw)
+        ok, weights, used = _patch_row_weights(sem, self._lut, *index, len(self._table))
+        if not ok and self._resolve_new_ids(sem):
+            ok, weights, used = _patch_row_weights(sem, self._lut, *index, len(self._table))
         if not ok:
             rows = self._pixel_rows(semantic)
             n_rows = len(self._table)

@@ -184,20 +184,29 @@ def test_frame_cost_is_a_few_ms(enc: LabelEncoder) -> None:
     assert ms < 60, f"{ms:.1f} ms per 640x480 frame"
 
 
-def test_known_id_fast_path_matches_the_bincount_path_and_a_brute_force_mean(
+def test_lookup_table_paths_match_the_bincount_path_and_a_brute_force_mean(
     text_model: MiniLMTextModel,
 ) -> None:
-    """Once every id of a frame is known the patch counts come from one numba pass; they must
-    give exactly what the bincount path gives (first frame) and the per-patch mean of a loop."""
+    """The patch counts come from one numba pass once every id of a frame is in the lookup
+    table; a frame with new ids resolves them first (in increasing id order) and passes again.
+    Both must give exactly what the general bincount path gives (ids outside the table's range)
+    and the per-patch mean of a loop."""
     rng = np.random.default_rng(3)
     cats = {i: name for i, name in enumerate(["Wall", "Floor", "Sofa", "Bed", "ArmChair", "Toilet"])}
     blocks = rng.integers(-1, len(cats) + 2, size=(15, 20))  # includes -1 and unknown ids
     sem = np.kron(blocks, np.ones((16, 16), dtype=np.int64))[:240, :320]
     sem[rng.random(sem.shape) < 0.03] = 2
     enc = LabelEncoder(category_of=cats, text_model=text_model)
-    first = enc.encode_semantic(sem)  # resolves the ids (bincount path)
-    again = enc.encode_semantic(sem)  # every id known: the one-pass kernel
+    first = enc.encode_semantic(sem)  # resolves the new ids, then the one-pass kernel
+    again = enc.encode_semantic(sem)  # every id known: the one-pass kernel only
     np.testing.assert_array_equal(again, first)
+    general = LabelEncoder(category_of=cats, config=LabelEncoderConfig(max_lut_id=1), text_model=text_model)
+    np.testing.assert_array_equal(general.encode_semantic(sem), first)  # every id beyond the table
+    # A frame that brings one new id (the bed, after a frame without it) resolves only that one.
+    enc.reset(category_of=cats)
+    enc.encode_semantic(np.where(sem == 3, 0, sem))
+    assert enc._lut[3 + 1] == -1
+    np.testing.assert_array_equal(enc.encode_semantic(sem), first)
     # Brute force: mean of the pixels' embeddings per 16 x 16 patch, renormalised.
     table = {int(i): enc.encode_text([category_text(cats[int(i)])])[0] if int(i) in cats else None
              for i in np.unique(sem)}
