@@ -1,15 +1,19 @@
-"""Small torch helpers shared by the ViT encoders: devices, input sizes, positional grids."""
+"""Small torch helpers shared by the ViT encoders: devices, input sizes, positional grids, and
+the base class of the patch encoders."""
 
 from __future__ import annotations
 
 import contextlib
 from collections.abc import Iterator
+from typing import Any
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 from numpy.typing import NDArray
 from torch import Tensor
+
+from r2f.perception.base import DenseEncoder, EncoderThresholds
 
 
 def pick_device(device: str | None) -> torch.device:
@@ -67,3 +71,26 @@ def interpolate_pos_embed(pos: Tensor, base_rows: int, base_cols: int, rows: int
 def parameter_count(module: torch.nn.Module) -> int:
     """Number of parameters of ``module``."""
     return sum(p.numel() for p in module.parameters())
+
+
+class ViTPatchEncoder(DenseEncoder):
+    """What the ViT patch encoders (NACLIP, NA-RADIO) share: a feature dimension, thresholds
+    and a patch size set by the subclass's constructor, and inputs sized to the patch grid
+    (``config.input_height`` rows, or the image's own height, keeping the aspect ratio)."""
+
+    patch_size: int
+    _dim: int
+    _thresholds: EncoderThresholds
+    config: Any
+
+    @property
+    def dim(self) -> int:
+        return self._dim
+
+    @property
+    def thresholds(self) -> EncoderThresholds:
+        return self._thresholds
+
+    def input_size(self, height: int, width: int) -> tuple[int, int]:
+        """Network input (H', W') for an H x W frame: multiples of the patch size, same aspect."""
+        return input_size_for(height, width, self.patch_size, self.config.input_height)

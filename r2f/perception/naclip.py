@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 from torch import Tensor, nn
 
 from r2f.perception._torch_utils import (
-    input_size_for,
+    ViTPatchEncoder,
     interpolate_pos_embed,
     maybe_autocast,
     pick_device,
@@ -47,7 +47,7 @@ from r2f.perception.attention import (
     OpenClipNeighbourhoodBlock,
     replace_last_attention_open_clip,
 )
-from r2f.perception.base import DenseEncoder, EncoderThresholds, WeightsUnavailableError
+from r2f.perception.base import EncoderThresholds, WeightsUnavailableError
 from r2f.perception.presets import NACLIP_THRESHOLDS
 from r2f.perception.weights import WeightFile, missing_weights, open_clip_url_cache
 from r2f.types import FeatureMap, Observation
@@ -185,7 +185,7 @@ def _batch_first(block: nn.Module) -> bool:
     return bool(getattr(attn, "batch_first", True))
 
 
-class NAClipEncoder(DenseEncoder):
+class NAClipEncoder(ViTPatchEncoder):
     """NACLIP dense encoder in the CLIP joint space.
 
     Args:
@@ -240,18 +240,6 @@ class NAClipEncoder(DenseEncoder):
     @property
     def name(self) -> str:
         return "naclip"
-
-    @property
-    def dim(self) -> int:
-        return self._dim
-
-    @property
-    def thresholds(self) -> EncoderThresholds:
-        return self._thresholds
-
-    def input_size(self, height: int, width: int) -> tuple[int, int]:
-        """Network input (H', W') for an H x W frame: multiples of the patch size, same aspect."""
-        return input_size_for(height, width, self.patch_size, self.config.input_height)
 
     @torch.inference_mode()
     def encode_tensor(self, x: Tensor) -> Tensor:

@@ -46,13 +46,13 @@ import torch.nn.functional as F
 from numpy.typing import NDArray
 from torch import Tensor, nn
 
-from r2f.perception._torch_utils import input_size_for, maybe_autocast, pick_device, rgb_to_tensor
+from r2f.perception._torch_utils import ViTPatchEncoder, maybe_autocast, pick_device, rgb_to_tensor
 from r2f.perception.attention import (
     NeighbourhoodAttention,
     NeighbourhoodAttentionConfig,
     replace_last_attention,
 )
-from r2f.perception.base import DenseEncoder, EncoderThresholds, WeightsUnavailableError
+from r2f.perception.base import EncoderThresholds, WeightsUnavailableError
 from r2f.perception.presets import NARADIO_THRESHOLDS
 from r2f.perception.weights import WeightFile, missing_weights, torch_hub_dir
 from r2f.types import FeatureMap, Observation
@@ -246,7 +246,7 @@ def _num_prefix_tokens(radio: Any) -> int:
     return int(getattr(radio, "num_summary_tokens", 1))
 
 
-class NARadioEncoder(DenseEncoder):
+class NARadioEncoder(ViTPatchEncoder):
     """NA-RADIO dense encoder (SigLIP space).
 
     Args:
@@ -304,18 +304,6 @@ class NARadioEncoder(DenseEncoder):
     @property
     def name(self) -> str:
         return "naradio"
-
-    @property
-    def dim(self) -> int:
-        return self._dim
-
-    @property
-    def thresholds(self) -> EncoderThresholds:
-        return self._thresholds
-
-    def input_size(self, height: int, width: int) -> tuple[int, int]:
-        """Network input (H', W') for an H x W frame: multiples of the patch size, same aspect."""
-        return input_size_for(height, width, self.patch_size, self.config.input_height)
 
     @torch.inference_mode()
     def encode_tensor(self, x: Tensor) -> Tensor:
