@@ -150,6 +150,7 @@ class FrontierNavigationPolicy(abc.ABC):
         self.no_goal_turns = 0
         self.target = TargetEstimate(self.config.target)
         self.approach_steps = 0
+        self._cap_from = 0
         self.precise_approach = False
         self._approach_point: NDArray[np.float64] | None = None
         self.rejected: list[NDArray[np.float64]] = []
@@ -482,7 +483,11 @@ class FrontierNavigationPolicy(abc.ABC):
         """Update the approach target from a frame where the target is seen (not near a rejected one)."""
         if self.target.point is None or self._is_rejected(det.estimated_point()):
             return
+        was_measured = self.target.measured
         self.target.refine(det)
+        if self.config.approach_cap_from_measurement and self.target.measured and not was_measured:
+            # Depth has reached the target: the approach proper begins here.
+            self._cap_from = self.approach_steps
 
     @property
     def target_point(self) -> NDArray[np.float64] | None:
@@ -509,6 +514,7 @@ class FrontierNavigationPolicy(abc.ABC):
         self.target.begin(point, measured)
         self.trace.target_point = point
         self.approach_steps = 0
+        self._cap_from = 0
         self.precise_approach = False
         self._approach_point = None
         self.path = None
@@ -559,7 +565,7 @@ class FrontierNavigationPolicy(abc.ABC):
             # A beyond-range estimate reached without the target showing up in depth: wrong guess.
             self.reject_candidate(self.target_point)
             return self._select_goal(obs, world)
-        if self.approach_steps > self.config.max_approach_steps:
+        if self.approach_steps - self._cap_from > self.config.max_approach_steps:
             self.reject_candidate(self.target_point)
             return self._select_goal(obs, world)
         if self.stall.update(obs.agent_position):

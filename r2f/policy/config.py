@@ -62,7 +62,17 @@ class PolicyConfig:
     target: TargetConfig = field(default_factory=TargetConfig)
     """How the approach target is estimated from the detector's target points."""
     max_approach_steps: int = 60
-    """Give up an approach (reject the candidate, resume exploring) after this many steps."""
+    """Give up an approach (reject the candidate, resume exploring) after this many steps
+    (counted from the first depth measurement of the target with
+    ``approach_cap_from_measurement``)."""
+    approach_cap_from_measurement: bool = False
+    """Count ``max_approach_steps`` from the step at which depth first measured the target, not
+    from the detection. A target detected beyond the depth range is followed along its ray
+    first; from a glimpse through a doorway that leg alone can take most of the cap (tuning
+    split 9-1: a toilet first seen 12 m away, reached to 0.52 m at the 61st step of the approach
+    and rejected there, the episode then ran out of steps). Each leg keeps the cap: the leg
+    beyond range ends at the first measurement (or rejects an estimate reached without the
+    target showing up in depth), so an approach takes at most twice ``max_approach_steps``."""
     caps_count_scripted_actions: bool = False
     """Whether ``max_approach_steps`` and ``max_steps_per_goal`` count the scripted actions
     (stall recovery: 26 actions each) taken for the approach or goal, not only the steps the
