@@ -517,6 +517,38 @@ def test_connected_rule_walks_to_the_joined_floor_frontier_before_the_window() -
             assert goal.region_id == 0  # 1.3 m from its projection: an ordinary candidate
 
 
+@pytest.mark.parametrize("from_measurement", [False, True])
+def test_approach_cap_from_the_first_depth_measurement(from_measurement: bool) -> None:
+    """A target 8 m ahead (32 forward steps), beyond the depth range for the first 15 steps of
+    the approach, with a 20-step cap: counted from the detection the cap rejects the target 3 m
+    short of it; counted again from the first measurement the agent reaches it and stops."""
+    target = np.array([0.0, 0.5, -8.0])
+    world = FakeWorld({0: np.array([0.0, 0.0, 8.0])})
+    cfg = PolicyConfig(
+        initial_spin=False, max_approach_steps=20, approach_cap_from_measurement=from_measurement
+    )
+    policy = R2FPolicy(StraightLinePlanner(), cfg)
+    policy.reset(TargetQuery("toilet", ("toilet",)))
+    kin = Kinematics()
+    actions = []
+    for step in range(60):
+        world.detection = FakeDetection(
+            score=0.9, fired=True, hit=True, depth_valid=step >= 15, point=target, target_points=target[None]
+        )
+        a = policy.act(kin.obs(), world)
+        actions.append(a)
+        if a is Action.STOP or policy.rejected:
+            break
+        kin.apply(a)
+    gap = float(np.linalg.norm((kin.position - target)[[0, 2]]))
+    if from_measurement:
+        assert actions[-1] is Action.STOP and policy.trace.stop_reason.startswith("target reached")
+        assert gap <= cfg.stop_distance and not policy.rejected
+    else:
+        assert len(actions) == 21 and len(policy.rejected) == 1 and np.allclose(policy.rejected[0], target)
+        assert gap == pytest.approx(3.0)
+
+
 class BedPlanner(StraightLinePlanner):
     """Open floor around a bed footprint x in [-1, 1], z in [-4.4, -2.0] (inflated by the body
     radius 0.2): a point inside projects to the nearest point of the inflated box's boundary."""
