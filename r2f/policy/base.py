@@ -42,6 +42,12 @@ from r2f.world.target import TargetEstimate
 log = logging.getLogger(__name__)
 
 
+def _planar_length(path: NDArray[np.float64]) -> float:
+    """Planar (XZ) length (m) of a waypoint polyline (N, 3)."""
+    d = np.diff(path[:, [0, 2]], axis=0)
+    return float(np.hypot(d[:, 0], d[:, 1]).sum())
+
+
 class Mode(enum.Enum):
     """State-machine modes (see module docstring)."""
 
@@ -151,6 +157,7 @@ class FrontierNavigationPolicy(abc.ABC):
         self.target = TargetEstimate(self.config.target)
         self.approach_steps = 0
         self._cap_from = 0
+        self._path_lengths: tuple[float, float] | None = None
         self.precise_approach = False
         self._approach_point: NDArray[np.float64] | None = None
         self.rejected: list[NDArray[np.float64]] = []
@@ -488,6 +495,7 @@ class FrontierNavigationPolicy(abc.ABC):
         if self.config.approach_cap_from_measurement and self.target.measured and not was_measured:
             # Depth has reached the target: the approach proper begins here.
             self._cap_from = self.approach_steps
+            self._path_lengths = None
 
     @property
     def target_point(self) -> NDArray[np.float64] | None:
@@ -515,6 +523,7 @@ class FrontierNavigationPolicy(abc.ABC):
         self.trace.target_point = point
         self.approach_steps = 0
         self._cap_from = 0
+        self._path_lengths = None
         self.precise_approach = False
         self._approach_point = None
         self.path = None
@@ -549,6 +558,16 @@ class FrontierNavigationPolicy(abc.ABC):
             return hidden
         return None
 
+    def _approach_steps_spent(self) -> int | float:
+        """Approach steps that count against ``max_approach_steps``: since the detection (or the
+        first depth measurement, ``approach_cap_from_measurement``), less, with
+        ``approach_cap_counts_progress``, the forward steps' worth of path already gained."""
+        spent: int | float = self.approach_steps - self._cap_from
+        if self.config.approach_cap_counts_progress and self._path_lengths is not None:
+            first, latest = self._path_lengths
+            spent -= max(0.0, first - latest) / self.controller_config.forward_step
+        return spent
+
     def _approach(self, obs: Observation, world: WorldModel) -> Action:
         assert self.target_point is not None
         self.approach_steps += 1
@@ -565,7 +584,7 @@ class FrontierNavigationPolicy(abc.ABC):
             # A beyond-range estimate reached without the target showing up in depth: wrong guess.
             self.reject_candidate(self.target_point)
             return self._select_goal(obs, world)
-        if self.approach_steps - self._cap_from > self.config.max_approach_steps:
+        if self._approach_steps_spent() > self.config.max_approach_steps:
             self.reject_candidate(self.target_point)
             return self._select_goal(obs, world)
         if self.stall.update(obs.agent_position):
@@ -583,6 +602,8 @@ class FrontierNavigationPolicy(abc.ABC):
                 self.reject_candidate(self.target_point)
                 return self._select_goal(obs, world)
             self.controller.set_path(self.path)
+            length = _planar_length(self.path)
+            self._path_lengths = (length if self._path_lengths is None else self._path_lengths[0], length)
         action = self.controller.act(obs.agent_position, obs.agent_yaw)
         if self.controller.arrived and not self.precise_approach and self.target_measured:
             # The margin-keeping path ended: the last bit as close as the body allows.

@@ -65,6 +65,13 @@ class PolicyConfig:
     """Give up an approach (reject the candidate, resume exploring) after this many steps
     (counted from the first depth measurement of the target with
     ``approach_cap_from_measurement``)."""
+    approach_cap_counts_progress: bool = False
+    """Steps that shortened the planned path to the target do not count against
+    ``max_approach_steps``: the cap counts the approach's steps less the forward steps' worth
+    of path gained between the first plan (of the leg) and the latest replan, so it bounds the
+    steps wasted (turns, stalls, detours), not the walk. A target seen 2.7 m away through a
+    doorway can be 11.7 m away by path (tuning split 118-0: the sofa, 2.7 m of path left, was
+    rejected at the cap; 110-1 likewise), and 60 steps do not cover such a walk."""
     approach_cap_from_measurement: bool = False
     """Count ``max_approach_steps`` from the step at which depth first measured the target, not
     from the detection. A target detected beyond the depth range is followed along its ray

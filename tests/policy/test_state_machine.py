@@ -549,6 +549,50 @@ def test_approach_cap_from_the_first_depth_measurement(from_measurement: bool) -
         assert gap == pytest.approx(3.0)
 
 
+class DetourPlanner(StraightLinePlanner):
+    """The only way to the target 3 m ahead is an 11 m detour round a wall: (0, 0) -> (4, 0)
+    -> (4, -3) -> (0, -3); a plan follows the rest of that route from the nearest segment."""
+
+    route = np.array([[0.0, 0.0, 0.0], [4.0, 0.0, 0.0], [4.0, 0.0, -3.0], [0.0, 0.0, -3.0]])
+
+    def _plan(self, start: Any, goal: Any, precise: bool) -> Any:
+        p = np.asarray(start, float)
+        gaps = []
+        for a, b in zip(self.route[:-1], self.route[1:], strict=True):
+            t = np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a), 0.0, 1.0)
+            gaps.append(np.linalg.norm(p - (a + t * (b - a))))
+        k = int(np.argmin(gaps))
+        return np.vstack([p[None], self.route[k + 1 :]])
+
+
+@pytest.mark.parametrize("counts_progress", [False, True])
+def test_approach_cap_counts_only_steps_that_gained_no_path(counts_progress: bool) -> None:
+    """A 30-step cap cannot cover an 11 m walk (44 forward steps and the turns); counting only
+    the steps that did not shorten the planned path, the agent walks the detour and stops."""
+    target = np.array([0.0, 0.5, -3.0])
+    world = FakeWorld({0: np.array([0.0, 0.0, 8.0])})
+    cfg = PolicyConfig(
+        initial_spin=False, max_approach_steps=30, approach_cap_counts_progress=counts_progress
+    )
+    policy = R2FPolicy(DetourPlanner(), cfg)
+    policy.reset(TargetQuery("sofa", ("sofa",)))
+    world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=target, target_points=target[None])
+    kin = Kinematics()
+    actions = []
+    for _ in range(120):
+        a = policy.act(kin.obs(), world)
+        actions.append(a)
+        if a is Action.STOP or policy.rejected:
+            break
+        kin.apply(a)
+    if counts_progress:
+        assert actions[-1] is Action.STOP and policy.trace.stop_reason.startswith("target reached")
+        assert len(actions) > 50 and not policy.rejected
+        assert np.linalg.norm((kin.position - target)[[0, 2]]) <= cfg.stop_distance
+    else:
+        assert len(actions) == 31 and len(policy.rejected) == 1
+
+
 class BedPlanner(StraightLinePlanner):
     """Open floor around a bed footprint x in [-1, 1], z in [-4.4, -2.0] (inflated by the body
     radius 0.2): a point inside projects to the nearest point of the inflated box's boundary."""
