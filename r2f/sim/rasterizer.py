@@ -34,6 +34,7 @@ and, with inclusive bounds, leave no cracks.
 from __future__ import annotations
 
 import math
+import sys
 
 import numba as nb
 import numpy as np
@@ -112,11 +113,78 @@ def _fill_polygon(
         u0 = math.ceil(lo)
         u1 = math.floor(hi)
         row = a_v * v + a_c
-        for u in range(u0, u1 + 1):
-            iz = a_u * u + row
-            if iz > inv_z[v, u]:
-                inv_z[v, u] = iz
-                tri_id[v, u] = tri
+        # Branch-free z-test over the span (both rows loaded and stored whatever the test
+        # says) with indices from 0, so LLVM drops numba's negative-index wraparound and
+        # vectorises; the arithmetic and the comparison are the scalar ones.
+        z_span = inv_z[v, u0 : u1 + 1]
+        t_span = tri_id[v, u0 : u1 + 1]
+        for k in range(z_span.shape[0]):
+            iz = a_u * (u0 + k) + row
+            old = z_span[k]
+            nearer = iz > old
+            z_span[k] = iz if nearer else old
+            t_span[k] = tri if nearer else t_span[k]
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _write_frame(
+    inv_z: NDArray[np.float64],
+    tri_id: NDArray[np.int32],
+    r_min: float,
+    r_max: float,
+    rgb_table: NDArray[np.uint8],
+    rgb_packed: NDArray[np.uint32],
+    little_endian: bool,
+    sem_table: NDArray[np.int32],
+    rgb: NDArray[np.uint8],
+    depth: NDArray[np.float32],
+    semantic: NDArray[np.int32],
+) -> None:
+    """Depth, semantics and rgb of every pixel from the z-buffer and the triangle index.
+
+    Branch-free so that LLVM vectorises it: where no triangle was drawn the inverse depth
+    is exactly 0 (it starts at 0 and is only replaced by larger values), so ``1 / 0 = inf``
+    (``error_model="numpy"``: no division check) lands in the ``z > r_max`` case, or stays
+    ``inf`` when ``r_max`` is ``inf``: the same value as an explicit no-hit branch.
+    """
+    h, w = inv_z.shape
+    for v in range(h):
+        z_row = inv_z[v]
+        t_row = tri_id[v]
+        d_row = depth[v]
+        s_row = semantic[v]
+        for u in range(w):
+            z = 1.0 / z_row[u]
+            d_row[u] = np.inf if z > r_max else (np.nan if z < r_min else z)
+            s_row[u] = sem_table[t_row[u]]
+    ids = tri_id.reshape(h * w)
+    n_pix = h * w
+    done = 0
+    if little_endian:
+        # Four pixels are 12 bytes, three little-endian words: r0 g0 b0 r1 | g1 b1 r2 g2 | b2 r3 g3 b3.
+        quads = n_pix // 4
+        words = rgb.reshape(n_pix * 3)[: 12 * quads].view(np.uint32)
+        for q in range(quads):
+            c0 = rgb_packed[ids[4 * q]]
+            c1 = rgb_packed[ids[4 * q + 1]]
+            c2 = rgb_packed[ids[4 * q + 2]]
+            c3 = rgb_packed[ids[4 * q + 3]]
+            words[3 * q] = c0 | (c1 << np.uint32(24))
+            words[3 * q + 1] = (c1 >> np.uint32(8)) | (c2 << np.uint32(16))
+            words[3 * q + 2] = (c2 >> np.uint32(16)) | (c3 << np.uint32(8))
+        done = 4 * quads
+    flat = rgb.reshape(n_pix, 3)
+    for p in range(done, n_pix):
+        k = ids[p]
+        flat[p, 0] = rgb_table[k, 0]
+        flat[p, 1] = rgb_table[k, 1]
+        flat[p, 2] = rgb_table[k, 2]
+
+
+def pack_rgb(rgb_table: NDArray[np.uint8]) -> NDArray[np.uint32]:
+    """(N, 3) uint8 colours as (N,) uint32 ``r | g << 8 | b << 16`` (``rasterize_frame``'s rgb_packed)."""
+    t = np.asarray(rgb_table, dtype=np.uint32).reshape(-1, 3)
+    return np.ascontiguousarray(t[:, 0] | (t[:, 1] << 8) | (t[:, 2] << 16), dtype=np.uint32)
 
 
 @_jit
@@ -134,6 +202,8 @@ def rasterize_frame(
     r_min: float,
     r_max: float,
     rgb_table: NDArray[np.uint8],
+    rgb_packed: NDArray[np.uint32],
+    little_endian: bool,
     sem_table: NDArray[np.int32],
     inv_z: NDArray[np.float64],
     tri_id: NDArray[np.int32],
@@ -153,6 +223,10 @@ def rasterize_frame(
         edge_tol: pixels within this many pixels outside an edge still count as covered.
         r_min, r_max: depth range; ``nan`` below ``r_min`` (when > 0), ``inf`` above ``r_max``.
         rgb_table: (T + 1, 3) uint8 triangle colours; row T is the sky colour.
+        rgb_packed: (T + 1,) uint32 the same colours as ``r | g << 8 | b << 16``
+            (:func:`pack_rgb`).
+        little_endian: the machine stores integers little-endian: rgb is then written
+            four pixels (three uint32 words) at a time from ``rgb_packed``.
         sem_table: (T + 1,) int32 triangle instance ids; row T is -1.
         inv_z: (H, W) float64 scratch z-buffer (inverse depth).
         tri_id: (H, W) int32 scratch triangle index per pixel.
@@ -160,7 +234,6 @@ def rasterize_frame(
         depth: (H, W) float32 output z-depth (m).
         semantic: (H, W) int32 output instance ids.
     """
-    h, w = inv_z.shape
     n_tri = triangles.shape[0]
     inv_z[:] = 0.0
     tri_id[:] = n_tri
@@ -221,23 +294,9 @@ def rasterize_frame(
                 pv[n] = fy * yc / near + cy
                 n += 1
         _fill_polygon(pu, pv, n, a_u, a_v, a_c, t, edge_tol, inv_z, tri_id, edges)
-    for v in range(h):
-        for u in range(w):
-            k = tri_id[v, u]
-            semantic[v, u] = sem_table[k]
-            rgb[v, u, 0] = rgb_table[k, 0]
-            rgb[v, u, 1] = rgb_table[k, 1]
-            rgb[v, u, 2] = rgb_table[k, 2]
-            if k == n_tri:
-                depth[v, u] = np.inf
-                continue
-            z = 1.0 / inv_z[v, u]
-            if z > r_max:
-                depth[v, u] = np.inf
-            elif z < r_min:
-                depth[v, u] = np.nan
-            else:
-                depth[v, u] = z
+    _write_frame(
+        inv_z, tri_id, r_min, r_max, rgb_table, rgb_packed, little_endian, sem_table, rgb, depth, semantic
+    )
 
 
 class Rasterizer:
@@ -279,6 +338,8 @@ class Rasterizer:
         self._vertices = np.ascontiguousarray(vertices, dtype=np.float64).reshape(-1, 3)
         self._triangles = np.ascontiguousarray(triangles, dtype=np.int32).reshape(-1, 3)
         self._rgb_table = np.ascontiguousarray(rgb_table, dtype=np.uint8)
+        self._rgb_packed = pack_rgb(self._rgb_table)
+        self._little_endian = sys.byteorder == "little"
         self._sem_table = np.ascontiguousarray(sem_table, dtype=np.int32)
         self.intrinsics = intrinsics
         self._near = float(near)
@@ -321,6 +382,8 @@ class Rasterizer:
             self._r_min,
             self._r_max,
             self._rgb_table,
+            self._rgb_packed,
+            self._little_endian,
             self._sem_table,
             self._inv_z,
             self._tri_id,
