@@ -148,15 +148,6 @@ def _write_frame(
     ``inf`` when ``r_max`` is ``inf``: the same value as an explicit no-hit branch.
     """
     h, w = inv_z.shape
-    for v in range(h):
-        z_row = inv_z[v]
-        t_row = tri_id[v]
-        d_row = depth[v]
-        s_row = semantic[v]
-        for u in range(w):
-            z = 1.0 / z_row[u]
-            d_row[u] = np.inf if z > r_max else (np.nan if z < r_min else z)
-            s_row[u] = sem_table[t_row[u]]
     ids = tri_id.reshape(h * w)
     n_pix = h * w
     done = 0
@@ -179,6 +170,20 @@ def _write_frame(
         flat[p, 0] = rgb_table[k, 0]
         flat[p, 1] = rgb_table[k, 1]
         flat[p, 2] = rgb_table[k, 2]
+    # Depth and semantics last, clearing the z-buffer behind them for the next frame
+    # (while its lines are in cache, rather than in a separate pass at the start).
+    no_hit = rgb_table.shape[0] - 1
+    for v in range(h):
+        z_row = inv_z[v]
+        t_row = tri_id[v]
+        d_row = depth[v]
+        s_row = semantic[v]
+        for u in range(w):
+            z = 1.0 / z_row[u]
+            d_row[u] = np.inf if z > r_max else (np.nan if z < r_min else z)
+            s_row[u] = sem_table[t_row[u]]
+            z_row[u] = 0.0
+            t_row[u] = no_hit
 
 
 def pack_rgb(rgb_table: NDArray[np.uint8]) -> NDArray[np.uint32]:
@@ -228,15 +233,13 @@ def rasterize_frame(
         little_endian: the machine stores integers little-endian: rgb is then written
             four pixels (three uint32 words) at a time from ``rgb_packed``.
         sem_table: (T + 1,) int32 triangle instance ids; row T is -1.
-        inv_z: (H, W) float64 scratch z-buffer (inverse depth).
-        tri_id: (H, W) int32 scratch triangle index per pixel.
+        inv_z: (H, W) float64 z-buffer (inverse depth): all 0 on entry, and left so.
+        tri_id: (H, W) int32 triangle index per pixel: all T on entry, and left so.
         rgb: (H, W, 3) uint8 output.
         depth: (H, W) float32 output z-depth (m).
         semantic: (H, W) int32 output instance ids.
     """
     n_tri = triangles.shape[0]
-    inv_z[:] = 0.0
-    tri_id[:] = n_tri
     nv = vertices.shape[0]
     cam = np.empty((nv, 3), np.float64)
     for k in range(nv):
@@ -348,8 +351,9 @@ class Rasterizer:
         self._r_min = float(r_min) if r_min > 0 else -math.inf
         self._r_max = float(r_max)
         h, w = intrinsics.height, intrinsics.width
-        self._inv_z = np.empty((h, w), np.float64)
-        self._tri_id = np.empty((h, w), np.int32)
+        # Cleared once here; every frame leaves them cleared (see rasterize_frame).
+        self._inv_z = np.zeros((h, w), np.float64)
+        self._tri_id = np.full((h, w), n_tri, np.int32)
 
     def render(
         self, pose: NDArray[np.float64]
@@ -368,6 +372,24 @@ class Rasterizer:
         rgb = np.empty((h, w, 3), np.uint8)
         depth = np.empty((h, w), np.float32)
         semantic = np.empty((h, w), np.int32)
+        try:
+            self._rasterize(world_to_cam, origin, rgb, depth, semantic)
+        except BaseException:
+            # A frame that stopped part-way leaves the z-buffer dirty: clear it for the next.
+            self._inv_z[:] = 0.0
+            self._tri_id[:] = len(self._triangles)
+            raise
+        return rgb, depth, semantic
+
+    def _rasterize(
+        self,
+        world_to_cam: NDArray[np.float64],
+        origin: NDArray[np.float64],
+        rgb: NDArray[np.uint8],
+        depth: NDArray[np.float32],
+        semantic: NDArray[np.int32],
+    ) -> None:
+        k = self.intrinsics
         rasterize_frame(
             self._vertices,
             self._triangles,
@@ -391,4 +413,3 @@ class Rasterizer:
             depth,
             semantic,
         )
-        return rgb, depth, semantic
