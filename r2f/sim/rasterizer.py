@@ -45,6 +45,54 @@ from r2f.types import CameraIntrinsics
 _jit = nb.njit(cache=True, nogil=True)
 _jit_inline = nb.njit(cache=True, nogil=True, inline="always")
 
+_CULL_MARGIN = 1e-9
+"""Relative margin (times ``1 + max |u|`` of a polygon, pixels) by which a polygon must lie
+beyond the image's side columns, past the edge tolerance, to be culled: it only has to exceed
+the few-ulp rounding of an edge crossing (about ``1e-15`` relative), so it changes no pixel."""
+
+
+@_jit_inline
+def _off_screen_sideways(
+    pu: NDArray[np.float64],
+    pv: NDArray[np.float64],
+    n: int,
+    vmin: float,
+    vmax: float,
+    r0: int,
+    r1: int,
+    w: int,
+    tol: float,
+) -> bool:
+    """True where the row loop of :func:`_fill_polygon` would provably find every span empty
+    because the polygon lies wholly left of column 0 or right of column ``w - 1``.
+
+    Why it is exact: take a row ``v`` with ``vmin <= v <= vmax`` (``vmin < vmax``). The closed
+    vertex loop climbs from ``vmin`` to ``vmax`` and comes back, so ``v`` lies in the
+    closed v-range of an edge with ``dv > 0`` and of one with ``dv < 0``: one of them
+    bounds the span on the right (``hi``), the other on the left (``lo``). Its crossing
+    ``x = ou + (v - ov) * slope`` has ``0 <= v - ov <= ev - ov``, so in floating point it lies
+    within a few ulps of its two end points' u (at most ``8 eps max|pu|`` outside them). So if
+    every vertex has ``u < -(tol + margin)``, ``hi = min(.., x + tol) < 0 <= lo``; if every
+    vertex has ``u > w - 1 + tol + margin``, ``lo > w - 1 >= hi``; the margin
+    ``_CULL_MARGIN * (1 + max|pu|)`` is far above that rounding. Rows within ``tol`` beyond the
+    extreme vertices extrapolate the edges (a near-horizontal edge's crossing can land
+    anywhere), so a polygon with such a row, a flat one (``vmin == vmax``: no edges bound its
+    span) or one with a non-finite vertex is never culled here.
+    """
+    if not (vmin < vmax and r0 >= vmin and r1 <= vmax):
+        return False
+    umin = math.inf
+    umax = -math.inf
+    big = 0.0
+    for i in range(n):
+        if not (math.isfinite(pu[i]) and math.isfinite(pv[i])):
+            return False
+        umin = min(umin, pu[i])
+        umax = max(umax, pu[i])
+        big = max(big, abs(pu[i]))
+    margin = tol + _CULL_MARGIN * (1.0 + big)
+    return umax < -margin or umin > (w - 1) + margin
+
 
 @_jit_inline
 def _fill_polygon(
@@ -59,12 +107,14 @@ def _fill_polygon(
     inv_z: NDArray[np.float64],
     tri_id: NDArray[np.int32],
     edges: NDArray[np.float64],
+    cull: bool,
 ) -> None:
     """Z-test and write every pixel centre inside the convex polygon ``(pu, pv)[:n]``.
 
     ``1 / z = a_u * u + a_v * v + a_c`` over the polygon; a pixel takes the
     triangle ``tri`` where that exceeds the stored inverse depth. ``edges`` is (4, 4)
-    scratch for the polygon's non-horizontal edges.
+    scratch for the polygon's non-horizontal edges. ``cull``: skip polygons that
+    :func:`_off_screen_sideways` proves cover no pixel (the same pixels either way).
     """
     h, w = inv_z.shape
     area2 = 0.0
@@ -80,6 +130,8 @@ def _fill_polygon(
     s = 1.0 if area2 > 0.0 else -1.0
     r0 = max(math.ceil(vmin - tol), 0)
     r1 = min(math.floor(vmax + tol), h - 1)
+    if cull and _off_screen_sideways(pu, pv, n, vmin, vmax, r0, r1, w, tol):
+        return
     # Per edge, once per polygon (not per row): start point, slope and side. Horizontal
     # edges bound the row range, not the span, and are left out.
     m = 0
@@ -215,6 +267,7 @@ def rasterize_frame(
     rgb: NDArray[np.uint8],
     depth: NDArray[np.float32],
     semantic: NDArray[np.int32],
+    cull: bool,
 ) -> None:
     """Rasterise one frame into ``rgb``, ``depth`` and ``semantic`` (overwritten).
 
@@ -238,6 +291,7 @@ def rasterize_frame(
         rgb: (H, W, 3) uint8 output.
         depth: (H, W) float32 output z-depth (m).
         semantic: (H, W) int32 output instance ids.
+        cull: skip polygons wholly beside the image (exact: the same frame either way).
     """
     n_tri = triangles.shape[0]
     nv = vertices.shape[0]
@@ -296,7 +350,7 @@ def rasterize_frame(
                 pu[n] = fx * xc / near + cx
                 pv[n] = fy * yc / near + cy
                 n += 1
-        _fill_polygon(pu, pv, n, a_u, a_v, a_c, t, edge_tol, inv_z, tri_id, edges)
+        _fill_polygon(pu, pv, n, a_u, a_v, a_c, t, edge_tol, inv_z, tri_id, edges, cull)
     _write_frame(
         inv_z, tri_id, r_min, r_max, rgb_table, rgb_packed, little_endian, sem_table, rgb, depth, semantic
     )
@@ -319,6 +373,7 @@ class Rasterizer:
         edge_tolerance: float,
         r_min: float,
         r_max: float,
+        cull: bool = True,
     ) -> None:
         """
         Args:
@@ -330,6 +385,8 @@ class Rasterizer:
             near: near clipping plane (m), > 0.
             edge_tolerance: coverage tolerance (pixels) that closes rounding cracks, >= 0.
             r_min, r_max: depth range (m), as in :class:`r2f.sim.config.RenderConfig`.
+            cull: skip triangles that provably cover no pixel because they lie wholly
+                beside the image (the frames are the same with False; for tests).
         """
         if not near > 0:
             raise ValueError(f"raster near plane must be positive, got {near}")
@@ -350,6 +407,7 @@ class Rasterizer:
         # r_min = 0 keeps every return: no z can be below -inf.
         self._r_min = float(r_min) if r_min > 0 else -math.inf
         self._r_max = float(r_max)
+        self._cull = bool(cull)
         h, w = intrinsics.height, intrinsics.width
         # Cleared once here; every frame leaves them cleared (see rasterize_frame).
         self._inv_z = np.zeros((h, w), np.float64)
@@ -412,4 +470,5 @@ class Rasterizer:
             rgb,
             depth,
             semantic,
+            self._cull,
         )
