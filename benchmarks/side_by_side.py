@@ -12,7 +12,8 @@ this tree's; each round alternates which side runs first, so both see the same m
 * ``label``: :meth:`LabelEncoder.encode_semantic` on the semantic frames of the demo episode
   (the frames ``r2f bench step`` sees); asserts identical features.
 * ``raster``: :meth:`Rasterizer.render` on that episode's camera poses; asserts identical rgb,
-  depth and semantics.
+  depth and semantics. ``--raster-house REF`` (repeatable, e.g. ``houses.jsonl.gz#17``) adds
+  the same on a ProcTHOR house: 60 level camera poses at random navigable points (seed 0).
 
 Run: ``python -m benchmarks.side_by_side --old-tree DIR [--what mapping,label,raster]
 [--rounds N] [--json]``. Times are per call: median wall ms and mean thread-CPU ms.
@@ -210,6 +211,27 @@ def bench_raster(old_tree: Path, rounds: int, poses: list[Any], ren: Any) -> dic
     return {"poses": len(poses), "rounds": rounds, "identical_frames": True, **res, **_ratio(res)}
 
 
+def _house_raster(ref: str, n_poses: int = 60) -> tuple[list[Any], Any]:
+    """Camera poses at random navigable points of ProcTHOR house ``ref`` and its rasteriser."""
+    import math
+
+    from r2f.geometry import camera_pose
+    from r2f.scene.procthor import load_scene
+    from r2f.sim.config import SimConfig
+    from r2f.sim.navigation import NavGrid
+    from r2f.sim.renderer import Renderer
+
+    cfg = SimConfig.preset("paper")
+    scene = load_scene(ref, config=cfg.scene)
+    grid = NavGrid(scene, cfg.nav)
+    cells = np.argwhere(grid.components == grid.largest_component)
+    rng = np.random.default_rng(0)
+    points = grid.cell_to_world(cells[rng.choice(len(cells), n_poses)])
+    h = cfg.embodiment.camera_height
+    poses = [camera_pose(p, rng.uniform(-math.pi, math.pi), h) for p in points]
+    return poses, Renderer(scene, cfg.render)._rasterizer
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     ap.add_argument("--old-tree", type=Path, required=True, help="checkout of the older commit")
@@ -218,6 +240,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--frames", type=int, default=120)
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--parallel", action="store_true", help="new side: OccupancyConfig(parallel=True)")
+    ap.add_argument("--raster-house", action="append", default=[], help="also raster a ProcTHOR house ref")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, stream=sys.stderr)
     what = [w for w in a.what.split(",") if w]
@@ -233,6 +256,8 @@ def main(argv: list[str] | None = None) -> None:
             out["label"] = bench_label(a.old_tree, a.rounds, sems, enc)
         if "raster" in what:
             out["raster"] = bench_raster(a.old_tree, a.rounds, poses, ren)
+            for ref in a.raster_house:
+                out[f"raster {ref}"] = bench_raster(a.old_tree, a.rounds, *_house_raster(ref))
     out["load_end"] = os.getloadavg()[0]
     if a.json:
         sys.stdout.write(json.dumps(out) + "\n")
