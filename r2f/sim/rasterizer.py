@@ -16,13 +16,22 @@ Per frame, :func:`rasterize_frame` (one numba kernel, one signature):
    camera has no meaningful projection;
 3. fills the projected convex polygon row by row: on each pixel row the
    covered pixel span is the intersection of the polygon's edge half-planes,
-   so no pixel outside the polygon is ever tested;
+   so no pixel outside the polygon is ever tested; polygons that provably
+   cover no pixel because they lie wholly beside the image are skipped
+   (:func:`_off_screen_sideways`; above / below the image the row range is empty);
 4. keeps, per pixel, the largest inverse depth ``1 / z`` and the triangle that
    gave it. ``1 / z`` of a planar triangle is an affine function of the pixel
    coordinates, so it is evaluated exactly from the triangle's camera-frame
-   plane (perspective-correct interpolation, with no error from clipping);
+   plane (perspective-correct interpolation, with no error from clipping).
+   The z-test of a span is branch-free so that LLVM vectorises it;
 5. writes rgb, depth and semantics from the triangle index through the
-   renderer's lookup tables, with ``r_max`` / ``r_min`` applied to depth only.
+   renderer's lookup tables, with ``r_max`` / ``r_min`` applied to depth only,
+   and clears the z-buffer behind it for the next frame (:func:`_write_frame`).
+
+The speed-ups of issue 16 (vectorised span test, cull, branch-free final write, folded
+z-buffer reset) change no pixel: ``benchmarks/side_by_side.py --what raster`` asserts
+identical frames against the older kernel and ``tests/sim/test_raster_exact.py`` checks the
+cull against the unculled fill.
 
 Shared edges are rasterised consistently: an edge's crossing with a pixel row
 is computed from its two end points in a canonical order (smaller ``(v, u)``
