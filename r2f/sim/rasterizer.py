@@ -23,7 +23,7 @@ Per frame, :func:`rasterize_frame` (one numba kernel, one signature):
    gave it. ``1 / z`` of a planar triangle is an affine function of the pixel
    coordinates, so it is evaluated exactly from the triangle's camera-frame
    plane (perspective-correct interpolation, with no error from clipping).
-   The z-test of a span is branch-free so that LLVM vectorises it;
+   The z-test of a span is written so that LLVM vectorises it;
 5. writes rgb, depth and semantics from the triangle index through the
    renderer's lookup tables, with ``r_max`` / ``r_min`` applied to depth only,
    and clears the z-buffer behind it for the next frame (:func:`_write_frame`).
@@ -174,17 +174,17 @@ def _fill_polygon(
         u0 = math.ceil(lo)
         u1 = math.floor(hi)
         row = a_v * v + a_c
-        # Branch-free z-test over the span (both rows loaded and stored whatever the test
-        # says) with indices from 0, so LLVM drops numba's negative-index wraparound and
-        # vectorises; the arithmetic and the comparison are the scalar ones.
+        # The span as row slices indexed from 0: with ``inv_z[v, u]`` and u from u0 (sign
+        # unknown to LLVM) numba's negative-index wraparound kept the loop scalar; from 0
+        # LLVM vectorises it (the z-test becomes a mask, the writes masked stores), with
+        # the scalar arithmetic and comparison.
         z_span = inv_z[v, u0 : u1 + 1]
         t_span = tri_id[v, u0 : u1 + 1]
         for k in range(z_span.shape[0]):
             iz = a_u * (u0 + k) + row
-            old = z_span[k]
-            nearer = iz > old
-            z_span[k] = iz if nearer else old
-            t_span[k] = tri if nearer else t_span[k]
+            if iz > z_span[k]:
+                z_span[k] = iz
+                t_span[k] = tri
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")

@@ -187,18 +187,18 @@ def test_constructed_triangles_beside_behind_and_across_the_image(width: int, he
         cull=False,
     )
     raycast = Renderer(scene, dataclasses.replace(cfg, backend="raycast"))
-    for yaw_pose in (np.eye(4), _rot_y(0.2), _rot_y(-0.35)):
-        a, b_ = r.render(yaw_pose), unculled.render(yaw_pose)
-        for x, y in zip(a, b_, strict=True):
+    for pose in (np.eye(4), _rot_y(0.2), _rot_y(-0.35)):
+        culled_frame, unculled_frame = r.render(pose), unculled.render(pose)
+        for x, y in zip(culled_frame, unculled_frame, strict=True):
             assert np.array_equal(x, y, equal_nan=True)
-        g = raycast.render(yaw_pose)
-        assert (a[2] == g.semantic).mean() > 0.99
+        assert (culled_frame[2] == raycast.render(pose).semantic).mean() > 0.99
     sem = r.render(np.eye(4))[2]
     assert not np.isin([1, 2, 3, 4, 20, 21], sem).any()  # beside / behind: nothing drawn
     assert np.isin([5, 6, 9, 10], sem).all()
 
 
 def _rot_y(a: float) -> np.ndarray:
+    """Camera-to-world pose at the origin turned by ``a`` about the camera's y axis."""
     p = np.eye(4)
     p[0, 0], p[0, 2], p[2, 0], p[2, 2] = np.cos(a), np.sin(a), -np.sin(a), np.cos(a)
     return p
