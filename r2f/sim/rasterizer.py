@@ -201,16 +201,19 @@ def _write_frame(
     depth: NDArray[np.float32],
     semantic: NDArray[np.int32],
 ) -> None:
-    """Depth, semantics and rgb of every pixel from the z-buffer and the triangle index.
+    """Depth, semantics and rgb of every pixel from the z-buffer and the triangle index;
+    clears the z-buffer behind it (while its lines are in cache) for the next frame.
 
-    Branch-free so that LLVM vectorises it: where no triangle was drawn the inverse depth
-    is exactly 0 (it starts at 0 and is only replaced by larger values), so ``1 / 0 = inf``
-    (``error_model="numpy"``: no division check) lands in the ``z > r_max`` case, or stays
-    ``inf`` when ``r_max`` is ``inf``: the same value as an explicit no-hit branch.
+    Written so that LLVM vectorises it: one pass per output over the flat image (a loop that
+    mixed the division, the table lookups and the byte stores stayed scalar: 1.4 ms against
+    0.7 ms per 640x480 frame), and no no-hit branch: where no triangle was drawn the inverse
+    depth is exactly 0 (it starts at 0 and is only replaced by larger values), so
+    ``1 / 0 = inf`` (``error_model="numpy"``: no division check) lands in the ``z > r_max``
+    case, or stays ``inf`` when ``r_max`` is ``inf``: the value of the explicit branch.
     """
     h, w = inv_z.shape
-    ids = tri_id.reshape(h * w)
     n_pix = h * w
+    ids = tri_id.reshape(n_pix)
     done = 0
     if little_endian:
         # Four pixels are 12 bytes, three little-endian words: r0 g0 b0 r1 | g1 b1 r2 g2 | b2 r3 g3 b3.
@@ -225,26 +228,28 @@ def _write_frame(
             words[3 * q + 1] = (c1 >> np.uint32(8)) | (c2 << np.uint32(16))
             words[3 * q + 2] = (c2 >> np.uint32(16)) | (c3 << np.uint32(8))
         done = 4 * quads
-    flat = rgb.reshape(n_pix, 3)
+    flat_rgb = rgb.reshape(n_pix, 3)
     for p in range(done, n_pix):
         k = ids[p]
-        flat[p, 0] = rgb_table[k, 0]
-        flat[p, 1] = rgb_table[k, 1]
-        flat[p, 2] = rgb_table[k, 2]
-    # Depth and semantics last, clearing the z-buffer behind them for the next frame
-    # (while its lines are in cache, rather than in a separate pass at the start).
+        flat_rgb[p, 0] = rgb_table[k, 0]
+        flat_rgb[p, 1] = rgb_table[k, 1]
+        flat_rgb[p, 2] = rgb_table[k, 2]
+    flat_inv_z = inv_z.reshape(n_pix)
+    flat_depth = depth.reshape(n_pix)
+    for p in range(n_pix):
+        z = 1.0 / flat_inv_z[p]
+        out = z
+        if z < r_min:
+            out = np.nan
+        if z > r_max:  # after r_min: it wins, as in ``inf if z > r_max else (nan if ...)``
+            out = np.inf
+        flat_depth[p] = out
+        flat_inv_z[p] = 0.0
+    flat_sem = semantic.reshape(n_pix)
     no_hit = rgb_table.shape[0] - 1
-    for v in range(h):
-        z_row = inv_z[v]
-        t_row = tri_id[v]
-        d_row = depth[v]
-        s_row = semantic[v]
-        for u in range(w):
-            z = 1.0 / z_row[u]
-            d_row[u] = np.inf if z > r_max else (np.nan if z < r_min else z)
-            s_row[u] = sem_table[t_row[u]]
-            z_row[u] = 0.0
-            t_row[u] = no_hit
+    for p in range(n_pix):
+        flat_sem[p] = sem_table[ids[p]]
+        ids[p] = no_hit
 
 
 def pack_rgb(rgb_table: NDArray[np.uint8]) -> NDArray[np.uint32]:
