@@ -461,6 +461,7 @@ class Rasterizer:
         depth: NDArray[np.float32],
         semantic: NDArray[np.int32],
     ) -> None:
+        """One :func:`rasterize_frame` call into the given output arrays."""
         k = self.intrinsics
         rasterize_frame(
             self._vertices,
