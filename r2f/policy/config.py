@@ -65,21 +65,25 @@ class PolicyConfig:
     """Give up an approach (reject the candidate, resume exploring) after this many steps
     (counted from the first depth measurement of the target with
     ``approach_cap_from_measurement``)."""
-    approach_cap_counts_progress: bool = False
+    approach_cap_counts_progress: bool = True
     """Steps that shortened the planned path to the target do not count against
     ``max_approach_steps``: the cap counts the approach's steps less the forward steps' worth
     of path gained between the first plan (of the leg) and the latest replan, so it bounds the
     steps wasted (turns, stalls, detours), not the walk. A target seen 2.7 m away through a
     doorway can be 11.7 m away by path (tuning split 118-0: the sofa, 2.7 m of path left, was
-    rejected at the cap; 110-1 likewise), and 60 steps do not cover such a walk."""
-    approach_cap_from_measurement: bool = False
+    rejected at the cap; 110-1 likewise), and 60 steps do not cover such a walk. On with
+    ``approach_cap_from_measurement``, whole tuning split: SR +1.1 points [-0.7, +3.0], SPL +0.8
+    [+0.1, +1.5] (12 wins, 3 losses), seen-not-reached runs 5 -> 2 (benchmarks/RESULTS.md,
+    session 6); False is the original cap."""
+    approach_cap_from_measurement: bool = True
     """Count ``max_approach_steps`` from the step at which depth first measured the target, not
     from the detection. A target detected beyond the depth range is followed along its ray
     first; from a glimpse through a doorway that leg alone can take most of the cap (tuning
     split 9-1: a toilet first seen 12 m away, reached to 0.52 m at the 61st step of the approach
     and rejected there, the episode then ran out of steps). Each leg keeps the cap: the leg
     beyond range ends at the first measurement (or rejects an estimate reached without the
-    target showing up in depth), so an approach takes at most twice ``max_approach_steps``."""
+    target showing up in depth), so an approach takes at most twice ``max_approach_steps``
+    (measured together with ``approach_cap_counts_progress``; False is the original cap)."""
     caps_count_scripted_actions: bool = False
     """Whether ``max_approach_steps`` and ``max_steps_per_goal`` count the scripted actions
     (stall recovery: 26 actions each) taken for the approach or goal, not only the steps the

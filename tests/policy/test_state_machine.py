@@ -525,7 +525,10 @@ def test_approach_cap_from_the_first_depth_measurement(from_measurement: bool) -
     target = np.array([0.0, 0.5, -8.0])
     world = FakeWorld({0: np.array([0.0, 0.0, 8.0])})
     cfg = PolicyConfig(
-        initial_spin=False, max_approach_steps=20, approach_cap_from_measurement=from_measurement
+        initial_spin=False,
+        max_approach_steps=20,
+        approach_cap_from_measurement=from_measurement,
+        approach_cap_counts_progress=False,
     )
     policy = R2FPolicy(StraightLinePlanner(), cfg)
     policy.reset(TargetQuery("toilet", ("toilet",)))
@@ -572,7 +575,10 @@ def test_approach_cap_counts_only_steps_that_gained_no_path(counts_progress: boo
     target = np.array([0.0, 0.5, -3.0])
     world = FakeWorld({0: np.array([0.0, 0.0, 8.0])})
     cfg = PolicyConfig(
-        initial_spin=False, max_approach_steps=30, approach_cap_counts_progress=counts_progress
+        initial_spin=False,
+        max_approach_steps=30,
+        approach_cap_counts_progress=counts_progress,
+        approach_cap_from_measurement=False,
     )
     policy = R2FPolicy(DetourPlanner(), cfg)
     policy.reset(TargetQuery("sofa", ("sofa",)))
