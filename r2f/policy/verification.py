@@ -344,12 +344,17 @@ class PointEvidence:
 
 @dataclass
 class TargetInstance:
-    """A place where the target category was seen: its surface points (voxelised, (K, 3))."""
+    """A place where the target category was seen: its surface points (voxelised, (K, 3)).
+
+    ``tentative``: verified with only weak landmark support and set aside (R2F-VLN's
+    ``VLNConfig.strong_landmark_to_stop``); the agent may come back to it when nothing is left to
+    explore."""
 
     points: NDArray[np.float64]
     rejected: bool = False
     visits: int = 0
     evidence_at_rejection: int = 0
+    tentative: bool = False
 
     @property
     def centroid(self) -> NDArray[np.float64]:

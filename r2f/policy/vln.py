@@ -23,7 +23,8 @@ distance, at any time, rather than whether it shows up in the frames of a sweep.
 
 Optional rules, off by default (``VLNConfig``; benchmarks/RESULTS.md, "R2F-VLN on the whole
 tuning split"): ``exclude_target_lookalikes``, ``prefer_better_supported``,
-``prefer_nearest_to_landmarks``, ``min_instance_voxels`` and ``clear_radius``.
+``prefer_nearest_to_landmarks``, ``min_instance_voxels``, ``clear_radius``,
+``strong_landmark_to_stop`` and ``revisit_spacing``.
 """
 
 from __future__ import annotations
@@ -127,6 +128,25 @@ class VLNConfig:
     tuning split: the wrong stops with no target instance near them were at instances of 1-3
     voxels. 0 turns it off. With 5 (with rules exclude/prefer, whole tuning split): wrong stops 34
     -> 21 but step-budget runs 48 -> 60, SR +0.7 points [-4.2, +5.6] (benchmarks/RESULTS.md)."""
+    strong_landmark_to_stop: bool = False
+    """Spatial verification: stop at a confirmed instance only when its support is *strong*: at
+    least one landmark at or above the full ``tau_l`` (not only the spatial threshold
+    ``spatial_tau_l_scale * tau_l``), or at least two landmarks above the spatial threshold. An
+    instance supported only weakly gets the sweep and the look-around (the real landmark may show
+    up close by) and is then set aside as *tentative*: exploration goes on, and the agent goes back
+    to the best tentative instance only when no frontier is left. Why: on the tuning split the
+    wrong stops traced were mostly at weak support (0.687 "tv stand" on the television itself,
+    "counter" 0.687, "side table" 0.702, "dining table" 0.739, "desk lamp" on a floor lamp 0.757;
+    all-MiniLM-L6-v2, tau_l 0.758), while only 1 of the 142 instructions has no landmark word whose
+    variants reach tau_l on the landmark's own label ("plant" ~ "house plant" 0.726)."""
+    revisit_spacing: float = 0.0
+    """Spatial verification, step economy (m): no look-around within this planar distance of a
+    spot where one was already done (it would see the same surroundings), and a detected
+    instance that the map does not support and whose centroid lies within this distance of such a
+    spot is not approached (it is set aside as rejected at the current evidence, so a landmark
+    seen later around it still brings it back, like any rejection): the chairs of a dining set,
+    0.6-0.7 m apart, are not visited one by one when the landmark is known to be absent around
+    them. 0 turns it off."""
     clear_radius: float = 0.0
     """Spatial verification: when an instance is rejected after its sweep and look-around, the
     other known instances within this planar distance (m) of its centroid that the map does not
@@ -181,6 +201,8 @@ class R2FVLNPolicy(R2FPolicy):
         self.landmark_embeddings = []
         self.current_instance: int | None = None
         self.looked_around = False
+        self.accept_weak = False
+        self.look_around_spots: list[NDArray[np.float64]] = []
         self._checked_version = -1
         self._all_landmarks = np.zeros((0, 0), dtype=np.float32)
         self._owner = np.zeros(0, dtype=np.int64)
@@ -266,6 +288,26 @@ class R2FVLNPolicy(R2FPolicy):
         scores = self.landmark_map.instance_support(k)
         return self.spatial_verifier.decide_scores(scores, 1)
 
+    def _strong(self, res: VerificationResult) -> bool:
+        """Whether a confirmed support is enough to stop (``strong_landmark_to_stop``): a landmark
+        at or above the full ``tau_l``, or two landmarks above the spatial threshold; always true
+        with the rule off or once the agent settles for a tentative instance."""
+        if not res.confirmed:
+            return False
+        if not self.vln_config.strong_landmark_to_stop or self.accept_weak:
+            return True
+        strong = bool((res.scores >= self.verifier.config.tau_l).any())
+        return strong or int(res.passed.sum()) >= 2
+
+    def _near_look_around(self, point: NDArray[np.float64]) -> bool:
+        """``revisit_spacing``: whether ``point`` (3,) lies within the spacing of a spot where a
+        look-around was done."""
+        r = self.vln_config.revisit_spacing
+        if r <= 0.0 or not self.look_around_spots:
+            return False
+        spots = np.asarray(self.look_around_spots)
+        return bool((np.linalg.norm((spots - point)[:, [0, 2]], axis=1) <= r).any())
+
     def _landmark_distance(self, k: int, passed: NDArray[np.bool_]) -> float:
         """Summed planar distance from instance ``k`` to its nearest sighting of each landmark in
         ``passed`` (those within the radius)."""
@@ -315,7 +357,7 @@ class R2FVLNPolicy(R2FPolicy):
             if inst.rejected and inst.evidence_at_rejection == lm.version:
                 continue
             res = self._supported(k)
-            if res.confirmed:
+            if self._strong(res):
                 out.append((self._support_key(k, res), k))
         out.sort(reverse=True)
         return [k for _, k in out]
@@ -380,11 +422,24 @@ class R2FVLNPolicy(R2FPolicy):
         self._checked_version = self.landmark_map.version
         k = self.current_instance
         assert k is not None
-        if self._supported(k).confirmed:
+        if self._strong(self._supported(k)):
             return
         ranked = self._rank_instances()
         if ranked and ranked[0] != k:
             self._begin_instance_approach(ranked[0], "supported while approaching another")
+
+    def _select_goal(self, obs: Observation, world: WorldModel) -> Action:
+        action = super()._select_goal(obs, world)
+        if action is not Action.STOP or not self._spatial or self.accept_weak:
+            return action
+        # Nothing left to explore: settle for the best tentative instance (strong_landmark_to_stop).
+        tentative = [k for k, inst in enumerate(self.landmark_map.instances) if inst.tentative]
+        if not tentative:
+            return action
+        self.accept_weak = True
+        best = max(tentative, key=lambda k: self._support_key(k, self._supported(k)))
+        self._begin_instance_approach(best, "the best tentative instance, no frontier left")
+        return self._approach(obs, world)
 
     def _begin_instance_approach(self, k: int, why: str) -> None:
         inst = self.landmark_map.instances[k]
@@ -450,6 +505,17 @@ class R2FVLNPolicy(R2FPolicy):
             if ranked and ranked[0] != k:
                 self._begin_instance_approach(ranked[0], "better supported than the detection")
                 return
+            if (
+                k is not None
+                and self._near_look_around(self.landmark_map.instances[k].centroid)
+                and not self._supported(k).confirmed
+            ):
+                # Its surroundings were looked at from close by and hold no landmark.
+                inst = self.landmark_map.instances[k]
+                inst.rejected = True
+                inst.evidence_at_rejection = self.landmark_map.version
+                log.debug("instance %d not approached: next to an earlier look-around", k)
+                return
             if k is not None:
                 self._begin_instance_approach(k, "detected")
                 return
@@ -493,7 +559,7 @@ class R2FVLNPolicy(R2FPolicy):
             if k != self.current_instance:
                 self.current_instance = k
                 self.landmark_map.instances[k].visits += 1
-            if self._supported(self.current_instance).confirmed and not self._too_few_target_voxels():
+            if self._strong(self._supported(self.current_instance)) and not self._too_few_target_voxels():
                 # The map already holds the evidence: no sweep needed.
                 return self._finish_verification(obs, world, self.target_point)
         self._begin_verification(self.target_point, keep_evidence=True)
@@ -515,18 +581,30 @@ class R2FVLNPolicy(R2FPolicy):
         return self._finish_verification(obs, world, self.candidate)
 
     def _finish_verification(self, obs: Observation, world: WorldModel, point: NDArray[np.float64]) -> Action:
+        weak = False
         if self._spatial:
             assert self.current_instance is not None
             result = self._supported(self.current_instance)
-            if not result.confirmed and not self.looked_around and self.vln_config.look_around_turns > 0:
+            weak = result.confirmed and not self._strong(result)
+            if (
+                (not result.confirmed or weak)
+                and not self.looked_around
+                and self.vln_config.look_around_turns > 0
+                and not self._near_look_around(obs.agent_position)
+            ):
                 # Look closer before rejecting: small landmarks show up only from nearby.
                 self.looked_around = True
+                self.look_around_spots.append(np.array(obs.agent_position, dtype=np.float64))
                 self.candidate = point
                 self.mode = Mode.VERIFY
                 self.sweep = deque([Action.TURN_LEFT] * self.vln_config.look_around_turns)
                 return self.sweep.popleft()
         else:
             result = self.verifier.decide()
+        if weak:
+            result = dataclasses.replace(
+                result, confirmed=False, reason=result.reason + ", only weak support: tentative"
+            )
         if self._spatial and result.confirmed and self._too_few_target_voxels():
             result = dataclasses.replace(
                 result, confirmed=False, reason=result.reason + ", too few target voxels"
@@ -536,7 +614,10 @@ class R2FVLNPolicy(R2FPolicy):
         self.candidate = None
         world.detector.reset()
         if not result.confirmed:
-            if self._spatial:
+            if weak:
+                assert self.current_instance is not None
+                self.landmark_map.instances[self.current_instance].tentative = True
+            elif self._spatial:
                 self._reject_unsupported_neighbours()
             self.reject_candidate(point)
             return self._select_goal(obs, world)
