@@ -255,6 +255,8 @@ class R2FVLNPolicy(R2FPolicy):
                 self._approach_supported_instance()
             elif self.mode is Mode.APPROACH and self.current_instance is not None:
                 self._switch_to_supported_instance()
+            elif self.mode is Mode.APPROACH:
+                self._abandon_approach_near_look_around()
         return super().act(obs, world)
 
     def _update_landmark_map(self, obs: Observation, world: WorldModel) -> None:
@@ -402,6 +404,26 @@ class R2FVLNPolicy(R2FPolicy):
             inst.visits = max(inst.visits, 1)
             self.rejected.append(inst.anchor())
             log.debug("instance %d rejected with its neighbour %d", j, k)
+
+    def _abandon_approach_near_look_around(self) -> None:
+        """``revisit_spacing``: an approach that started from a detection without a known instance
+        (a beyond-range estimate) is given up once its measured target lies on a known instance
+        that the map does not support, next to an earlier look-around spot."""
+        point = self.target_point
+        if self.vln_config.revisit_spacing <= 0.0 or point is None or not self.target_measured:
+            return
+        lm = self.landmark_map
+        if not lm.instances or not self.look_around_spots:
+            return
+        d = [float(np.linalg.norm((t.points - point)[:, [0, 2]], axis=1).min()) for t in lm.instances]
+        k = int(np.argmin(d))
+        if d[k] > lm.config.instance_radius or self._supported(k).confirmed:
+            return
+        if not self._near_look_around(lm.instances[k].centroid):
+            return
+        log.debug("approach to instance %d given up: next to an earlier look-around", k)
+        self.current_instance = k
+        self.reject_candidate(point)
 
     def _approach_supported_instance(self) -> bool:
         """While exploring: approach a known instance the map now supports (a retry of a rejected

@@ -18,7 +18,7 @@ from r2f.policy.config import PolicyConfig
 from r2f.policy.verification import LandmarkMap, LandmarkMapConfig, LandmarkVerifier, VerificationConfig
 from r2f.policy.vln import R2FVLNPolicy, VLNConfig
 from r2f.types import Action, CameraIntrinsics, FeatureMap, Observation
-from tests.policy.test_state_machine import StraightLinePlanner
+from tests.policy.test_state_machine import FakeWorld, StraightLinePlanner
 
 
 @pytest.fixture(scope="module")
@@ -303,3 +303,152 @@ def test_instance_of_a_few_target_voxels_is_not_stopped_at_without_a_closer_look
         assert policy._too_few_target_voxels()
         lm.add_target_points(_blob((0.1, 0.5, -2.0), n=5, spread=0.4))  # the bed shows up close by
         assert not policy._too_few_target_voxels()
+
+
+def _vln_world(
+    encoder: LabelEncoder, fm: FeatureMap, query: str, regions: dict[int, np.ndarray]
+) -> FakeWorld:
+    """The state machine's fake world (frontier regions, no detection) with this frame's features,
+    the target phrase's embedding and the detector's range: enough for verification and for
+    exploration to go on (or to end: no region left)."""
+    world = FakeWorld(regions)
+    world.features = fm  # type: ignore[assignment]
+    world.query_embedding = encoder.encode_text([query])
+    world.detector = SimpleNamespace(config=SimpleNamespace(r_max=3.5), reset=lambda: None)  # type: ignore[attr-defined]
+    return world
+
+
+def _verify_until_done(policy: R2FVLNPolicy, obs: Observation, world: FakeWorld) -> list[Action]:
+    """Step the policy while it verifies (the sweep and the look-around); the actions it took,
+    the last one being the first action after verification."""
+    actions = []
+    while True:
+        a = policy.act(obs, world)  # type: ignore[arg-type]
+        actions.append(a)
+        if policy.mode is not Mode.VERIFY:
+            return actions
+
+
+@pytest.mark.parametrize("strong", [False, True])
+def test_weak_support_is_set_aside_until_nothing_is_left_to_explore(
+    encoder: LabelEncoder, strong: bool
+) -> None:
+    """"the bed near the lamp": a patch that scores the lamp between the spatial threshold and
+    tau_l (a look-alike) next to a bed. Without ``strong_landmark_to_stop`` the map confirms the
+    bed at once; with it, the agent sweeps and looks around, sets the bed aside as tentative,
+    explores on, and settles for it only when no frontier is left."""
+    vln = VLNConfig(strong_landmark_to_stop=strong)
+    cfg = PolicyConfig(initial_spin=False, no_goal_turns=0)
+    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, cfg, vln_config=vln)
+    policy.reset(understand_query("the bed near the lamp", instruction=True))
+    weak_tau, full_tau = policy.spatial_verifier.config.tau_l, policy.verifier.config.tau_l
+    weak = 0.5 * (weak_tau + full_tau)
+    lm = policy.landmark_map
+    k = lm.add_target_points(_blob((0.0, 0.5, -2.0)))[0]
+    lm.add_landmark_points(0, np.array([[1.2, 1.0, -2.0]]), np.array([weak]))
+    assert policy._supported(k).confirmed  # the spatial threshold admits it
+    obs, fm = _frame(encoder, [["bed", "wall"], ["wall", "floor"]])
+    world = _vln_world(encoder, fm, "bed", {0: np.array([0.0, 0.0, 8.0])})  # one frontier behind
+    policy.current_instance = k
+    policy.begin_approach(lm.instances[k].anchor(), True)
+    action = policy.at_target(obs, world, "target reached")  # type: ignore[arg-type]
+    if not strong:
+        assert action is Action.STOP and policy.trace.stop_reason.endswith("landmarks verified")
+        return
+    assert action is not Action.STOP and policy.mode is Mode.VERIFY
+    assert policy._rank_instances() == []  # weak support ranks no instance for an approach
+    actions = [action, *_verify_until_done(policy, obs, world)]
+    turns = len(policy.verifier.sweep_plan()) + vln.look_around_turns
+    assert len(actions) == turns + 1 and Action.STOP not in actions
+    assert policy.mode is Mode.TRACK_GOAL  # exploring the frontier
+    inst = lm.instances[k]
+    assert inst.tentative and inst.rejected and not policy.accept_weak
+    assert "tentative" in policy.verifications[-1].reason
+    # A strong sighting elsewhere does not bring it back; nothing left to explore does.
+    lm.add_landmark_points(0, np.array([[9.0, 1.0, 9.0]]), np.array([1.0]))
+    assert policy._rank_instances() == []
+    world.regions = {}
+    policy.mode = Mode.SELECT_GOAL
+    policy.act(obs, world)  # type: ignore[arg-type]
+    assert policy.mode is Mode.APPROACH and policy.current_instance == k and policy.accept_weak
+    action = policy.at_target(obs, world, "target reached")  # type: ignore[arg-type]
+    assert action is Action.STOP and policy.trace.stop_reason.endswith("landmarks verified")
+
+
+def test_strong_support_stops_with_the_rule_on(encoder: LabelEncoder) -> None:
+    """The exact landmark (similarity 1 >= tau_l), or two weakly supported landmarks, stop at once."""
+    policy = R2FVLNPolicy(
+        StraightLinePlanner(),
+        encoder,
+        PolicyConfig(initial_spin=False),
+        vln_config=VLNConfig(strong_landmark_to_stop=True),
+    )
+    policy.reset(understand_query("the bed near the lamp and the dresser", instruction=True))
+    weak = 0.5 * (policy.spatial_verifier.config.tau_l + policy.verifier.config.tau_l)
+    lm = policy.landmark_map
+    a = lm.add_target_points(_blob((0.0, 0.5, -2.0)))[0]
+    b = lm.add_target_points(_blob((0.0, 0.5, -9.0)))[0]
+    c = lm.add_target_points(_blob((9.0, 0.5, -9.0)))[0]
+    lm.add_landmark_points(0, np.array([[1.0, 1.0, -2.0]]), np.array([1.0]))  # the lamp at a
+    lm.add_landmark_points(0, np.array([[1.0, 1.0, -9.0]]), np.array([weak]))  # look-alikes at b
+    lm.add_landmark_points(1, np.array([[-1.0, 1.0, -9.0]]), np.array([weak]))
+    lm.add_landmark_points(0, np.array([[9.0, 1.0, -8.0]]), np.array([weak]))  # one at c
+    assert all(policy._supported(k).confirmed for k in (a, b, c))
+    assert sorted(policy._rank_instances()) == [a, b]  # c's single weak landmark is not enough
+    obs, fm = _frame(encoder, [["bed", "wall"], ["wall", "floor"]])
+    world = _vln_world(encoder, fm, "bed", {})
+    policy.current_instance = a
+    policy.begin_approach(lm.instances[a].anchor(), True)
+    assert policy.at_target(obs, world, "target reached") is Action.STOP  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("spacing", [0.0, 1.5])
+def test_no_second_look_around_next_to_an_earlier_one(encoder: LabelEncoder, spacing: float) -> None:
+    """A dining set: two chairs 1 m apart, no lamp around. After the look-around at the first,
+    with ``revisit_spacing`` the detector firing on the second does not send the agent there
+    (its surroundings were just looked at), and at an instance next to the look-around spot the
+    sweep alone decides; a lamp seen next to the second chair later brings it back."""
+    vln = VLNConfig(revisit_spacing=spacing)
+    policy = R2FVLNPolicy(
+        StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False, no_goal_turns=0), vln_config=vln
+    )
+    policy.reset(understand_query("the chair near the lamp", instruction=True))
+    lm = policy.landmark_map
+    first = lm.add_target_points(_blob((0.0, 0.5, -1.0), spread=0.1))[0]
+    (second,) = lm.add_target_points(_blob((1.0, 0.5, -1.0), spread=0.1))
+    (far,) = lm.add_target_points(_blob((0.0, 0.5, -8.0), spread=0.1))
+    assert len(lm.instances) == 3
+    obs, fm = _frame(encoder, [["chair", "wall"], ["wall", "floor"]])  # the agent at the origin
+    world = _vln_world(encoder, fm, "chair", {0: np.array([0.0, 0.0, 8.0])})
+    policy.current_instance = first
+    policy.begin_approach(lm.instances[first].anchor(), True)
+    actions = [policy.at_target(obs, world, "target reached"), *_verify_until_done(policy, obs, world)]  # type: ignore[arg-type]
+    sweep = len(policy.verifier.sweep_plan())
+    assert len(actions) == sweep + vln.look_around_turns + 1  # the first look-around is always done
+    assert lm.instances[first].rejected
+    # A beyond-range detection sent the agent off; its target, once measured, is the second chair.
+    policy.current_instance = None
+    policy.begin_approach(lm.instances[second].anchor(), True)
+    policy.act(obs, world)  # type: ignore[arg-type]
+    assert (policy.mode is Mode.APPROACH) is (spacing == 0.0)
+    assert lm.instances[second].rejected is (spacing > 0.0)
+    lm.instances[second].rejected = False
+    policy.rejected.clear()
+    policy.mode = Mode.TRACK_GOAL
+    policy.on_candidate(obs, world, lm.instances[second].anchor(), True)  # type: ignore[arg-type]
+    if spacing == 0.0:
+        assert policy.mode is Mode.APPROACH and policy.current_instance == second
+        return
+    assert policy.mode is not Mode.APPROACH and lm.instances[second].rejected
+    policy.on_candidate(obs, world, lm.instances[far].anchor(), True)  # type: ignore[arg-type]
+    assert policy.mode is Mode.APPROACH and policy.current_instance == far  # far from the spot
+    # Back next to the spot (an instance the map does not support): the sweep alone decides.
+    policy.current_instance = second
+    lm.instances[second].rejected = False
+    policy.begin_approach(lm.instances[second].anchor(), True)
+    policy.looked_around = False
+    actions = [policy.at_target(obs, world, "target reached"), *_verify_until_done(policy, obs, world)]  # type: ignore[arg-type]
+    assert len(actions) == sweep + 1
+    # A lamp seen 1 m from the second chair: the map now supports it, it ranks for an approach.
+    lm.add_landmark_points(0, np.array([[2.0, 1.0, -1.0]]), np.array([1.0]))
+    assert second in policy._rank_instances()
