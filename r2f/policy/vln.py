@@ -24,7 +24,7 @@ distance, at any time, rather than whether it shows up in the frames of a sweep.
 Optional rules, off by default (``VLNConfig``; benchmarks/RESULTS.md, "R2F-VLN on the whole
 tuning split"): ``exclude_target_lookalikes``, ``prefer_better_supported``,
 ``prefer_nearest_to_landmarks``, ``min_instance_voxels``, ``clear_radius``,
-``strong_landmark_to_stop`` and ``revisit_spacing``.
+``strong_landmark_to_stop``, ``prefer_more_target_voxels`` and ``revisit_spacing``.
 """
 
 from __future__ import annotations
@@ -139,6 +139,13 @@ class VLNConfig:
     "counter" 0.687, "side table" 0.702, "dining table" 0.739, "desk lamp" on a floor lamp 0.757;
     all-MiniLM-L6-v2, tau_l 0.758), while only 1 of the 142 instructions has no landmark word whose
     variants reach tau_l on the landmark's own label ("plant" ~ "house plant" 0.726)."""
+    prefer_more_target_voxels: bool = False
+    """Spatial verification: among instances the landmark map supports equally (the same ranking
+    key), the one with more target voxels goes first (without it, the most recently seen one):
+    an instance of 1-3 voxels is mostly a patch that only resembles the target (a blend at an
+    object's edge), and next to a landmark it ties with the real instance beside it (tuning
+    split 13-1: "the bed near the house plant", a 2-voxel "bed" 1.4 m from the plant ranked
+    before the 40-voxel bed 0.2 m from it)."""
     revisit_spacing: float = 0.0
     """Spatial verification, step economy (m): no look-around within this planar distance of a
     spot where one was already done (it would see the same surroundings), and a detected
@@ -352,7 +359,8 @@ class R2FVLNPolicy(R2FPolicy):
         """Known target instances the map's landmark evidence supports and that may still be
         visited, best supported first."""
         lm = self.landmark_map
-        out: list[tuple[tuple[int, float], int]] = []
+        out: list[tuple[tuple[int, float], int, int]] = []
+        by_voxels = self.vln_config.prefer_more_target_voxels
         for k, inst in enumerate(lm.instances):
             if inst.visits >= self.vln_config.max_visits:
                 continue
@@ -360,9 +368,9 @@ class R2FVLNPolicy(R2FPolicy):
                 continue
             res = self._supported(k)
             if self._strong(res):
-                out.append((self._support_key(k, res), k))
+                out.append((self._support_key(k, res), len(inst.points) if by_voxels else 0, k))
         out.sort(reverse=True)
-        return [k for _, k in out]
+        return [k for *_, k in out]
 
     def _better_supported_instance(self, n_passed: int) -> int | None:
         """A known instance other than the current one with more than ``n_passed`` landmarks

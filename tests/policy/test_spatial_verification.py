@@ -452,3 +452,18 @@ def test_no_second_look_around_next_to_an_earlier_one(encoder: LabelEncoder, spa
     # A lamp seen 1 m from the second chair: the map now supports it, it ranks for an approach.
     lm.add_landmark_points(0, np.array([[2.0, 1.0, -1.0]]), np.array([1.0]))
     assert second in policy._rank_instances()
+
+
+@pytest.mark.parametrize("by_voxels", [False, True])
+def test_equally_supported_instances_rank_by_target_voxels(encoder: LabelEncoder, by_voxels: bool) -> None:
+    """A real bed and a 2-voxel "bed" seen later, both next to the plant: with
+    ``prefer_more_target_voxels`` the real one goes first; without it the later one does."""
+    vln = VLNConfig(prefer_more_target_voxels=by_voxels)
+    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
+    policy.reset(understand_query("the bed near the plant", instruction=True))
+    lm = policy.landmark_map
+    (bed,) = lm.add_target_points(_blob((0.0, 0.5, -3.0), n=7, spread=0.5))
+    (speck,) = lm.add_target_points(np.array([[2.5, 0.5, -3.0], [2.6, 0.5, -3.0]]))
+    lm.add_landmark_points(0, np.array([[1.2, 0.8, -3.0]]), np.array([1.0]))
+    assert len(lm.instances[bed].points) > 10 and len(lm.instances[speck].points) == 2
+    assert policy._rank_instances() == ([bed, speck] if by_voxels else [speck, bed])
