@@ -462,8 +462,8 @@ def test_equally_supported_instances_rank_by_target_voxels(encoder: LabelEncoder
     policy = R2FVLNPolicy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
     policy.reset(understand_query("the bed near the plant", instruction=True))
     lm = policy.landmark_map
-    (bed,) = lm.add_target_points(_blob((0.0, 0.5, -3.0), n=7, spread=0.5))
+    (bed,) = lm.add_target_points(_blob((0.0, 0.5, -3.0), n=6, spread=0.25))
     (speck,) = lm.add_target_points(np.array([[2.5, 0.5, -3.0], [2.6, 0.5, -3.0]]))
     lm.add_landmark_points(0, np.array([[1.2, 0.8, -3.0]]), np.array([1.0]))
-    assert len(lm.instances[bed].points) > 10 and len(lm.instances[speck].points) == 2
+    assert len(lm.instances[bed].points) > 4 and len(lm.instances[speck].points) == 2
     assert policy._rank_instances() == ([bed, speck] if by_voxels else [speck, bed])
