@@ -332,6 +332,17 @@ class PointEvidence:
         return float(self.scores[box][near].max()) if near.any() else -math.inf
 
 
+    def best_point_near(self, anchors: NDArray[np.float64], radius: float) -> NDArray[np.float64] | None:
+        """(3,) the best-scoring point within planar ``radius`` of any of the (M, 3) ``anchors``
+        (the point :meth:`best_near` scores), or None."""
+        if len(self.keys) == 0 or len(anchors) == 0:
+            return None
+        d = np.linalg.norm(self.points[:, None, [0, 2]] - anchors[None, :, [0, 2]], axis=2).min(axis=1)
+        near = np.flatnonzero(d <= radius)
+        if not len(near):
+            return None
+        return np.asarray(self.points[near[int(np.argmax(self.scores[near]))]], dtype=np.float64)
+
     def nearest_distance(self, anchors: NDArray[np.float64], min_score: float) -> float:
         """Planar distance from the nearest of the (M, 3) ``anchors`` to the nearest point scoring
         at least ``min_score`` (``inf`` when there is none)."""
@@ -355,6 +366,8 @@ class TargetInstance:
     visits: int = 0
     evidence_at_rejection: int = 0
     tentative: bool = False
+    inspected: bool = False
+    """Its weak landmark sighting was already looked at from close by (``inspect_weak_landmarks``)."""
 
     @property
     def centroid(self) -> NDArray[np.float64]:

@@ -24,7 +24,8 @@ distance, at any time, rather than whether it shows up in the frames of a sweep.
 Optional rules, off by default (``VLNConfig``; benchmarks/RESULTS.md, "R2F-VLN on the whole
 tuning split"): ``exclude_target_lookalikes``, ``prefer_better_supported``,
 ``prefer_nearest_to_landmarks``, ``min_instance_voxels``, ``clear_radius``,
-``strong_landmark_to_stop``, ``prefer_more_target_voxels`` and ``revisit_spacing``.
+``strong_landmark_to_stop``, ``inspect_weak_landmarks``, ``prefer_more_target_voxels`` and
+``revisit_spacing``.
 """
 
 from __future__ import annotations
@@ -146,6 +147,13 @@ class VLNConfig:
     object's edge), and next to a landmark it ties with the real instance beside it (tuning
     split 13-1: "the bed near the house plant", a 2-voxel "bed" 1.4 m from the plant ranked
     before the 40-voxel bed 0.2 m from it)."""
+    inspect_weak_landmarks: bool = False
+    """With ``strong_landmark_to_stop``: before an instance with only weak support is set aside,
+    the agent walks to its best weak landmark sighting (a look from closer: a small object blended
+    into a patch at a distance is a patch of its own up close, scoring its own label) and then
+    goes back to the instance if the support has become strong there, else sets it aside. Once
+    per instance. Tuning split 19-1: "the large bed next to a candle and the chair", the candle
+    seen from the bed's side only blended (0.730 < tau_l 0.758)."""
     revisit_spacing: float = 0.0
     """Spatial verification, step economy (m): no look-around within this planar distance of a
     spot where one was already done (it would see the same surroundings), and a detected
@@ -209,6 +217,7 @@ class R2FVLNPolicy(R2FPolicy):
         self.current_instance: int | None = None
         self.looked_around = False
         self.accept_weak = False
+        self.inspecting = False
         self.look_around_spots: list[NDArray[np.float64]] = []
         self._checked_version = -1
         self._all_landmarks = np.zeros((0, 0), dtype=np.float32)
@@ -261,7 +270,11 @@ class R2FVLNPolicy(R2FPolicy):
             if self.mode in (Mode.SELECT_GOAL, Mode.TRACK_GOAL) and not self.queue:
                 self._approach_supported_instance()
             elif self.mode is Mode.APPROACH and self.current_instance is not None:
-                self._switch_to_supported_instance()
+                k = self.current_instance
+                if self.inspecting and self._strong(self._supported(k)):
+                    self._begin_instance_approach(k, "its landmark confirmed on the way")
+                else:
+                    self._switch_to_supported_instance()
             elif self.mode is Mode.APPROACH:
                 self._abandon_approach_near_look_around()
         return super().act(obs, world)
@@ -483,6 +496,7 @@ class R2FVLNPolicy(R2FPolicy):
             inst.rejected = False
         inst.visits += 1
         self.current_instance = k
+        self.inspecting = False
         self.looked_around = False
         self.verified_here = False
         log.debug("approach instance %d (%s), visit %d", k, why, inst.visits)
@@ -493,6 +507,8 @@ class R2FVLNPolicy(R2FPolicy):
         """Spatial verification: refine the approach target only from detections on the
         instance being approached (another instance of the category in view must not pull the
         target away from the one whose landmarks were checked)."""
+        if self.inspecting:
+            return  # walking to a landmark, not to the target
         if self._spatial and self.current_instance is not None:
             inst = self.landmark_map.instances[self.current_instance]
             p = det.estimated_point()
@@ -502,6 +518,12 @@ class R2FVLNPolicy(R2FPolicy):
         super()._refine_target(det)
 
     def reject_candidate(self, point: NDArray[np.float64]) -> None:
+        if self.inspecting and self.current_instance is not None:
+            # The landmark could not be reached: set the instance aside, not the landmark's place.
+            self.inspecting = False
+            inst = self.landmark_map.instances[self.current_instance]
+            inst.tentative = True
+            point = inst.anchor()
         if self._spatial:
             k = self.current_instance
             if k is None:
@@ -581,6 +603,8 @@ class R2FVLNPolicy(R2FPolicy):
         ):
             return super().at_target(obs, world, reason)
         assert self.target_point is not None
+        if self.inspecting:
+            return self._end_inspection(obs, world)
         self.stop_reason_pending = reason
         if self._spatial:
             # Verify the instance the agent actually stands at (the approach target follows the
@@ -594,6 +618,43 @@ class R2FVLNPolicy(R2FPolicy):
                 return self._finish_verification(obs, world, self.target_point)
         self._begin_verification(self.target_point, keep_evidence=True)
         return self._verify(obs, world)
+
+    def _begin_inspection(self, result: VerificationResult) -> bool:
+        """``inspect_weak_landmarks``: start walking to the best weak landmark sighting around the
+        current instance (once per instance); whether it started."""
+        k = self.current_instance
+        if not self.vln_config.inspect_weak_landmarks or k is None:
+            return False
+        inst = self.landmark_map.instances[k]
+        if inst.inspected:
+            return False
+        inst.inspected = True
+        lm = self.landmark_map
+        best: tuple[float, NDArray[np.float64]] | None = None
+        for i in np.flatnonzero(result.passed).tolist():
+            p = lm.landmarks[i].best_point_near(inst.centroid[None, :], lm.config.relation_radius)
+            if p is not None and (best is None or result.scores[i] > best[0]):
+                best = (float(result.scores[i]), p)
+        if best is None:
+            return False
+        log.debug("instance %d: weak support, a closer look at the landmark at %s", k, best[1])
+        self.inspecting = True
+        self.begin_approach(best[1], True)
+        return True
+
+    def _end_inspection(self, obs: Observation, world: WorldModel) -> Action:
+        """Back from a closer look at a weak landmark: to the instance if its support is strong
+        now, else it is set aside as tentative."""
+        self.inspecting = False
+        k = self.current_instance
+        assert k is not None
+        inst = self.landmark_map.instances[k]
+        if self._strong(self._supported(k)):
+            self._begin_instance_approach(k, "its landmark confirmed from close by")
+            return self._approach(obs, world)
+        inst.tentative = True
+        self.reject_candidate(inst.anchor())
+        return self._select_goal(obs, world)
 
     def _begin_verification(self, point: NDArray[np.float64], keep_evidence: bool = False) -> None:
         self.queue.clear()
@@ -643,6 +704,11 @@ class R2FVLNPolicy(R2FPolicy):
         log.debug("verification at %s: %s", point, result.reason)
         self.candidate = None
         world.detector.reset()
+        if weak and self._begin_inspection(result):
+            self.verifications.append(result)
+            self.candidate = None
+            world.detector.reset()
+            return self._approach(obs, world)
         if not result.confirmed:
             if weak:
                 assert self.current_instance is not None

@@ -467,3 +467,43 @@ def test_equally_supported_instances_rank_by_target_voxels(encoder: LabelEncoder
     lm.add_landmark_points(0, np.array([[1.2, 0.8, -3.0]]), np.array([1.0]))
     assert len(lm.instances[bed].points) > 4 and len(lm.instances[speck].points) == 2
     assert policy._rank_instances() == ([bed, speck] if by_voxels else [speck, bed])
+
+
+@pytest.mark.parametrize("seen_close", [True, False])
+def test_weak_landmark_is_looked_at_from_closer(encoder: LabelEncoder, seen_close: bool) -> None:
+    """``inspect_weak_landmarks``: after the look-around at a weakly supported bed the agent walks
+    to the weak lamp sighting; seen there as a lamp (a patch of its own), it goes back to the bed
+    and stops; still weak when it arrives, the bed is set aside as tentative (the landmark's place
+    is not rejected: the detector may still fire on the bed)."""
+    vln = VLNConfig(strong_landmark_to_stop=True, inspect_weak_landmarks=True)
+    cfg = PolicyConfig(initial_spin=False, no_goal_turns=0)
+    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, cfg, vln_config=vln)
+    policy.reset(understand_query("the bed near the lamp", instruction=True))
+    weak = 0.5 * (policy.spatial_verifier.config.tau_l + policy.verifier.config.tau_l)
+    lm = policy.landmark_map
+    (k,) = lm.add_target_points(_blob((0.0, 0.5, -2.0), spread=0.2))
+    lamp = np.array([2.0, 1.0, -2.0])
+    lm.add_landmark_points(0, lamp[None], np.array([weak]))
+    obs, fm = _frame(encoder, [["bed", "wall"], ["wall", "floor"]])
+    world = _vln_world(encoder, fm, "bed", {0: np.array([0.0, 0.0, 8.0])})
+    policy.current_instance = k
+    policy.begin_approach(lm.instances[k].anchor(), True)
+    policy.at_target(obs, world, "target reached")  # type: ignore[arg-type]
+    _verify_until_done(policy, obs, world)
+    assert policy.mode is Mode.APPROACH and policy.inspecting and policy.current_instance == k
+    assert policy.target_point is not None and np.allclose(policy.target_point, lamp)
+    assert lm.instances[k].inspected and not lm.instances[k].tentative
+    if seen_close:
+        lm.add_landmark_points(0, lamp[None], np.array([1.0]))  # the lamp, from close by
+        policy.act(obs, world)  # type: ignore[arg-type]
+        assert not policy.inspecting and policy.mode is Mode.APPROACH and policy.current_instance == k
+        assert policy.target_point is not None
+        assert np.linalg.norm((policy.target_point - lm.instances[k].centroid)[[0, 2]]) < 0.5
+        action = policy.at_target(obs, world, "target reached")  # type: ignore[arg-type]
+        assert action is Action.STOP and policy.trace.stop_reason.endswith("landmarks verified")
+        return
+    policy.at_target(obs, world, "target reached")  # type: ignore[arg-type]  # at the lamp's place
+    assert not policy.inspecting and policy.mode is Mode.TRACK_GOAL
+    assert lm.instances[k].tentative and lm.instances[k].rejected
+    assert not any(np.linalg.norm((q - lamp)[[0, 2]]) < 1.0 for q in policy.rejected)
+    assert not policy._begin_inspection(policy._supported(k))  # once per instance
