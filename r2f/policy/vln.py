@@ -139,7 +139,10 @@ class VLNConfig:
     wrong stops traced were mostly at weak support (0.687 "tv stand" on the television itself,
     "counter" 0.687, "side table" 0.702, "dining table" 0.739, "desk lamp" on a floor lamp 0.757;
     all-MiniLM-L6-v2, tau_l 0.758), while only 1 of the 142 instructions has no landmark word whose
-    variants reach tau_l on the landmark's own label ("plant" ~ "house plant" 0.726)."""
+    variants reach tau_l on the landmark's own label ("plant" ~ "house plant" 0.726). Measured
+    with ``revisit_spacing`` 1.5 on the whole tuning split (benchmarks/RESULTS.md, session 6):
+    false-positive stops 15 -> 8 of 142, SR +3.5 points [+0.0, +7.7]; the cost: a true landmark
+    seen only blended (19-1) is set aside (``inspect_weak_landmarks`` is for that)."""
     prefer_more_target_voxels: bool = False
     """Spatial verification: among instances the landmark map supports equally (the same ranking
     key), the one with more target voxels goes first (without it, the most recently seen one):
@@ -161,7 +164,10 @@ class VLNConfig:
     spot is not approached (it is set aside as rejected at the current evidence, so a landmark
     seen later around it still brings it back, like any rejection): the chairs of a dining set,
     0.6-0.7 m apart, are not visited one by one when the landmark is known to be absent around
-    them. 0 turns it off."""
+    them. 0 turns it off. 1.5 (the chairs around one table, measured from where the agent stood)
+    was chosen from traced episodes (6-1: chairs 1.55 m from the spot were still revisited with
+    1.0) and measured only together with ``strong_landmark_to_stop`` (verifying steps -5.5 per
+    episode [-9.4, -1.9] on the tuning split)."""
     clear_radius: float = 0.0
     """Spatial verification: when an instance is rejected after its sweep and look-around, the
     other known instances within this planar distance (m) of its centroid that the map does not
