@@ -149,14 +149,18 @@ class VLNConfig:
     an instance of 1-3 voxels is mostly a patch that only resembles the target (a blend at an
     object's edge), and next to a landmark it ties with the real instance beside it (tuning
     split 13-1: "the bed near the house plant", a 2-voxel "bed" 1.4 m from the plant ranked
-    before the 40-voxel bed 0.2 m from it)."""
+    before the 40-voxel bed 0.2 m from it). Measured only with ``inspect_weak_landmarks`` (see
+    there); 13-1 itself is still lost (the tiny instance was the only supported one then)."""
     inspect_weak_landmarks: bool = False
     """With ``strong_landmark_to_stop``: before an instance with only weak support is set aside,
     the agent walks to its best weak landmark sighting (a look from closer: a small object blended
     into a patch at a distance is a patch of its own up close, scoring its own label) and then
     goes back to the instance if the support has become strong there, else sets it aside. Once
     per instance. Tuning split 19-1: "the large bed next to a candle and the chair", the candle
-    seen from the bed's side only blended (0.730 < tau_l 0.758)."""
+    seen from the bed's side only blended (0.730 < tau_l 0.758). Measured only together with
+    ``prefer_more_target_voxels`` on top of the two rules above (whole tuning split, benchmarks/
+    RESULTS.md session 6): SR +1.4 points [+0.0, +3.5] over them, 2 wins, no loss (19-1 itself
+    still lost)."""
     revisit_spacing: float = 0.0
     """Spatial verification, step economy (m): no look-around within this planar distance of a
     spot where one was already done (it would see the same surroundings), and a detected
