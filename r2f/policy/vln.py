@@ -23,7 +23,9 @@ distance, at any time, rather than whether it shows up in the frames of a sweep.
 
 Optional rules, off by default (``VLNConfig``; benchmarks/RESULTS.md, "R2F-VLN on the whole
 tuning split"): ``exclude_target_lookalikes``, ``prefer_better_supported``,
-``prefer_nearest_to_landmarks``, ``min_instance_voxels`` and ``clear_radius``.
+``prefer_nearest_to_landmarks``, ``min_instance_voxels``, ``clear_radius``,
+``strong_landmark_to_stop``, ``inspect_weak_landmarks``, ``prefer_more_target_voxels`` and
+``revisit_spacing``.
 """
 
 from __future__ import annotations
@@ -127,6 +129,49 @@ class VLNConfig:
     tuning split: the wrong stops with no target instance near them were at instances of 1-3
     voxels. 0 turns it off. With 5 (with rules exclude/prefer, whole tuning split): wrong stops 34
     -> 21 but step-budget runs 48 -> 60, SR +0.7 points [-4.2, +5.6] (benchmarks/RESULTS.md)."""
+    strong_landmark_to_stop: bool = False
+    """Spatial verification: stop at a confirmed instance only when its support is *strong*: at
+    least one landmark at or above the full ``tau_l`` (not only the spatial threshold
+    ``spatial_tau_l_scale * tau_l``), or at least two landmarks above the spatial threshold. An
+    instance supported only weakly gets the sweep and the look-around (the real landmark may show
+    up close by) and is then set aside as *tentative*: exploration goes on, and the agent goes back
+    to the best tentative instance only when no frontier is left. Why: on the tuning split the
+    wrong stops traced were mostly at weak support (0.687 "tv stand" on the television itself,
+    "counter" 0.687, "side table" 0.702, "dining table" 0.739, "desk lamp" on a floor lamp 0.757;
+    all-MiniLM-L6-v2, tau_l 0.758), while only 1 of the 142 instructions has no landmark word whose
+    variants reach tau_l on the landmark's own label ("plant" ~ "house plant" 0.726). Measured
+    with ``revisit_spacing`` 1.5 on the whole tuning split (benchmarks/RESULTS.md, session 6):
+    false-positive stops 15 -> 8 of 142, SR +3.5 points [+0.0, +7.7]; the cost: a true landmark
+    seen only blended (19-1) is set aside (``inspect_weak_landmarks`` is for that)."""
+    prefer_more_target_voxels: bool = False
+    """Spatial verification: among instances the landmark map supports equally (the same ranking
+    key), the one with more target voxels goes first (without it, the most recently seen one):
+    an instance of 1-3 voxels is mostly a patch that only resembles the target (a blend at an
+    object's edge), and next to a landmark it ties with the real instance beside it (tuning
+    split 13-1: "the bed near the house plant", a 2-voxel "bed" 1.4 m from the plant ranked
+    before the 40-voxel bed 0.2 m from it). Measured only with ``inspect_weak_landmarks`` (see
+    there); 13-1 itself is still lost (the tiny instance was the only supported one then)."""
+    inspect_weak_landmarks: bool = False
+    """With ``strong_landmark_to_stop``: before an instance with only weak support is set aside,
+    the agent walks to its best weak landmark sighting (a look from closer: a small object blended
+    into a patch at a distance is a patch of its own up close, scoring its own label) and then
+    goes back to the instance if the support has become strong there, else sets it aside. Once
+    per instance. Tuning split 19-1: "the large bed next to a candle and the chair", the candle
+    seen from the bed's side only blended (0.730 < tau_l 0.758). Measured only together with
+    ``prefer_more_target_voxels`` on top of the two rules above (whole tuning split, benchmarks/
+    RESULTS.md session 6): SR +1.4 points [+0.0, +3.5] over them, 2 wins, no loss (19-1 itself
+    still lost)."""
+    revisit_spacing: float = 0.0
+    """Spatial verification, step economy (m): no look-around within this planar distance of a
+    spot where one was already done (it would see the same surroundings), and a detected
+    instance that the map does not support and whose centroid lies within this distance of such a
+    spot is not approached (it is set aside as rejected at the current evidence, so a landmark
+    seen later around it still brings it back, like any rejection): the chairs of a dining set,
+    0.6-0.7 m apart, are not visited one by one when the landmark is known to be absent around
+    them. 0 turns it off. 1.5 (the chairs around one table, measured from where the agent stood)
+    was chosen from traced episodes (6-1: chairs 1.55 m from the spot were still revisited with
+    1.0) and measured only together with ``strong_landmark_to_stop`` (verifying steps -5.5 per
+    episode [-9.4, -1.9] on the tuning split)."""
     clear_radius: float = 0.0
     """Spatial verification: when an instance is rejected after its sweep and look-around, the
     other known instances within this planar distance (m) of its centroid that the map does not
@@ -181,6 +226,9 @@ class R2FVLNPolicy(R2FPolicy):
         self.landmark_embeddings = []
         self.current_instance: int | None = None
         self.looked_around = False
+        self.accept_weak = False
+        self.inspecting = False
+        self.look_around_spots: list[NDArray[np.float64]] = []
         self._checked_version = -1
         self._all_landmarks = np.zeros((0, 0), dtype=np.float32)
         self._owner = np.zeros(0, dtype=np.int64)
@@ -232,7 +280,13 @@ class R2FVLNPolicy(R2FPolicy):
             if self.mode in (Mode.SELECT_GOAL, Mode.TRACK_GOAL) and not self.queue:
                 self._approach_supported_instance()
             elif self.mode is Mode.APPROACH and self.current_instance is not None:
-                self._switch_to_supported_instance()
+                k = self.current_instance
+                if self.inspecting and self._strong(self._supported(k)):
+                    self._begin_instance_approach(k, "its landmark confirmed on the way")
+                else:
+                    self._switch_to_supported_instance()
+            elif self.mode is Mode.APPROACH:
+                self._abandon_approach_near_look_around()
         return super().act(obs, world)
 
     def _update_landmark_map(self, obs: Observation, world: WorldModel) -> None:
@@ -265,6 +319,26 @@ class R2FVLNPolicy(R2FPolicy):
     def _supported(self, k: int) -> VerificationResult:
         scores = self.landmark_map.instance_support(k)
         return self.spatial_verifier.decide_scores(scores, 1)
+
+    def _strong(self, res: VerificationResult) -> bool:
+        """Whether a confirmed support is enough to stop (``strong_landmark_to_stop``): a landmark
+        at or above the full ``tau_l``, or two landmarks above the spatial threshold; always true
+        with the rule off or once the agent settles for a tentative instance."""
+        if not res.confirmed:
+            return False
+        if not self.vln_config.strong_landmark_to_stop or self.accept_weak:
+            return True
+        strong = bool((res.scores >= self.verifier.config.tau_l).any())
+        return strong or int(res.passed.sum()) >= 2
+
+    def _near_look_around(self, point: NDArray[np.float64]) -> bool:
+        """``revisit_spacing``: whether ``point`` (3,) lies within the spacing of a spot where a
+        look-around was done."""
+        r = self.vln_config.revisit_spacing
+        if r <= 0.0 or not self.look_around_spots:
+            return False
+        spots = np.asarray(self.look_around_spots)
+        return bool((np.linalg.norm((spots - point)[:, [0, 2]], axis=1) <= r).any())
 
     def _landmark_distance(self, k: int, passed: NDArray[np.bool_]) -> float:
         """Summed planar distance from instance ``k`` to its nearest sighting of each landmark in
@@ -308,17 +382,18 @@ class R2FVLNPolicy(R2FPolicy):
         """Known target instances the map's landmark evidence supports and that may still be
         visited, best supported first."""
         lm = self.landmark_map
-        out: list[tuple[tuple[int, float], int]] = []
+        out: list[tuple[tuple[int, float], int, int]] = []
+        by_voxels = self.vln_config.prefer_more_target_voxels
         for k, inst in enumerate(lm.instances):
             if inst.visits >= self.vln_config.max_visits:
                 continue
             if inst.rejected and inst.evidence_at_rejection == lm.version:
                 continue
             res = self._supported(k)
-            if res.confirmed:
-                out.append((self._support_key(k, res), k))
+            if self._strong(res):
+                out.append((self._support_key(k, res), len(inst.points) if by_voxels else 0, k))
         out.sort(reverse=True)
-        return [k for _, k in out]
+        return [k for *_, k in out]
 
     def _better_supported_instance(self, n_passed: int) -> int | None:
         """A known instance other than the current one with more than ``n_passed`` landmarks
@@ -361,6 +436,26 @@ class R2FVLNPolicy(R2FPolicy):
             self.rejected.append(inst.anchor())
             log.debug("instance %d rejected with its neighbour %d", j, k)
 
+    def _abandon_approach_near_look_around(self) -> None:
+        """``revisit_spacing``: an approach that started from a detection without a known instance
+        (a beyond-range estimate) is given up once its measured target lies on a known instance
+        that the map does not support, next to an earlier look-around spot."""
+        point = self.target_point
+        if self.vln_config.revisit_spacing <= 0.0 or point is None or not self.target_measured:
+            return
+        lm = self.landmark_map
+        if not lm.instances or not self.look_around_spots:
+            return
+        d = [float(np.linalg.norm((t.points - point)[:, [0, 2]], axis=1).min()) for t in lm.instances]
+        k = int(np.argmin(d))
+        if d[k] > lm.config.instance_radius or self._supported(k).confirmed:
+            return
+        if not self._near_look_around(lm.instances[k].centroid):
+            return
+        log.debug("approach to instance %d given up: next to an earlier look-around", k)
+        self.current_instance = k
+        self.reject_candidate(point)
+
     def _approach_supported_instance(self) -> bool:
         """While exploring: approach a known instance the map now supports (a retry of a rejected
         one when new landmark evidence arrived, or one seen but never approached)."""
@@ -380,11 +475,24 @@ class R2FVLNPolicy(R2FPolicy):
         self._checked_version = self.landmark_map.version
         k = self.current_instance
         assert k is not None
-        if self._supported(k).confirmed:
+        if self._strong(self._supported(k)):
             return
         ranked = self._rank_instances()
         if ranked and ranked[0] != k:
             self._begin_instance_approach(ranked[0], "supported while approaching another")
+
+    def _select_goal(self, obs: Observation, world: WorldModel) -> Action:
+        action = super()._select_goal(obs, world)
+        if action is not Action.STOP or not self._spatial or self.accept_weak:
+            return action
+        # Nothing left to explore: settle for the best tentative instance (strong_landmark_to_stop).
+        tentative = [k for k, inst in enumerate(self.landmark_map.instances) if inst.tentative]
+        if not tentative:
+            return action
+        self.accept_weak = True
+        best = max(tentative, key=lambda k: self._support_key(k, self._supported(k)))
+        self._begin_instance_approach(best, "the best tentative instance, no frontier left")
+        return self._approach(obs, world)
 
     def _begin_instance_approach(self, k: int, why: str) -> None:
         inst = self.landmark_map.instances[k]
@@ -398,6 +506,7 @@ class R2FVLNPolicy(R2FPolicy):
             inst.rejected = False
         inst.visits += 1
         self.current_instance = k
+        self.inspecting = False
         self.looked_around = False
         self.verified_here = False
         log.debug("approach instance %d (%s), visit %d", k, why, inst.visits)
@@ -408,6 +517,8 @@ class R2FVLNPolicy(R2FPolicy):
         """Spatial verification: refine the approach target only from detections on the
         instance being approached (another instance of the category in view must not pull the
         target away from the one whose landmarks were checked)."""
+        if self.inspecting:
+            return  # walking to a landmark, not to the target
         if self._spatial and self.current_instance is not None:
             inst = self.landmark_map.instances[self.current_instance]
             p = det.estimated_point()
@@ -417,6 +528,12 @@ class R2FVLNPolicy(R2FPolicy):
         super()._refine_target(det)
 
     def reject_candidate(self, point: NDArray[np.float64]) -> None:
+        if self.inspecting and self.current_instance is not None:
+            # The landmark could not be reached: set the instance aside, not the landmark's place.
+            self.inspecting = False
+            inst = self.landmark_map.instances[self.current_instance]
+            inst.tentative = True
+            point = inst.anchor()
         if self._spatial:
             k = self.current_instance
             if k is None:
@@ -449,6 +566,17 @@ class R2FVLNPolicy(R2FPolicy):
             ranked = self._rank_instances()
             if ranked and ranked[0] != k:
                 self._begin_instance_approach(ranked[0], "better supported than the detection")
+                return
+            if (
+                k is not None
+                and self._near_look_around(self.landmark_map.instances[k].centroid)
+                and not self._supported(k).confirmed
+            ):
+                # Its surroundings were looked at from close by and hold no landmark.
+                inst = self.landmark_map.instances[k]
+                inst.rejected = True
+                inst.evidence_at_rejection = self.landmark_map.version
+                log.debug("instance %d not approached: next to an earlier look-around", k)
                 return
             if k is not None:
                 self._begin_instance_approach(k, "detected")
@@ -485,6 +613,8 @@ class R2FVLNPolicy(R2FPolicy):
         ):
             return super().at_target(obs, world, reason)
         assert self.target_point is not None
+        if self.inspecting:
+            return self._end_inspection(obs, world)
         self.stop_reason_pending = reason
         if self._spatial:
             # Verify the instance the agent actually stands at (the approach target follows the
@@ -493,11 +623,48 @@ class R2FVLNPolicy(R2FPolicy):
             if k != self.current_instance:
                 self.current_instance = k
                 self.landmark_map.instances[k].visits += 1
-            if self._supported(self.current_instance).confirmed and not self._too_few_target_voxels():
+            if self._strong(self._supported(self.current_instance)) and not self._too_few_target_voxels():
                 # The map already holds the evidence: no sweep needed.
                 return self._finish_verification(obs, world, self.target_point)
         self._begin_verification(self.target_point, keep_evidence=True)
         return self._verify(obs, world)
+
+    def _begin_inspection(self, result: VerificationResult) -> bool:
+        """``inspect_weak_landmarks``: start walking to the best weak landmark sighting around the
+        current instance (once per instance); whether it started."""
+        k = self.current_instance
+        if not self.vln_config.inspect_weak_landmarks or k is None:
+            return False
+        inst = self.landmark_map.instances[k]
+        if inst.inspected:
+            return False
+        inst.inspected = True
+        lm = self.landmark_map
+        best: tuple[float, NDArray[np.float64]] | None = None
+        for i in np.flatnonzero(result.passed).tolist():
+            p = lm.landmarks[i].best_point_near(inst.centroid[None, :], lm.config.relation_radius)
+            if p is not None and (best is None or result.scores[i] > best[0]):
+                best = (float(result.scores[i]), p)
+        if best is None:
+            return False
+        log.debug("instance %d: weak support, a closer look at the landmark at %s", k, best[1])
+        self.inspecting = True
+        self.begin_approach(best[1], True)
+        return True
+
+    def _end_inspection(self, obs: Observation, world: WorldModel) -> Action:
+        """Back from a closer look at a weak landmark: to the instance if its support is strong
+        now, else it is set aside as tentative."""
+        self.inspecting = False
+        k = self.current_instance
+        assert k is not None
+        inst = self.landmark_map.instances[k]
+        if self._strong(self._supported(k)):
+            self._begin_instance_approach(k, "its landmark confirmed from close by")
+            return self._approach(obs, world)
+        inst.tentative = True
+        self.reject_candidate(inst.anchor())
+        return self._select_goal(obs, world)
 
     def _begin_verification(self, point: NDArray[np.float64], keep_evidence: bool = False) -> None:
         self.queue.clear()
@@ -515,18 +682,30 @@ class R2FVLNPolicy(R2FPolicy):
         return self._finish_verification(obs, world, self.candidate)
 
     def _finish_verification(self, obs: Observation, world: WorldModel, point: NDArray[np.float64]) -> Action:
+        weak = False
         if self._spatial:
             assert self.current_instance is not None
             result = self._supported(self.current_instance)
-            if not result.confirmed and not self.looked_around and self.vln_config.look_around_turns > 0:
+            weak = result.confirmed and not self._strong(result)
+            if (
+                (not result.confirmed or weak)
+                and not self.looked_around
+                and self.vln_config.look_around_turns > 0
+                and not self._near_look_around(obs.agent_position)
+            ):
                 # Look closer before rejecting: small landmarks show up only from nearby.
                 self.looked_around = True
+                self.look_around_spots.append(np.array(obs.agent_position, dtype=np.float64))
                 self.candidate = point
                 self.mode = Mode.VERIFY
                 self.sweep = deque([Action.TURN_LEFT] * self.vln_config.look_around_turns)
                 return self.sweep.popleft()
         else:
             result = self.verifier.decide()
+        if weak:
+            result = dataclasses.replace(
+                result, confirmed=False, reason=result.reason + ", only weak support: tentative"
+            )
         if self._spatial and result.confirmed and self._too_few_target_voxels():
             result = dataclasses.replace(
                 result, confirmed=False, reason=result.reason + ", too few target voxels"
@@ -535,8 +714,16 @@ class R2FVLNPolicy(R2FPolicy):
         log.debug("verification at %s: %s", point, result.reason)
         self.candidate = None
         world.detector.reset()
+        if weak and self._begin_inspection(result):
+            self.verifications.append(result)
+            self.candidate = None
+            world.detector.reset()
+            return self._approach(obs, world)
         if not result.confirmed:
-            if self._spatial:
+            if weak:
+                assert self.current_instance is not None
+                self.landmark_map.instances[self.current_instance].tentative = True
+            elif self._spatial:
                 self._reject_unsupported_neighbours()
             self.reject_candidate(point)
             return self._select_goal(obs, world)
