@@ -129,7 +129,7 @@ class VLNConfig:
     tuning split: the wrong stops with no target instance near them were at instances of 1-3
     voxels. 0 turns it off. With 5 (with rules exclude/prefer, whole tuning split): wrong stops 34
     -> 21 but step-budget runs 48 -> 60, SR +0.7 points [-4.2, +5.6] (benchmarks/RESULTS.md)."""
-    strong_landmark_to_stop: bool = False
+    strong_landmark_to_stop: bool = True
     """Spatial verification: stop at a confirmed instance only when its support is *strong*: at
     least one landmark at or above the full ``tau_l`` (not only the spatial threshold
     ``spatial_tau_l_scale * tau_l``), or at least two landmarks above the spatial threshold. An
@@ -142,8 +142,11 @@ class VLNConfig:
     variants reach tau_l on the landmark's own label ("plant" ~ "house plant" 0.726). Measured
     with ``revisit_spacing`` 1.5 on the whole tuning split (benchmarks/RESULTS.md, session 6):
     false-positive stops 15 -> 8 of 142, SR +3.5 points [+0.0, +7.7]; the cost: a true landmark
-    seen only blended (19-1) is set aside (``inspect_weak_landmarks`` is for that)."""
-    prefer_more_target_voxels: bool = False
+    seen only blended (19-1) is set aside (``inspect_weak_landmarks`` is for that). On by default
+    with the three rules below (together, whole tuning split: SR 0.451 -> 0.500, +4.9 points
+    [+0.7, +9.9], false-positive stops 15 -> 9, -4.2 points [-8.5, -0.7]); False and the others
+    off (``revisit_spacing`` 0) give the earlier verification."""
+    prefer_more_target_voxels: bool = True
     """Spatial verification: among instances the landmark map supports equally (the same ranking
     key), the one with more target voxels goes first (without it, the most recently seen one):
     an instance of 1-3 voxels is mostly a patch that only resembles the target (a blend at an
@@ -151,7 +154,7 @@ class VLNConfig:
     split 13-1: "the bed near the house plant", a 2-voxel "bed" 1.4 m from the plant ranked
     before the 40-voxel bed 0.2 m from it). Measured only with ``inspect_weak_landmarks`` (see
     there); 13-1 itself is still lost (the tiny instance was the only supported one then)."""
-    inspect_weak_landmarks: bool = False
+    inspect_weak_landmarks: bool = True
     """With ``strong_landmark_to_stop``: before an instance with only weak support is set aside,
     the agent walks to its best weak landmark sighting (a look from closer: a small object blended
     into a patch at a distance is a patch of its own up close, scoring its own label) and then
@@ -161,7 +164,7 @@ class VLNConfig:
     ``prefer_more_target_voxels`` on top of the two rules above (whole tuning split, benchmarks/
     RESULTS.md session 6): SR +1.4 points [+0.0, +3.5] over them, 2 wins, no loss (19-1 itself
     still lost)."""
-    revisit_spacing: float = 0.0
+    revisit_spacing: float = 1.5
     """Spatial verification, step economy (m): no look-around within this planar distance of a
     spot where one was already done (it would see the same surroundings), and a detected
     instance that the map does not support and whose centroid lies within this distance of such a

@@ -337,7 +337,7 @@ def test_weak_support_is_set_aside_until_nothing_is_left_to_explore(
     tau_l (a look-alike) next to a bed. Without ``strong_landmark_to_stop`` the map confirms the
     bed at once; with it, the agent sweeps and looks around, sets the bed aside as tentative,
     explores on, and settles for it only when no frontier is left."""
-    vln = VLNConfig(strong_landmark_to_stop=strong)
+    vln = VLNConfig(strong_landmark_to_stop=strong, inspect_weak_landmarks=False)
     cfg = PolicyConfig(initial_spin=False, no_goal_turns=0)
     policy = R2FVLNPolicy(StraightLinePlanner(), encoder, cfg, vln_config=vln)
     policy.reset(understand_query("the bed near the lamp", instruction=True))
