@@ -44,7 +44,10 @@ def _load_old(old_tree: Path, rel: str, name: str, replace: dict[str, str] | Non
     path = old_tree / rel
     if not path.is_file():
         raise SystemExit(f"--old-tree: {path} does not exist")
-    src = path.read_text()
+    # The old kernels compile afresh: numba's on-disk cache would file them in the old tree's
+    # __pycache__ under this private module name, and a later normal run of that tree would
+    # then fail to import them (ModuleNotFoundError: _old_r2f_...).
+    src = path.read_text().replace("cache=True", "cache=False")
     for a, b in (replace or {}).items():
         if a not in src:
             raise SystemExit(f"--old-tree: {rel} has no line {a!r} to redirect")
