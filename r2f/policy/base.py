@@ -476,6 +476,10 @@ class FrontierNavigationPolicy(abc.ABC):
         if det is None or self.mode in (Mode.DONE, Mode.VERIFY):
             return
         point = det.estimated_point()
+        if self.config.target.map_footprint:
+            # The target estimate grows the object's footprint from the own map.
+            self.target.occupied_at = world.occupied_at
+            self.target.floor_y = world.floor_y
         if self.mode is Mode.APPROACH:
             if det.hit:
                 self._refine_target(det)

@@ -176,6 +176,10 @@ class WorldModel:
         """Semantic Ray Frontier scores of the current regions for the episode's query."""
         return self.ray_frontiers.scores(self.query_embedding, self.canonical_embedding)
 
+    def occupied_at(self, points: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Whether the occupancy map holds an occupied voxel at each world point (N, 3): (N,)."""
+        return np.asarray(self.occupancy.classify(points) == VoxelClass.OCCUPIED)
+
     def region_ids(self) -> NDArray[np.int64]:
         """Ids (M,) of the current valid frontier regions."""
         return self.regions.ids()

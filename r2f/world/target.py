@@ -11,17 +11,22 @@ category (the next dining chair) does not stretch the estimate.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from r2f.world.detector import Detection
 
-__all__ = ["TargetConfig", "TargetEstimate", "connected_blob", "square_footprint_centre"]
+__all__ = ["TargetConfig", "TargetEstimate", "connected_blob", "map_footprint", "square_footprint_centre"]
+
+OccupiedAt = Callable[[NDArray[np.float64]], NDArray[np.bool_]]
+"""World points (N, 3) -> (N,) whether the own map holds an occupied voxel there."""
 
 
 @dataclass
@@ -58,6 +63,20 @@ class TargetConfig:
     the latest measured argmax patch anchors the target, whatever its score. 0.5: halfway,
     so a half-covered patch never outranks a fully covered one; on dev_tune it fixed the one
     wrong-place stop that ``DetectorConfig.min_valid_fraction`` 0.5 left (266 of 267 ties)."""
+    map_footprint: bool = False
+    """Grow the target's extent with the own occupancy map: occupied voxels at the target points'
+    heights (above ``footprint_min_height`` over the floor) joined to the cells of the target
+    blob, in columns with nothing occupied up to ``footprint_clear_above`` over the blob's top
+    (so a wall or wardrobe beside the object is not joined), within ``cluster_radius`` of the
+    anchor. The detector's target points miss the far half of a bed's top (seen at a grazing
+    angle, in patches below tau_g), while the map has it: tuning split 3-0, 56-0, 62-2, occupied
+    voxels over the whole box against target points over its near 60%."""
+    footprint_min_height: float = 0.2
+    """Voxels this far (m) or less above the floor are not part of a grown footprint (floor
+    voxels would join everything)."""
+    footprint_clear_above: float = 0.8
+    """A column is joined to a grown footprint only when nothing is occupied from 0.2 m to this
+    far (m) above the target blob's top."""
     square_footprint_prior: bool = True
     """Estimate the part of the object hidden behind its visible face: seen from the camera, the
     object is assumed at least as deep as its visible extent is wide (a square footprint), so
@@ -106,6 +125,10 @@ class TargetEstimate:
 
     def __init__(self, config: TargetConfig | None = None) -> None:
         self.config = config or TargetConfig()
+        self.occupied_at: OccupiedAt | None = None
+        """The own map's occupancy lookup (set by the policy) for :attr:`TargetConfig.map_footprint`."""
+        self.floor_y = 0.0
+        """The floor height (m) under the target, with ``occupied_at``."""
         self.clear()
 
     def clear(self) -> None:
@@ -185,6 +208,14 @@ class TargetEstimate:
         # median would sit on the near side of a bed or sofa; the robust extent is centred.
         q = cfg.extent_percentile
         lo, hi = np.percentile(near, [q, 100.0 - q], axis=0)
+        if cfg.map_footprint and self.occupied_at is not None:
+            cells = map_footprint(
+                near, anchor, self.occupied_at, cfg.cell, cfg.cluster_radius, self.floor_y,
+                cfg.footprint_min_height, cfg.footprint_clear_above,
+            )  # fmt: skip
+            if len(cells):
+                lo[[0, 2]] = np.minimum(lo[[0, 2]], cells.min(axis=0))
+                hi[[0, 2]] = np.maximum(hi[[0, 2]], cells.max(axis=0))
         self.point = (lo + hi) / 2.0
         self.hidden_centre = (
             square_footprint_centre(near, det.camera_position, q) if cfg.square_footprint_prior else None
@@ -220,3 +251,63 @@ def square_footprint_centre(
         return None
     centre_xz = u * ((along_lo + along_hi) / 2.0 + hidden / 2.0) + v * (across_lo + across_hi) / 2.0
     return np.array([centre_xz[0], float(np.median(p[:, 1])), centre_xz[1]])
+
+
+def _occupied_columns(
+    gx: NDArray[np.float64], gz: NDArray[np.float64], heights: NDArray[np.float64], occupied_at: OccupiedAt
+) -> NDArray[np.bool_]:
+    """Whether each grid column (gx, gz: (m, m)) has an occupied voxel at one of ``heights`` (h,)."""
+    if len(heights) == 0:
+        return np.zeros(gx.shape, dtype=bool)
+    q = np.empty((gx.size, len(heights), 3))
+    q[:, :, 0] = gx.reshape(-1, 1)
+    q[:, :, 1] = heights[None, :]
+    q[:, :, 2] = gz.reshape(-1, 1)
+    hit = np.asarray(occupied_at(q.reshape(-1, 3)), dtype=bool).reshape(gx.size, len(heights))
+    return np.asarray(hit.any(axis=1), dtype=bool).reshape(gx.shape)
+
+
+def map_footprint(
+    points: NDArray[np.float64],
+    anchor: NDArray[np.float64],
+    occupied_at: OccupiedAt,
+    cell: float,
+    radius: float,
+    floor_y: float,
+    min_height: float,
+    clear_above: float,
+) -> NDArray[np.float64]:
+    """Planar cell centres (K, 2) (x, z) of the object whose visible points are ``points`` (N, 3),
+    grown with the own map (:attr:`TargetConfig.map_footprint`).
+
+    On a ``cell`` grid within ``radius`` of ``anchor`` (3,): a cell is *solid* when some voxel at
+    the points' heights (their 2nd to 98th percentile, from ``floor_y + min_height``) is occupied
+    and none from 0.2 m to ``clear_above`` above their top is; the footprint is the solid cells
+    8-connected to the cells that hold points. Empty when no cell holds a point.
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(p) == 0:
+        return np.zeros((0, 2))
+    y_lo, y_hi = np.percentile(p[:, 1], [2.0, 98.0])
+    y_lo = max(float(y_lo), floor_y + min_height)
+    if y_hi < y_lo:
+        return np.zeros((0, 2))
+    n = math.ceil(radius / cell)
+    offsets = (np.arange(-n, n + 1) * cell).astype(np.float64)
+    a = np.asarray(anchor, dtype=np.float64).reshape(3)
+    gx, gz = np.meshgrid(a[0] + offsets, a[2] + offsets, indexing="ij")  # (m, m)
+    band = np.arange(y_lo, y_hi + 1e-9, cell)
+    above = np.arange(y_hi + 0.2, y_hi + clear_above + 1e-9, cell)
+
+    inside = np.hypot(gx - a[0], gz - a[2]) <= radius
+    solid = _occupied_columns(gx, gz, band, occupied_at) & ~_occupied_columns(gx, gz, above, occupied_at)
+    solid &= inside
+    ij = np.round((p[:, [0, 2]] - a[[0, 2]]) / cell).astype(np.int64) + n
+    ok = np.all((ij >= 0) & (ij <= 2 * n), axis=1)
+    seeds = np.zeros(gx.shape, dtype=bool)
+    seeds[ij[ok, 0], ij[ok, 1]] = True
+    if not seeds.any():
+        return np.zeros((0, 2))
+    labels, _ = ndimage.label(solid | seeds, structure=np.ones((3, 3), dtype=bool))
+    keep = np.isin(labels, np.unique(labels[seeds]))
+    return np.stack([gx[keep], gz[keep]], axis=1)
