@@ -70,7 +70,10 @@ class TargetConfig:
     (so a wall or wardrobe beside the object is not joined), within ``cluster_radius`` of the
     anchor. The detector's target points miss the far half of a bed's top (seen at a grazing
     angle, in patches below tau_g), while the map has it: tuning split 3-0, 56-0, 62-2, occupied
-    voxels over the whole box against target points over its near 60%."""
+    voxels over the whole box against target points over its near 60%. Off: on the whole tuning
+    split it fixed three too-far bed stops and made three others, SR +0.4 points [-1.9, +2.6],
+    but SPL -1.6 [-2.9, -0.3] with losses in every category (96 losses, 38 wins: the grown
+    extent moves the approach target of chairs, sofas, toilets and screens too; not traced)."""
     footprint_min_height: float = 0.2
     """Voxels this far (m) or less above the floor are not part of a grown footprint (floor
     voxels would join everything)."""
