@@ -1,4 +1,4 @@
-"""Geometry helpers: agent/camera poses, quaternions, pixel rays, direction bins.
+"""Geometry helpers: agent/camera poses, quaternions, pixel rays, direction bins, path lengths.
 
 All functions follow the conventions documented in :mod:`r2f.types`.
 """
@@ -117,3 +117,12 @@ def bin_center_direction(index: int, bin_deg: float) -> NDArray[np.float64]:
     phi = min((ip + 0.5) * step, math.pi)
     s = math.sin(phi)
     return np.array([s * math.cos(theta), math.cos(phi), s * math.sin(theta)])
+
+
+def planar_path_length(positions: ArrayLike) -> float:
+    """Sum of planar (XZ) displacements (m) between consecutive ``positions`` (T, 3)."""
+    p = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    if len(p) < 2:
+        return 0.0
+    d = np.diff(p[:, [0, 2]], axis=0)
+    return float(np.sum(np.hypot(d[:, 0], d[:, 1])))

@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from r2f.eval.outcomes import OutcomeConfig
+from r2f.geometry import planar_path_length as path_length
 from r2f.types import Action, Episode, Goal
 
 __all__ = [
@@ -231,15 +232,6 @@ def geodesic_distance_to_points(sim: NavigationOracle, position: ArrayLike, poin
     if len(pts) == 0:
         return math.inf
     return float(sim.geodesic_distance(np.asarray(position, dtype=np.float64), pts))
-
-
-def path_length(positions: ArrayLike) -> float:
-    """Sum of planar (XZ) displacements (m) between consecutive ``positions`` (T, 3)."""
-    p = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
-    if len(p) < 2:
-        return 0.0
-    d = np.diff(p[:, [0, 2]], axis=0)
-    return float(np.sum(np.hypot(d[:, 0], d[:, 1])))
 
 
 def is_success(

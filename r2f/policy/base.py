@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from r2f.geometry import planar_path_length
 from r2f.language.query import TargetQuery
 from r2f.planning.backends import PlannerBackend
 from r2f.planning.config import ControllerConfig
@@ -40,12 +41,6 @@ from r2f.world.frontier_validity import connected_floor_frontiers, connected_to_
 from r2f.world.target import TargetEstimate
 
 log = logging.getLogger(__name__)
-
-
-def _planar_length(path: NDArray[np.float64]) -> float:
-    """Planar (XZ) length (m) of a waypoint polyline (N, 3)."""
-    d = np.diff(path[:, [0, 2]], axis=0)
-    return float(np.hypot(d[:, 0], d[:, 1]).sum())
 
 
 class Mode(enum.Enum):
@@ -606,7 +601,7 @@ class FrontierNavigationPolicy(abc.ABC):
                 self.reject_candidate(self.target_point)
                 return self._select_goal(obs, world)
             self.controller.set_path(self.path)
-            length = _planar_length(self.path)
+            length = planar_path_length(self.path)
             self._path_lengths = (length if self._path_lengths is None else self._path_lengths[0], length)
         action = self.controller.act(obs.agent_position, obs.agent_yaw)
         if self.controller.arrived and not self.precise_approach and self.target_measured:

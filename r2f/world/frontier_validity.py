@@ -152,7 +152,7 @@ def _agent_component(
     nx, nz = free.shape
     a = np.asarray(agent_position, dtype=np.float64).reshape(3)[[0, 2]]
     r_cells = int(np.ceil(agent_radius / resolution)) + 1
-    ca = np.floor((a - origin) / resolution).astype(np.int64)
+    ca = _grid_cells(a, origin, resolution, free.shape)[0]
     i0, i1 = max(ca[0] - r_cells, 0), min(ca[0] + r_cells + 1, nx)
     j0, j1 = max(ca[1] - r_cells, 0), min(ca[1] + r_cells + 1, nz)
     if i0 < i1 and j0 < j1:
