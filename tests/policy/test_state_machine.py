@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -142,12 +143,23 @@ class Kinematics:
             self.yaw = wrap_angle(self.yaw - math.radians(15))
 
 
-def run(policy: Any, world: FakeWorld, kin: Kinematics, steps: int) -> list[Action]:
+def run(
+    policy: Any,
+    world: FakeWorld,
+    kin: Kinematics,
+    steps: int,
+    until_rejected: bool = False,
+    detection: Callable[[int], FakeDetection] | None = None,
+) -> list[Action]:
+    """Act until STOP (or, ``until_rejected``, the first rejected candidate) or ``steps``
+    actions; ``detection(step)`` gives the world's detection before each step."""
     actions = []
-    for _ in range(steps):
+    for step in range(steps):
+        if detection is not None:
+            world.detection = detection(step)
         a = policy.act(kin.obs(), world)
         actions.append(a)
-        if a is Action.STOP:
+        if a is Action.STOP or (until_rejected and policy.rejected):
             break
         kin.apply(a)
     return actions
@@ -533,16 +545,13 @@ def test_approach_cap_from_the_first_depth_measurement(from_measurement: bool) -
     policy = R2FPolicy(StraightLinePlanner(), cfg)
     policy.reset(TargetQuery("toilet", ("toilet",)))
     kin = Kinematics()
-    actions = []
-    for step in range(60):
-        world.detection = FakeDetection(
+
+    def beyond_range_first(step: int) -> FakeDetection:
+        return FakeDetection(
             score=0.9, fired=True, hit=True, depth_valid=step >= 15, point=target, target_points=target[None]
         )
-        a = policy.act(kin.obs(), world)
-        actions.append(a)
-        if a is Action.STOP or policy.rejected:
-            break
-        kin.apply(a)
+
+    actions = run(policy, world, kin, 60, until_rejected=True, detection=beyond_range_first)
     gap = float(np.linalg.norm((kin.position - target)[[0, 2]]))
     if from_measurement:
         assert actions[-1] is Action.STOP and policy.trace.stop_reason.startswith("target reached")
@@ -584,13 +593,7 @@ def test_approach_cap_counts_only_steps_that_gained_no_path(counts_progress: boo
     policy.reset(TargetQuery("sofa", ("sofa",)))
     world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=target, target_points=target[None])
     kin = Kinematics()
-    actions = []
-    for _ in range(120):
-        a = policy.act(kin.obs(), world)
-        actions.append(a)
-        if a is Action.STOP or policy.rejected:
-            break
-        kin.apply(a)
+    actions = run(policy, world, kin, 120, until_rejected=True)
     if counts_progress:
         assert actions[-1] is Action.STOP and policy.trace.stop_reason.startswith("target reached")
         assert len(actions) > 50 and not policy.rejected

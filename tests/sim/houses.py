@@ -1,9 +1,13 @@
-"""Small hand-made ProcTHOR-schema houses for the simulator tests."""
+"""Small hand-made ProcTHOR-schema houses and bare meshes for the simulator tests."""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
+
+import numpy as np
+
+from r2f.scene.model import MeshBuilder, Scene
 
 SHARED_HOUSES = (
     Path(__file__).resolve().parents[2]
@@ -128,3 +132,20 @@ def obj(
     if children:
         o["children"] = children
     return o
+
+
+def mesh_scene(builder: MeshBuilder, name: str = "test") -> Scene:
+    """A scene of ``builder``'s triangles alone (no objects, rooms or walls), every id a "Thing"."""
+    v, t, s, c = builder.build()
+    return Scene(
+        name=name,
+        vertices=v,
+        triangles=t,
+        triangle_semantic=s,
+        triangle_color=c,
+        objects=[],
+        rooms=[],
+        walls=[],
+        openings=[],
+        categories={int(i): "Thing" for i in np.unique(s)},
+    )

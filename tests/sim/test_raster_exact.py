@@ -12,11 +12,12 @@ import sys
 import numpy as np
 import pytest
 
-from r2f.scene.model import MeshBuilder, Scene
+from r2f.scene.model import MeshBuilder
 from r2f.sim import rasterizer as R
 from r2f.sim.config import RenderConfig
 from r2f.sim.rasterizer import Rasterizer, _fill_polygon, _off_screen_sideways, _write_frame, pack_rgb
 from r2f.sim.renderer import Renderer
+from tests.sim.houses import mesh_scene
 
 H, W, TOL = 48, 64, 1e-6
 
@@ -124,22 +125,6 @@ def test_random_polygons_around_the_borders_fill_the_same_pixels_culled_or_not()
 # ----------------------------------------------------------------------------- whole frames
 
 
-def _scene(builder: MeshBuilder) -> Scene:
-    v, t, s, c = builder.build()
-    return Scene(
-        name="cull",
-        vertices=v,
-        triangles=t,
-        triangle_semantic=s,
-        triangle_color=c,
-        objects=[],
-        rooms=[],
-        walls=[],
-        openings=[],
-        categories={int(i): "Thing" for i in np.unique(s)},
-    )
-
-
 def _cam_point(u: float, v: float, z: float, r: Renderer) -> list[float]:
     """The camera-frame (= world, identity pose) point at depth ``z`` on pixel ``(u, v)``'s ray."""
     k = r.intrinsics
@@ -149,7 +134,7 @@ def _cam_point(u: float, v: float, z: float, r: Renderer) -> list[float]:
 @pytest.mark.parametrize(("width", "height"), [(64, 48), (61, 47)])
 def test_constructed_triangles_beside_behind_and_across_the_image(width: int, height: int) -> None:
     cfg = RenderConfig(width=width, height=height, r_max=6.0)
-    probe = Renderer(_scene(MeshBuilder()), cfg)
+    probe = Renderer(mesh_scene(MeshBuilder(), "cull"), cfg)
     w, h = width, height
     tris = [
         [(-40, 5, 2.0), (-3, 20, 2.5), (-15, 40, 3.0)],  # fully left
@@ -171,7 +156,7 @@ def test_constructed_triangles_beside_behind_and_across_the_image(width: int, he
     b.add([[-1, -1, -2], [1, -1, -2], [0, 1, -3]], [[0, 1, 2]], 20, (1, 2, 3))
     b.add([[-3.0, -0.2, -1.0], [-2.0, 0.3, 1.0], [-2.5, 0.5, 0.5]], [[0, 1, 2]], 21, (4, 5, 6))
     b.add([[2.0, -0.5, -1.0], [2.5, 0.5, 1.5], [0.2, 0.1, 1.0]], [[0, 1, 2]], 22, (7, 8, 9))
-    scene = _scene(b)
+    scene = mesh_scene(b, "cull")
     r = Renderer(scene, cfg)._rasterizer
     assert r is not None
     unculled = Rasterizer(
@@ -243,7 +228,7 @@ def test_final_write_matches_a_numpy_lookup_and_clears_the_z_buffer(
 def test_scratch_is_cleared_after_every_frame_and_after_a_failed_one(monkeypatch: pytest.MonkeyPatch) -> None:
     b = MeshBuilder()
     b.add([[-1, -1, 2], [1, -1, 2], [0, 1, 2]], [[0, 1, 2]], 3, (9, 9, 9))
-    r = Renderer(_scene(b), RenderConfig(width=32, height=24))._rasterizer
+    r = Renderer(mesh_scene(b, "cull"), RenderConfig(width=32, height=24))._rasterizer
     assert r is not None
     first = r.render(np.eye(4))
     assert (first[2] == 3).any()

@@ -23,29 +23,13 @@ from r2f.scene.procthor import load_scene
 from r2f.sim.config import RENDER_BACKENDS, RenderConfig
 from r2f.sim.navigation import NavGrid
 from r2f.sim.renderer import Frame, Renderer
-from tests.sim.houses import SHARED_HOUSES
+from tests.sim.houses import SHARED_HOUSES, mesh_scene
 
 W, H = 320, 240
 """Test resolution: big enough for thin furniture edges, small enough for a fast ray-cast reference."""
 
 
 # ----------------------------------------------------------------------------- helpers
-
-
-def _mesh_scene(builder: MeshBuilder, name: str = "test") -> Scene:
-    v, t, s, c = builder.build()
-    return Scene(
-        name=name,
-        vertices=v,
-        triangles=t,
-        triangle_semantic=s,
-        triangle_color=c,
-        objects=[],
-        rooms=[],
-        walls=[],
-        openings=[],
-        categories={int(i): "Thing" for i in np.unique(s)},
-    )
 
 
 def _pair(scene: Scene, cfg: RenderConfig) -> tuple[Renderer, Renderer]:
@@ -183,7 +167,7 @@ def test_quad_facing_the_camera_has_its_analytic_depth_and_footprint() -> None:
         7,
         (100, 150, 200),
     )
-    raster, raycast = _pair(_mesh_scene(b), cfg)
+    raster, raycast = _pair(mesh_scene(b), cfg)
     f = raster.render(np.eye(4))
     rays = pixel_rays_camera(raster.intrinsics).astype(np.float64)
     x, y = rays[..., 0] * z, rays[..., 1] * z
@@ -212,7 +196,7 @@ def test_slanted_plane_depth_is_perspective_correct() -> None:
         3,
         (90, 90, 90),
     )
-    raster, raycast = _pair(_mesh_scene(b), cfg)
+    raster, raycast = _pair(mesh_scene(b), cfg)
     f = raster.render(np.eye(4))
     rays = pixel_rays_camera(raster.intrinsics).astype(np.float64)
     expected = 2.0 / (1.0 - 0.8 * rays[..., 0])
@@ -232,7 +216,7 @@ def test_geometry_straddling_the_camera_plane_is_clipped(yaw: float) -> None:
     b.add(
         [[0.3, 0, -5], [0.3, 0, 5], [0.3, 2.5, 5], [0.3, 2.5, -5]], [[0, 1, 2], [0, 2, 3]], 2, (200, 80, 80)
     )
-    scene = _mesh_scene(b)
+    scene = mesh_scene(b)
     raster, raycast = _pair(scene, cfg)
     pose = camera_pose([0.0, 0.0, 0.0], yaw, 1.25)
     f, g = raster.render(pose), raycast.render(pose)
@@ -262,7 +246,7 @@ def test_triangle_with_vertices_behind_the_camera() -> None:
     ):
         b = MeshBuilder()
         b.add(tri, [[0, 1, 2]], 5, (10, 200, 10))
-        raster, raycast = _pair(_mesh_scene(b), cfg)
+        raster, raycast = _pair(mesh_scene(b), cfg)
         f, g = raster.render(np.eye(4)), raycast.render(np.eye(4))
         assert (f.semantic == 5).mean() > 0.05
         _assert_agree(f, g, cfg, "behind")
@@ -285,7 +269,7 @@ def test_a_finely_split_wall_has_no_cracks() -> None:
     tris = np.concatenate([np.stack([a, b_, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
     mb = MeshBuilder()
     mb.add(v, tris, 9, (50, 60, 70))
-    raster, raycast = _pair(_mesh_scene(mb), cfg)
+    raster, raycast = _pair(mesh_scene(mb), cfg)
     f = raster.render(np.eye(4))
     assert (f.semantic == 9).all() and np.isfinite(f.depth).all()
     _assert_agree(f, raycast.render(np.eye(4)), cfg, "split wall")
@@ -295,7 +279,7 @@ def test_empty_scene_and_geometry_behind_the_camera_give_sky() -> None:
     cfg = RenderConfig(width=40, height=30)
     behind = MeshBuilder()
     behind.add([[-1, -1, -2], [1, -1, -2], [0, 1, -2]], [[0, 1, 2]], 4, (1, 2, 3))
-    for scene in (_mesh_scene(MeshBuilder(), "empty"), _mesh_scene(behind, "behind")):
+    for scene in (mesh_scene(MeshBuilder(), "empty"), mesh_scene(behind, "behind")):
         for backend in RENDER_BACKENDS:
             f = Renderer(scene, dataclasses.replace(cfg, backend=backend)).render(np.eye(4))
             assert (f.semantic == -1).all() and np.isinf(f.depth).all(), (scene.name, backend)
@@ -308,7 +292,7 @@ def test_r_max_clips_depth_only_and_r_min_writes_nan() -> None:
     b = MeshBuilder()
     b.add([[-3, 1, 1], [3, 1, 1], [3, 1, 9], [-3, 1, 9]], [[0, 1, 2], [0, 2, 3]], 6, (5, 5, 5))
     cfg = RenderConfig(width=64, height=48, r_max=4.0, r_min=2.0)
-    raster, raycast = _pair(_mesh_scene(b), cfg)
+    raster, raycast = _pair(mesh_scene(b), cfg)
     f, g = raster.render(np.eye(4)), raycast.render(np.eye(4))
     hit = f.semantic == 6
     assert np.isinf(f.depth[hit]).any() and np.isnan(f.depth[hit]).any() and np.isfinite(f.depth[hit]).any()
@@ -318,7 +302,7 @@ def test_r_max_clips_depth_only_and_r_min_writes_nan() -> None:
 
 
 def test_backend_is_validated() -> None:
-    scene = _mesh_scene(MeshBuilder())
+    scene = mesh_scene(MeshBuilder())
     with pytest.raises(ValueError, match="'opengl'"):
         Renderer(scene, RenderConfig(backend="opengl"))
     with pytest.raises(ValueError, match="near plane"):
