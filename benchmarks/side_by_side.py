@@ -249,7 +249,10 @@ def _house_raster(ref: str, n_poses: int = 60) -> tuple[list[Any], Any]:
     from r2f.sim.renderer import Renderer
 
     cfg = SimConfig.preset("paper")
-    scene = load_scene(ref, config=cfg.scene)
+    try:
+        scene = load_scene(ref, config=cfg.scene)
+    except (ValueError, OSError) as e:
+        raise SystemExit(f"--raster-house {ref}: {e}") from None
     grid = NavGrid(scene, cfg.nav)
     cells = np.argwhere(grid.components == grid.largest_component)
     rng = np.random.default_rng(0)
@@ -274,6 +277,8 @@ def main(argv: list[str] | None = None) -> None:
     bad = set(what) - {"mapping", "label", "raster"}
     if bad or a.rounds < 1:
         raise SystemExit(f"--what takes mapping,label,raster (got {sorted(bad)}); --rounds >= 1")
+    # The houses first: a bad reference fails before the minutes of the benchmarks.
+    houses = {ref: _house_raster(ref) for ref in a.raster_house} if "raster" in what else {}
     out: dict[str, Any] = {"load_start": os.getloadavg()[0]}
     if "mapping" in what:
         out["mapping"] = bench_mapping(a.old_tree, a.rounds, a.frames, a.parallel)
@@ -283,8 +288,8 @@ def main(argv: list[str] | None = None) -> None:
             out["label"] = bench_label(a.old_tree, a.rounds, sems, enc)
         if "raster" in what:
             out["raster"] = bench_raster(a.old_tree, a.rounds, poses, ren)
-            for ref in a.raster_house:
-                out[f"raster {ref}"] = bench_raster(a.old_tree, a.rounds, *_house_raster(ref))
+            for ref, (house_poses, house_ren) in houses.items():
+                out[f"raster {ref}"] = bench_raster(a.old_tree, a.rounds, house_poses, house_ren)
     out["load_end"] = os.getloadavg()[0]
     if a.json:
         sys.stdout.write(json.dumps(out) + "\n")
