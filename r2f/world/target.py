@@ -87,6 +87,12 @@ class TargetConfig:
     A bed whose top is above the camera shows only its near face; the visible centre then lies
     on that face, ~1.2 m in front of the centre that success counts from. False: no estimate."""
 
+    def __post_init__(self) -> None:
+        for name in ("footprint_min_height", "footprint_clear_above"):
+            value = getattr(self, name)
+            if not value >= 0:
+                raise ValueError(f"TargetConfig.{name} must be >= 0 m, got {value}")
+
 
 def connected_blob(
     points: NDArray[np.float64], seed: NDArray[np.float64], link: float, cell: float

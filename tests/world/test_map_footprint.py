@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from numpy.typing import NDArray
 
 from r2f.mapping.config import OccupancyConfig
@@ -97,3 +98,9 @@ def test_no_points_or_no_lookup_gives_no_footprint() -> None:
         t.refine(det)
         points.append(t.point)
     np.testing.assert_array_equal(points[0], points[1])
+
+
+def test_negative_footprint_heights_are_refused() -> None:
+    for name in ("footprint_min_height", "footprint_clear_above"):
+        with pytest.raises(ValueError, match=name):
+            TargetConfig(**{name: -0.1})
