@@ -130,6 +130,7 @@ class TargetEstimate:
         anchor_score: the detection score of that patch (-inf before one).
         best_score: the highest detection score of this approach (-inf before one).
         cloud: (K, 3) target points seen since the candidate began (at most ``max_points``).
+        blob: (K, 3) the points of ``cloud`` on the anchor's object (the last refinement's blob).
     """
 
     def __init__(self, config: TargetConfig | None = None) -> None:
@@ -149,6 +150,7 @@ class TargetEstimate:
         self.best_score = -math.inf
         self.anchor_score = -math.inf
         self.hidden_centre: NDArray[np.float64] | None = None
+        self.blob: NDArray[np.float64] | None = None
 
     def begin(self, point: NDArray[np.float64], measured: bool) -> None:
         """A new candidate at ``point`` (3,), from depth when ``measured``."""
@@ -157,6 +159,7 @@ class TargetEstimate:
         self.anchor = point if measured else None
         self.cloud = None
         self.hidden_centre = None
+        self.blob = None
         self.best_score = -math.inf
         self.anchor_score = -math.inf
 
@@ -195,6 +198,7 @@ class TargetEstimate:
             self.anchor = None
             self.cloud = None
             self.hidden_centre = None
+            self.blob = None
             self.point = det.estimated_point()
             return
         cfg = self.config
@@ -210,25 +214,49 @@ class TargetEstimate:
         if len(near) and cfg.link_distance > 0:
             # Only the object the anchor is on: neighbouring instances (dining chairs) are other blobs.
             near = connected_blob(near, anchor, cfg.link_distance, cfg.cell)
+        self.blob = near if len(near) else None
         if len(near) == 0:
             self.point = anchor
             return
+        grow = self.occupied_at if cfg.map_footprint else None
+        self.point = self._extent_centre(near, anchor, grow, self.floor_y)
+        self.hidden_centre = (
+            square_footprint_centre(near, det.camera_position, cfg.extent_percentile)
+            if cfg.square_footprint_prior
+            else None
+        )
+
+    def _extent_centre(
+        self,
+        blob: NDArray[np.float64],
+        anchor: NDArray[np.float64],
+        occupied_at: OccupiedAt | None,
+        floor_y: float,
+    ) -> NDArray[np.float64]:
+        """The middle (3,) of the robust extent of ``blob`` (K, 3), grown with the own map's
+        footprint (:func:`map_footprint`) when ``occupied_at`` is given."""
+        cfg = self.config
         # Mid-range of the visible extent: nearer parts of an object cover more patches, so a
         # median would sit on the near side of a bed or sofa; the robust extent is centred.
         q = cfg.extent_percentile
-        lo, hi = np.percentile(near, [q, 100.0 - q], axis=0)
-        if cfg.map_footprint and self.occupied_at is not None:
+        lo, hi = np.percentile(blob, [q, 100.0 - q], axis=0)
+        if occupied_at is not None:
             cells = map_footprint(
-                near, anchor, self.occupied_at, cfg.cell, cfg.cluster_radius, self.floor_y,
+                blob, anchor, occupied_at, cfg.cell, cfg.cluster_radius, floor_y,
                 cfg.footprint_min_height, cfg.footprint_clear_above,
             )  # fmt: skip
             if len(cells):
                 lo[[0, 2]] = np.minimum(lo[[0, 2]], cells.min(axis=0))
                 hi[[0, 2]] = np.maximum(hi[[0, 2]], cells.max(axis=0))
-        self.point = (lo + hi) / 2.0
-        self.hidden_centre = (
-            square_footprint_centre(near, det.camera_position, q) if cfg.square_footprint_prior else None
-        )
+        return np.asarray((lo + hi) / 2.0)
+
+    def footprint_centre(self, occupied_at: OccupiedAt, floor_y: float) -> NDArray[np.float64] | None:
+        """The centre (3,) of the measured target's extent grown with the own map (occupied voxels
+        joined to the target blob, :func:`map_footprint`; ``floor_y`` the floor height, m): the
+        far half of a bed the detector saw only at a grazing angle. None without a measured blob."""
+        if not self.measured or self.blob is None or self.anchor is None:
+            return None
+        return self._extent_centre(self.blob, self.anchor, occupied_at, floor_y)
 
 
 def square_footprint_centre(
