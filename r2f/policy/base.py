@@ -119,6 +119,17 @@ class PolicyTrace:
     because their frontier vanished on the way (then the next goal is chosen afresh)."""
 
 
+@dataclass
+class FinalLeg:
+    """A last leg under way (:class:`r2f.policy.config.FinalLegConfig`): the STOP it postpones."""
+
+    reason: str
+    """Why the approach was about to STOP."""
+    budget: int
+    """Steps allowed for the leg before STOP anyway."""
+    steps: int = 0
+
+
 class FrontierNavigationPolicy(abc.ABC):
     """Shared state machine; subclasses implement :meth:`choose_goal`."""
 
@@ -155,6 +166,8 @@ class FrontierNavigationPolicy(abc.ABC):
         self._path_lengths: tuple[float, float] | None = None
         self.precise_approach = False
         self._approach_point: NDArray[np.float64] | None = None
+        self._final_leg: FinalLeg | None = None
+        self._final_leg_tried = False
         self.rejected: list[NDArray[np.float64]] = []
         self.floor_goals_tried: list[NDArray[np.float64]] = []
         self.reached_goals: list[NDArray[np.float64]] = []
@@ -525,6 +538,8 @@ class FrontierNavigationPolicy(abc.ABC):
         self._path_lengths = None
         self.precise_approach = False
         self._approach_point = None
+        self._final_leg = None
+        self._final_leg_tried = False
         self.path = None
         self.stall.reset()
         self.mode = Mode.APPROACH
@@ -567,9 +582,67 @@ class FrontierNavigationPolicy(abc.ABC):
             spent -= max(0.0, first - latest) / self.controller_config.forward_step
         return spent
 
+    def _stop_at_target(self, obs: Observation, world: WorldModel, reason: str) -> Action:
+        """The approach is about to STOP at a measured target: first the last leg toward the own
+        map's centre of the object when one helps (:class:`r2f.policy.config.FinalLegConfig`,
+        at most once per approach), else :meth:`at_target`."""
+        if self.config.final_leg.enabled and not self._final_leg_tried and self._final_leg_allowed():
+            self._final_leg_tried = True
+            path = self._final_leg_path(obs, world)
+            if path is not None:
+                step = self.controller_config.forward_step
+                budget = math.ceil(planar_path_length(path) / step) + self.config.final_leg.extra_steps
+                self._final_leg = FinalLeg(reason=reason, budget=budget)
+                self.path = path
+                self.controller.set_path(path)
+                self.stall.reset()
+                log.debug("final leg of %d steps: %s", budget, reason)
+                return self._follow_final_leg(obs, world)
+        return self.at_target(obs, world, reason)
+
+    def _final_leg_allowed(self) -> bool:
+        """Whether the current approach ends at the target object (R2F-VLN: not an inspection)."""
+        return True
+
+    def _final_leg_path(self, obs: Observation, world: WorldModel) -> NDArray[np.float64] | None:
+        """The last leg's path (N, 3), or None when the agent is close enough to the object's grown
+        centre, no reachable point is enough nearer it, or the leg would leave the detected part."""
+        cfg = self.config.final_leg
+        centre = self.target.footprint_centre(world.occupied_at, world.floor_y)
+        if centre is None or self.target_point is None:
+            return None
+        here = float(np.linalg.norm((centre - obs.agent_position)[[0, 2]]))
+        if here <= cfg.distance:
+            return None
+        path = self.planner.plan(obs.agent_position, centre, precise=False)
+        if path is None or len(path) == 0:
+            return None
+        end = path[-1]
+        if float(np.linalg.norm((end - centre)[[0, 2]])) > here - cfg.min_gain:
+            return None
+        if float(np.linalg.norm((end - self.target_point)[[0, 2]])) > self.config.accept_distance:
+            return None
+        if planar_path_length(np.vstack([obs.agent_position[None], path])) > cfg.max_path:
+            return None
+        return path
+
+    def _follow_final_leg(self, obs: Observation, world: WorldModel) -> Action:
+        """One step of the last leg; STOP (:meth:`at_target`) at its end, on a stall or past its budget."""
+        leg = self._final_leg
+        assert leg is not None
+        leg.steps += 1
+        if leg.steps > leg.budget or self.stall.update(obs.agent_position):
+            return self.at_target(obs, world, leg.reason + ", last leg cut short")
+        action = self.controller.act(obs.agent_position, obs.agent_yaw)
+        if self.controller.arrived:
+            return self.at_target(obs, world, leg.reason + ", after the last leg")
+        return action
+
     def _approach(self, obs: Observation, world: WorldModel) -> Action:
         assert self.target_point is not None
         self.approach_steps += 1
+        if self._final_leg is not None:
+            return self._follow_final_leg(obs, world)
         replan = self.path is None or self.approach_steps % self.config.replan_every == 0
         if replan:
             self._approach_point = self._approach_goal(obs)
@@ -579,7 +652,7 @@ class FrontierNavigationPolicy(abc.ABC):
         dist = min(goal_dist, float(np.linalg.norm((self.target_point - obs.agent_position)[[0, 2]])))
         if goal_dist <= self.config.stop_distance:
             if self.target_measured:
-                return self.at_target(obs, world, "target reached")
+                return self._stop_at_target(obs, world, "target reached")
             # A beyond-range estimate reached without the target showing up in depth: wrong guess.
             self.reject_candidate(self.target_point)
             return self._select_goal(obs, world)
@@ -590,14 +663,14 @@ class FrontierNavigationPolicy(abc.ABC):
             self.stall.reset()
             self.path = None
             if dist <= self.config.accept_distance and self.target_measured:
-                return self.at_target(obs, world, "target reached (stalled close to it)")
+                return self._stop_at_target(obs, world, "target reached (stalled close to it)")
             self.queue.extend(self.controller_config.recovery_actions)
             return self.queue.popleft()
         if replan:
             self.path = self.planner.plan(obs.agent_position, goal, precise=self.precise_approach)
             if self.path is None:
                 if dist <= self.config.accept_distance and self.target_measured:
-                    return self.at_target(obs, world, "target reached (unreachable surface)")
+                    return self._stop_at_target(obs, world, "target reached (unreachable surface)")
                 self.reject_candidate(self.target_point)
                 return self._select_goal(obs, world)
             self.controller.set_path(self.path)
@@ -615,7 +688,7 @@ class FrontierNavigationPolicy(abc.ABC):
         if self.controller.arrived:
             if dist <= self.config.accept_distance and self.target_measured:
                 # The planner's path ends at the reachable point closest to the target.
-                return self.at_target(obs, world, "target reached (path end)")
+                return self._stop_at_target(obs, world, "target reached (path end)")
             # The path ends short of the target: face it and look again.
             turns = turn_actions_towards(
                 obs.agent_yaw, self.target_point - obs.agent_position, self.controller_config

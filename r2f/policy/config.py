@@ -9,6 +9,44 @@ from r2f.world.target import TargetConfig
 
 
 @dataclass
+class FinalLegConfig:
+    """The last leg before STOP: walk toward the object's centre as the own map shows it.
+
+    Success counts from the object's centre (ObjectNav: within 1.5 m), and the detector's target
+    points cover only what the camera saw of a long object: the near 60% of a bed's top at a
+    grazing angle, one end of a sofa. The approach then ends at the reachable point nearest the
+    visible part, 1.5-1.8 m from the true centre (untuned split at 016b6c1: 10 of 17 failures,
+    all beds and sofas). The agent's own occupancy map holds the whole object by then; at the
+    stop decision only, the target blob is grown with the occupied voxels joined to it
+    (:meth:`r2f.world.target.TargetEstimate.footprint_centre`), and when the agent stands farther
+    than ``distance`` from that centre it walks to the reachable point nearest it first. Growing
+    the estimate during the whole approach instead (``TargetConfig.map_footprint``) moved every
+    approach and cost SPL in every category.
+    """
+
+    enabled: bool = False
+    """Take the last leg when it helps (see the class docstring)."""
+    distance: float = 1.0
+    """No last leg when the agent already stands within this planar distance (m) of the grown
+    centre: 0.5 m inside the 1.5 m success radius, for the estimate's own error."""
+    min_gain: float = 0.3
+    """The leg's end must lie at least this much (m) nearer the grown centre than the agent."""
+    max_path: float = 4.0
+    """The leg's planned path may be at most this long (m): walking round a bed or sofa to its
+    side, not a trip to furniture the growth joined by mistake."""
+    extra_steps: int = 12
+    """Steps allowed beyond the leg's length in forward steps (turns) before STOP anyway."""
+
+    def __post_init__(self) -> None:
+        for name in ("distance", "min_gain", "max_path"):
+            value = getattr(self, name)
+            if not value >= 0:
+                raise ValueError(f"FinalLegConfig.{name} must be >= 0 m, got {value}")
+        if self.extra_steps < 0:
+            raise ValueError(f"FinalLegConfig.extra_steps must be >= 0, got {self.extra_steps}")
+
+
+@dataclass
 class PolicyConfig:
     """State-machine thresholds. Defaults follow the paper; see ``authors_policy_config``."""
 
@@ -61,6 +99,8 @@ class PolicyConfig:
     as many elsewhere (SR -0.7 points [-3.0, +1.1]; benchmarks/RESULTS.md "Geometry of the failures")."""
     target: TargetConfig = field(default_factory=TargetConfig)
     """How the approach target is estimated from the detector's target points."""
+    final_leg: FinalLegConfig = field(default_factory=FinalLegConfig)
+    """The last leg before STOP, toward the object's centre in the own map."""
     max_approach_steps: int = 60
     """Give up an approach (reject the candidate, resume exploring) after this many steps
     (counted from the first depth measurement of the target with

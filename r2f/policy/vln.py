@@ -607,6 +607,10 @@ class R2FVLNPolicy(R2FPolicy):
             self.verifier.observe(world.features)
         return super()._approach(obs, world)
 
+    def _final_leg_allowed(self) -> bool:
+        # An inspection walks to a landmark sighting, not to the target object.
+        return not self.inspecting
+
     def at_target(self, obs: Observation, world: WorldModel, reason: str) -> Action:
         if (
             not self.vln_config.verify
