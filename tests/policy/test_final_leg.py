@@ -1,0 +1,118 @@
+"""The last leg before STOP (PolicyConfig.final_leg) on scripted observations: a long sofa whose
+near end alone is detected, with the own map's occupied voxels over the whole of it."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from r2f.language.query import TargetQuery
+from r2f.policy.config import FinalLegConfig, PolicyConfig
+from r2f.policy.r2f_policy import R2FPolicy
+from r2f.types import Action
+from tests.policy.test_state_machine import FakeDetection, FakeWorld, Kinematics, StraightLinePlanner, run
+
+SOFA_LO, SOFA_HI, BODY = np.array([-0.5, -4.8]), np.array([0.5, -2.0]), 0.2
+"""Footprint (x, z) of a 2.8 m sofa lying away from the agent, and the body radius."""
+SOFA_CENTRE = np.array([0.0, 0.45, -3.4])
+"""Success counts from here: 1.6 m from the sofa's near end, outside the 1.5 m radius."""
+
+
+class SofaPlanner(StraightLinePlanner):
+    """Open floor around the sofa inflated by the body: a goal inside it is reached at the
+    nearest point of the inflated box's boundary."""
+
+    def _project(self, point: Any) -> Any:
+        p = np.asarray(point, float) * np.array([1.0, 0.0, 1.0])
+        lo, hi = SOFA_LO - BODY, SOFA_HI + BODY
+        xz = p[[0, 2]].copy()
+        if np.all(xz > lo) and np.all(xz < hi):
+            gaps = np.concatenate([xz - lo, hi - xz])
+            k = int(np.argmin(gaps))
+            xz[k % 2] = lo[k % 2] if k < 2 else hi[k % 2]
+        return np.array([xz[0], 0.0, xz[1]])
+
+    def _plan(self, start: Any, goal: Any, precise: bool) -> Any:
+        return np.stack([np.asarray(start, float), self._project(goal)])
+
+
+def sofa_occupied(points: np.ndarray) -> np.ndarray:
+    """The own map: occupied voxels fill the sofa's box up to 0.9 m, nothing else."""
+    p = np.asarray(points, float).reshape(-1, 3)
+    inside = (
+        (p[:, 0] >= SOFA_LO[0]) & (p[:, 0] <= SOFA_HI[0]) & (p[:, 2] >= SOFA_LO[1]) & (p[:, 2] <= SOFA_HI[1])
+    )
+    return np.asarray(inside & (p[:, 1] > 0.0) & (p[:, 1] < 0.9))
+
+
+def near_end_points() -> np.ndarray:
+    """What the detector saw: the sofa's near end (z = -2.0), 1 m wide, 0.1-0.85 m high."""
+    return np.array([[x, y, -2.0] for x in np.linspace(-0.5, 0.5, 11) for y in np.linspace(0.1, 0.85, 8)])
+
+
+def sofa_world() -> FakeWorld:
+    world = FakeWorld({0: np.array([0.0, 0.0, 8.0])})
+    world.occupied_at = sofa_occupied  # type: ignore[attr-defined]
+    world.floor_y = 0.0  # type: ignore[attr-defined]
+    world.detection = FakeDetection(
+        score=0.9, fired=True, hit=True, point=np.array([0.0, 0.5, -2.0]), target_points=near_end_points()
+    )
+    return world
+
+
+def stop_position(final_leg: FinalLegConfig) -> tuple[np.ndarray, R2FPolicy]:
+    policy = R2FPolicy(SofaPlanner(), PolicyConfig(initial_spin=False, final_leg=final_leg))
+    policy.reset(TargetQuery("sofa", ("sofa",)))
+    kin = Kinematics()
+    actions = run(policy, sofa_world(), kin, 80)
+    assert actions[-1] is Action.STOP and policy.trace.stop_reason.startswith("target reached")
+    return kin.position, policy
+
+
+def planar(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.linalg.norm((a - b)[[0, 2]]))
+
+
+def test_last_leg_walks_to_the_side_of_a_long_sofa_seen_end_on() -> None:
+    without, _ = stop_position(FinalLegConfig(enabled=False))
+    assert planar(without, SOFA_CENTRE) > 1.5  # stopped at the near end: too far from the centre
+    with_leg, policy = stop_position(FinalLegConfig(enabled=True))
+    assert policy.trace.stop_reason.endswith("after the last leg")
+    assert planar(with_leg, SOFA_CENTRE) <= 1.0
+    # The grown centre: the map's footprint within cluster_radius (2 m) of the anchor.
+    centre = policy.target.footprint_centre(sofa_occupied, 0.0)
+    assert centre is not None and np.allclose(centre[[0, 2]], [0.0, -3.0], atol=0.06)
+
+
+@pytest.mark.parametrize(
+    ("final_leg", "why"),
+    [
+        (FinalLegConfig(enabled=True, distance=1.5), "already within distance of the grown centre"),
+        (FinalLegConfig(enabled=True, min_gain=1.0), "the side is not enough nearer the centre"),
+        (FinalLegConfig(enabled=True, max_path=1.0), "the leg's path is too long"),
+    ],
+)
+def test_no_last_leg_when_it_does_not_help(final_leg: FinalLegConfig, why: str) -> None:
+    position, policy = stop_position(final_leg)
+    assert "last leg" not in policy.trace.stop_reason, why
+    assert planar(position, SOFA_CENTRE) > 1.5, why
+
+
+def test_no_last_leg_without_a_map_footprint_beyond_the_detected_part() -> None:
+    """A small object the detector saw whole (nothing more occupied around it): STOP at once."""
+    policy = R2FPolicy(
+        SofaPlanner(), PolicyConfig(initial_spin=False, final_leg=FinalLegConfig(enabled=True))
+    )
+    policy.reset(TargetQuery("sofa", ("sofa",)))
+    world = sofa_world()
+    world.occupied_at = lambda p: np.zeros(len(np.asarray(p).reshape(-1, 3)), bool)  # type: ignore[attr-defined]
+    actions = run(policy, world, Kinematics(), 80)
+    assert actions[-1] is Action.STOP and "last leg" not in policy.trace.stop_reason
+
+
+@pytest.mark.parametrize("field", ["distance", "min_gain", "max_path", "extra_steps"])
+def test_negative_final_leg_settings_are_refused(field: str) -> None:
+    with pytest.raises(ValueError, match=f"FinalLegConfig.{field}"):
+        FinalLegConfig(**{field: -1})
