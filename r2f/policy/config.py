@@ -25,7 +25,14 @@ class FinalLegConfig:
     """
 
     enabled: bool = False
-    """Take the last leg when it helps (see the class docstring)."""
+    """Take the last leg when it helps (see the class docstring). Off: on the whole tuning split
+    (against the defaults, ``/work/dev/s6/tune_cap2``) it fixed three too-far stops (3-0, 56-0,
+    61-2) and made four, SR -0.7 points [-3.0, +1.1], SPL -1.1 [-2.4, +0.0] (3 wins, 27 losses).
+    Traced: in 30 legs the visible centre was already within 0.3 m of the true one in 22
+    (toilets 0.02-0.04 m), and the map growth joined neighbouring furniture of the same height
+    (a coffee table before a sofa, a nightstand, a sink by a toilet, a stand under a screen),
+    moving the centre 0.4-1.1 m the wrong way; it was right only for the beds and the sofa seen
+    end-on (benchmarks/RESULTS.md, session 7)."""
     distance: float = 1.0
     """No last leg when the agent already stands within this planar distance (m) of the grown
     centre: 0.5 m inside the 1.5 m success radius, for the estimate's own error."""
