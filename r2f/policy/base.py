@@ -608,7 +608,8 @@ class FrontierNavigationPolicy(abc.ABC):
         """The last leg's path (N, 3), or None when the agent is close enough to the object's grown
         centre, no reachable point is enough nearer it, or the leg would leave the detected part."""
         cfg = self.config.final_leg
-        centre = self.target.footprint_centre(world.occupied_at, world.floor_y)
+        grown = self.target.hidden_footprint_centre if cfg.behind_only else self.target.footprint_centre
+        centre = grown(world.occupied_at, world.floor_y)
         if centre is None or self.target_point is None:
             return None
         here = float(np.linalg.norm((centre - obs.agent_position)[[0, 2]]))

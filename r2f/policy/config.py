@@ -33,6 +33,11 @@ class FinalLegConfig:
     (a coffee table before a sofa, a nightstand, a sink by a toilet, a stand under a screen),
     moving the centre 0.4-1.1 m the wrong way; it was right only for the beds and the sofa seen
     end-on (benchmarks/RESULTS.md, session 7)."""
+    behind_only: bool = True
+    """Grow the object only behind what the camera saw
+    (:meth:`r2f.world.target.TargetEstimate.hidden_footprint_centre`). False: every occupied
+    cell joined to the blob (:meth:`~r2f.world.target.TargetEstimate.footprint_centre`), which
+    joined neighbouring furniture (see ``enabled``)."""
     distance: float = 1.0
     """No last leg when the agent already stands within this planar distance (m) of the grown
     centre: 0.5 m inside the 1.5 m success radius, for the estimate's own error."""

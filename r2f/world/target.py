@@ -151,6 +151,7 @@ class TargetEstimate:
         self.anchor_score = -math.inf
         self.hidden_centre: NDArray[np.float64] | None = None
         self.blob: NDArray[np.float64] | None = None
+        self.camera: NDArray[np.float64] | None = None
 
     def begin(self, point: NDArray[np.float64], measured: bool) -> None:
         """A new candidate at ``point`` (3,), from depth when ``measured``."""
@@ -160,6 +161,7 @@ class TargetEstimate:
         self.cloud = None
         self.hidden_centre = None
         self.blob = None
+        self.camera = None
         self.best_score = -math.inf
         self.anchor_score = -math.inf
 
@@ -215,6 +217,7 @@ class TargetEstimate:
             # Only the object the anchor is on: neighbouring instances (dining chairs) are other blobs.
             near = connected_blob(near, anchor, cfg.link_distance, cfg.cell)
         self.blob = near if len(near) else None
+        self.camera = np.asarray(det.camera_position, dtype=np.float64)
         if len(near) == 0:
             self.point = anchor
             return
@@ -257,6 +260,41 @@ class TargetEstimate:
         if not self.measured or self.blob is None or self.anchor is None:
             return None
         return self._extent_centre(self.blob, self.anchor, occupied_at, floor_y)
+
+    def hidden_footprint_centre(self, occupied_at: OccupiedAt, floor_y: float) -> NDArray[np.float64] | None:
+        """The centre (3,) of the measured target's extent grown only *behind* what the camera saw:
+        in the floor frame of the last view (``along`` from the camera toward the blob, ``across``
+        perpendicular), the own map's footprint cells (:func:`map_footprint`) within the blob's
+        across extent (one ``cell`` of slack) and not in front of it push its far edge back; the
+        across extent stays the blob's. The square-footprint prior's hidden depth, measured by the
+        map instead of assumed; furniture beside the object (a nightstand, a sink) is not joined.
+        None without a measured blob."""
+        if not self.measured or self.blob is None or self.anchor is None or self.camera is None:
+            return None
+        cfg = self.config
+        blob = self.blob
+        view = (blob.mean(axis=0) - self.camera)[[0, 2]]
+        norm = float(np.linalg.norm(view))
+        if norm < 1e-6:
+            return None
+        u = view / norm
+        v = np.array([-u[1], u[0]])
+        xz = blob[:, [0, 2]]
+        q = cfg.extent_percentile
+        along_lo, along_hi = np.percentile(xz @ u, [q, 100.0 - q])
+        across_lo, across_hi = np.percentile(xz @ v, [q, 100.0 - q])
+        cells = map_footprint(
+            blob, self.anchor, occupied_at, cfg.cell, cfg.cluster_radius, floor_y,
+            cfg.footprint_min_height, cfg.footprint_clear_above,
+        )  # fmt: skip
+        far = float(along_hi)
+        if len(cells):
+            ca, cv = cells @ u, cells @ v
+            behind = (ca >= along_lo) & (cv >= across_lo - cfg.cell) & (cv <= across_hi + cfg.cell)
+            if behind.any():
+                far = max(far, float(ca[behind].max()))
+        centre_xz = u * (along_lo + far) / 2.0 + v * (across_lo + across_hi) / 2.0
+        return np.array([centre_xz[0], float(np.median(blob[:, 1])), centre_xz[1]])
 
 
 def square_footprint_centre(
