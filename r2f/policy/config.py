@@ -178,6 +178,32 @@ class PolicyConfig:
     label encoder on 60 ProcTHOR episodes (benchmarks/RESULTS.md): 0.02 gave SPL 0.532 against
     0.528, within noise, so the paper's rule stays the default."""
 
+    def __post_init__(self) -> None:
+        # Distances in metres (and the similarity-unit weights) must be finite and >= 0; NaN fails.
+        for name in (
+            "goal_snap_max", "min_goal_distance", "revisit_radius", "stop_distance", "accept_distance",
+            "rejected_radius", "bump_motion", "min_floor_frontier_distance", "turn_cost_lookahead",
+            "distance_weight",
+        ):  # fmt: skip
+            value = getattr(self, name)
+            if not 0.0 <= value < float("inf"):
+                raise ValueError(f"PolicyConfig.{name} must be a finite number >= 0, got {value}")
+        if self.evidence_margin is not None and not 0.0 <= self.evidence_margin < float("inf"):
+            raise ValueError(f"PolicyConfig.evidence_margin must be None or >= 0, got {self.evidence_margin}")
+        for name in (
+            "max_steps_per_goal", "replan_every", "max_stalls_per_goal", "max_approach_steps",
+            "max_floor_frontier_points", "max_planning_candidates",
+        ):  # fmt: skip
+            if getattr(self, name) < 1:
+                raise ValueError(f"PolicyConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.no_goal_turns < 0:
+            raise ValueError(f"PolicyConfig.no_goal_turns must be >= 0, got {self.no_goal_turns}")
+        if self.accept_distance < self.stop_distance:
+            raise ValueError(
+                f"PolicyConfig.accept_distance ({self.accept_distance}) must be >= stop_distance "
+                f"({self.stop_distance}): a path end nearer than stop_distance is already a STOP"
+            )
+
 
 def authors_policy_config() -> PolicyConfig:
     """The released R2F code's policy constants (see ../shared/REFERENCE.md)."""

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -181,6 +182,27 @@ class VLNConfig:
     support are rejected with it (the look-around already saw their surroundings: the chairs of a
     dining set share them); they are retried like any rejected instance when landmark evidence
     appears around them. 0 turns it off."""
+
+    def __post_init__(self) -> None:
+        for name in ("tau_l", "tau_syn"):
+            value = getattr(self, name)
+            if value is not None and not math.isfinite(value):
+                raise ValueError(f"VLNConfig.{name} must be None or a finite number, got {value}")
+        for name in ("landmark_weight", "revisit_spacing", "clear_radius"):
+            value = getattr(self, name)
+            if not 0.0 <= value < math.inf:
+                raise ValueError(f"VLNConfig.{name} must be a finite number >= 0, got {value}")
+        if not 0.0 < self.spatial_tau_l_scale < math.inf:
+            raise ValueError(f"VLNConfig.spatial_tau_l_scale must be > 0, got {self.spatial_tau_l_scale}")
+        if not 0.0 <= self.min_valid_depth_fraction <= 1.0:
+            raise ValueError(
+                f"VLNConfig.min_valid_depth_fraction must lie in [0, 1], got {self.min_valid_depth_fraction}"
+            )
+        for name in ("look_around_turns", "min_instance_voxels"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"VLNConfig.{name} must be >= 0, got {getattr(self, name)}")
+        if self.max_visits < 1:
+            raise ValueError(f"VLNConfig.max_visits must be >= 1, got {self.max_visits}")
 
 
 class R2FVLNPolicy(R2FPolicy):

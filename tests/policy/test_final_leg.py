@@ -116,3 +116,22 @@ def test_no_last_leg_without_a_map_footprint_beyond_the_detected_part() -> None:
 def test_negative_final_leg_settings_are_refused(field: str) -> None:
     with pytest.raises(ValueError, match=f"FinalLegConfig.{field}"):
         FinalLegConfig(**{field: -1})
+
+
+def test_behind_only_growth_ignores_furniture_beside_the_object() -> None:
+    """A side table touching the sofa's near end joins the map footprint; grown only behind the
+    detected end (along the view), the centre stays on the sofa's axis."""
+
+    def with_side_table(points: np.ndarray) -> np.ndarray:
+        p = np.asarray(points, float).reshape(-1, 3)
+        table = (p[:, 0] >= 0.55) & (p[:, 0] <= 1.3) & (p[:, 2] >= -2.6) & (p[:, 2] <= -1.2)
+        return sofa_occupied(p) | (table & (p[:, 1] > 0.0) & (p[:, 1] < 0.6))
+
+    policy = R2FPolicy(SofaPlanner(), PolicyConfig(initial_spin=False))
+    policy.reset(TargetQuery("sofa", ("sofa",)))
+    run(policy, sofa_world(), Kinematics(), 1)
+    every = policy.target.footprint_centre(with_side_table, 0.0)
+    behind = policy.target.hidden_footprint_centre(with_side_table, 0.0)
+    assert every is not None and behind is not None
+    assert every[0] > 0.25 and every[2] > -3.0  # pulled sideways and forward by the table
+    assert np.allclose(behind[[0, 2]], [0.0, -3.0], atol=0.06)  # the sofa alone, to 2 m from the anchor
