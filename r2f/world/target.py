@@ -273,16 +273,12 @@ class TargetEstimate:
             return None
         cfg = self.config
         blob = self.blob
-        view = (blob.mean(axis=0) - self.camera)[[0, 2]]
-        norm = float(np.linalg.norm(view))
-        if norm < 1e-6:
+        frame = ViewFrame.of(blob, self.camera, cfg.extent_percentile)
+        if frame is None:
             return None
-        u = view / norm
-        v = np.array([-u[1], u[0]])
-        xz = blob[:, [0, 2]]
-        q = cfg.extent_percentile
-        along_lo, along_hi = np.percentile(xz @ u, [q, 100.0 - q])
-        across_lo, across_hi = np.percentile(xz @ v, [q, 100.0 - q])
+        u, v = frame.along, frame.across
+        along_lo, along_hi = frame.along_extent
+        across_lo, across_hi = frame.across_extent
         cells = map_footprint(
             blob, self.anchor, occupied_at, cfg.cell, cfg.cluster_radius, floor_y,
             cfg.footprint_min_height, cfg.footprint_clear_above,
@@ -295,6 +291,33 @@ class TargetEstimate:
                 far = max(far, float(ca[behind].max()))
         centre_xz = u * (along_lo + far) / 2.0 + v * (across_lo + across_hi) / 2.0
         return np.array([centre_xz[0], float(np.median(blob[:, 1])), centre_xz[1]])
+
+
+@dataclass(frozen=True)
+class ViewFrame:
+    """The floor frame of a view of some points: ``along`` (2,) the unit (x, z) direction from the
+    camera toward their middle, ``across`` (2,) perpendicular to it, and the points' robust
+    extents (lo, hi) in metres along each."""
+
+    along: NDArray[np.float64]
+    across: NDArray[np.float64]
+    along_extent: tuple[float, float]
+    across_extent: tuple[float, float]
+
+    @staticmethod
+    def of(points: NDArray[np.float64], camera: NDArray[np.float64], percentile: float) -> ViewFrame | None:
+        """The frame of ``points`` (N >= 1, 3) seen from ``camera`` (3,), extents from
+        ``percentile`` to ``100 - percentile``; None when the view direction is undefined."""
+        view = (points.mean(axis=0) - np.asarray(camera, dtype=np.float64))[[0, 2]]
+        norm = float(np.linalg.norm(view))
+        if norm < 1e-6:
+            return None
+        u = view / norm
+        v = np.array([-u[1], u[0]])
+        xz = points[:, [0, 2]]
+        along_lo, along_hi = np.percentile(xz @ u, [percentile, 100.0 - percentile])
+        across_lo, across_hi = np.percentile(xz @ v, [percentile, 100.0 - percentile])
+        return ViewFrame(u, v, (float(along_lo), float(along_hi)), (float(across_lo), float(across_hi)))
 
 
 def square_footprint_centre(
@@ -311,16 +334,12 @@ def square_footprint_centre(
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if len(p) == 0:
         return None
-    mid = p.mean(axis=0)
-    view = (mid - np.asarray(camera, dtype=np.float64))[[0, 2]]
-    norm = float(np.linalg.norm(view))
-    if norm < 1e-6:
+    frame = ViewFrame.of(p, camera, percentile)
+    if frame is None:
         return None
-    u = view / norm
-    v = np.array([-u[1], u[0]])
-    xz = p[:, [0, 2]]
-    along_lo, along_hi = np.percentile(xz @ u, [percentile, 100.0 - percentile])
-    across_lo, across_hi = np.percentile(xz @ v, [percentile, 100.0 - percentile])
+    u, v = frame.along, frame.across
+    along_lo, along_hi = frame.along_extent
+    across_lo, across_hi = frame.across_extent
     hidden = (across_hi - across_lo) - (along_hi - along_lo)
     if hidden <= 0.0:
         return None
