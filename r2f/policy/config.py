@@ -25,14 +25,15 @@ class FinalLegConfig:
     """
 
     enabled: bool = False
-    """Take the last leg when it helps (see the class docstring). Off: on the whole tuning split
-    (against the defaults, ``/work/dev/s6/tune_cap2``) it fixed three too-far stops (3-0, 56-0,
-    61-2) and made four, SR -0.7 points [-3.0, +1.1], SPL -1.1 [-2.4, +0.0] (3 wins, 27 losses).
-    Traced: in 30 legs the visible centre was already within 0.3 m of the true one in 22
-    (toilets 0.02-0.04 m), and the map growth joined neighbouring furniture of the same height
-    (a coffee table before a sofa, a nightstand, a sink by a toilet, a stand under a screen),
-    moving the centre 0.4-1.1 m the wrong way; it was right only for the beds and the sofa seen
-    end-on (benchmarks/RESULTS.md, session 7)."""
+    """Take the last leg when it helps (see the class docstring). Off (benchmarks/RESULTS.md,
+    session 7). Growing every joined cell (``behind_only`` False), whole tuning split: SR -0.7
+    points [-3.0, +1.1], SPL -1.1 [-2.4, +0.0] (3 too-far stops fixed, 4 made): in 22 of 30 legs
+    the visible centre was already within 0.3 m of the true one, and the growth joined
+    neighbouring furniture of the same height (a coffee table, a nightstand, a sink, a stand under
+    a screen). Growing behind the view only: tuning split SR +0.4 [-0.7, +1.5], SPL -0.6 [-1.3,
+    +0.2]; fresh episodes in the same houses (``dev_val``, never tuned on): SR +0.0 [-1.1, +1.1],
+    SPL -0.6 [-1.4, +0.1], 1 of 7 too-far stops fixed: at beds seen by their foot the map holds
+    too little of the far half for the growth to reach the centre."""
     behind_only: bool = True
     """Grow the object only behind what the camera saw
     (:meth:`r2f.world.target.TargetEstimate.hidden_footprint_centre`). False: every occupied
