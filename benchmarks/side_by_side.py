@@ -170,6 +170,8 @@ def _demo_frames() -> tuple[list[Any], list[Any], Any, Any]:
 
 def bench_label(old_tree: Path, rounds: int, sems: list[Any], enc: Any) -> dict[str, Any]:
     old = _load_old(old_tree, "r2f/perception/label.py", "_old_r2f_perception_label")
+    # The old encoder normalises with the old tree's l2_normalize, not this tree's.
+    old.l2_normalize = _load_old(old_tree, "r2f/perception/base.py", "_old_r2f_perception_base").l2_normalize
     encs = {
         "old": old.LabelEncoder(category_of={}, text_model=enc.text_model),
         "new": type(enc)(category_of={}, text_model=enc.text_model),
