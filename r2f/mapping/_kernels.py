@@ -190,17 +190,21 @@ def _hits(
                 (vi_[q] != vi_[q - 1]) | (vj_[q] != vj_[q - 1]) | (vk_[q] != vk_[q - 1])
             )
         for word in range(n_words):
-            if starts_words[word] == 0:
-                continue
-            for q in range(8 * word, min(8 * word + 8, nu)):
-                if starts[q]:
-                    ii = vi_[q]
-                    jj = vj_[q]
-                    kk = vk_[q]
-                    flat[(ii * ny32 + jj) * nz32 + kk] = 1
-                    bx = ((lo0 + ii) >> shift32) - b0x32
-                    by = ((lo1 + jj) >> shift32) - b0y32
-                    ev_flat[(bx * ev_ny + by) * ev_nz + ((lo2 + kk) >> shift32) - b0z32] = 1
+            bits_left = starts_words[word]
+            # Visit only the set bytes (one per start; bytes past nu stay 0): the lowest set
+            # bit is 2**(8 j) for byte j, and 2**(8 j) * 0x0001020304050607 has j in its top
+            # byte. Little-endian byte order of the uint8 view, as on every platform numba targets.
+            while bits_left != 0:
+                low = bits_left & (~bits_left + np.uint64(1))
+                bits_left ^= low
+                q = 8 * word + np.int64((low * np.uint64(0x0001020304050607)) >> np.uint64(56))
+                ii = vi_[q]
+                jj = vj_[q]
+                kk = vk_[q]
+                flat[(ii * ny32 + jj) * nz32 + kk] = 1
+                bx = ((lo0 + ii) >> shift32) - b0x32
+                by = ((lo1 + jj) >> shift32) - b0y32
+                ev_flat[(bx * ev_ny + by) * ev_nz + ((lo2 + kk) >> shift32) - b0z32] = 1
     return neg, outside, float(np.array([dmax], dtype=np.int32).view(np.float32)[0])
 
 
