@@ -114,6 +114,16 @@ def _hits(
     b0z32 = lo2 >> shift32
     # Without a range limit m2 is inf and the range test below always passes.
     m2 = max_range * max_range
+    # Rows whose largest valid depth is at most z_inside need no bounds test (compared as
+    # bits, like the row maximum: the largest float32 not above z_inside), and without a
+    # range limit no range test either.
+    fast_rows = m2 == np.inf
+    z_inside_bits = np.int32(-1)
+    if z_inside > 0.0:
+        z_in32 = np.float32(z_inside)
+        if np.float64(z_in32) > z_inside:  # rounded up: the float32 below is the largest not above
+            z_in32 = np.nextafter(z_in32, np.float32(0.0))
+        z_inside_bits = np.array([z_in32], dtype=np.float32).view(np.int32)[0]
     nu = (w + stride - 1) // stride
     xs = np.empty(nu)
     for q in range(nu):
@@ -155,30 +165,48 @@ def _hits(
         row_max = np.int32(0)
         for q in range(nu):
             bits = row_bits[q]
+            # d < 0 holds for the patterns from the smallest negative subnormal (0x80000001)
+            # to -inf (0xff800000), as int32 [-2**31 + 1, -2**23]; -0 and negative nans lie outside.
+            row_neg += (bits > np.int32(-0x7FFFFFFF - 1)) & (bits <= np.int32(-0x800000))
             bits = bits if (bits > 0) & (bits < np.int32(0x7F800000)) else np.int32(0)
             row_max = bits if bits > row_max else row_max
-        for q in range(nu):
-            d32 = row[q]
-            d = np.float64(d32)
-            xc = xs[q]
-            valid = (d > 0.0) & (d < np.inf)
-            row_neg += 1 if d < 0.0 else 0
-            in_range = valid & ((xc * xc + yc2 + 1.0) * d * d <= m2)
-            fi = (r0 * xc + b0) * d + o0
-            fj = (r1 * xc + b1) * d + o1
-            fk = (r2 * xc + b2) * d + o2
-            # Bounds on the floats (int() of a huge value is undefined): 1 <= f < n + 1.
-            inside = (d <= z_inside) | (
-                (fi >= 1.0) & (fi < fnx) & (fj >= 1.0) & (fj < fny) & (fk >= 1.0) & (fk < fnz)
-            )
-            ok = in_range & inside
-            row_out += in_range & ~inside
-            ii = np.int32(fi if ok else 1.0) - one32
-            jj = np.int32(fj if ok else 1.0) - one32
-            kk = np.int32(fk if ok else 1.0) - one32
-            vi_[q] = ii if ok else none32
-            vj_[q] = jj
-            vk_[q] = kk
+        if fast_rows and row_max <= z_inside_bits:
+            # Every return of the row is at most z_inside deep, so inside the volume, and
+            # there is no range limit: a pixel hits exactly when its depth is valid.
+            for q in range(nu):
+                d = np.float64(row[q])
+                xc = xs[q]
+                ok = (d > 0.0) & (d < np.inf)
+                fi = (r0 * xc + b0) * d + o0
+                fj = (r1 * xc + b1) * d + o1
+                fk = (r2 * xc + b2) * d + o2
+                ii = np.int32(fi if ok else 1.0) - one32
+                jj = np.int32(fj if ok else 1.0) - one32
+                kk = np.int32(fk if ok else 1.0) - one32
+                vi_[q] = ii if ok else none32
+                vj_[q] = jj
+                vk_[q] = kk
+        else:
+            for q in range(nu):
+                d = np.float64(row[q])
+                xc = xs[q]
+                valid = (d > 0.0) & (d < np.inf)
+                in_range = valid & ((xc * xc + yc2 + 1.0) * d * d <= m2)
+                fi = (r0 * xc + b0) * d + o0
+                fj = (r1 * xc + b1) * d + o1
+                fk = (r2 * xc + b2) * d + o2
+                # Bounds on the floats (int() of a huge value is undefined): 1 <= f < n + 1.
+                inside = (d <= z_inside) | (
+                    (fi >= 1.0) & (fi < fnx) & (fj >= 1.0) & (fj < fny) & (fk >= 1.0) & (fk < fnz)
+                )
+                ok = in_range & inside
+                row_out += in_range & ~inside
+                ii = np.int32(fi if ok else 1.0) - one32
+                jj = np.int32(fj if ok else 1.0) - one32
+                kk = np.int32(fk if ok else 1.0) - one32
+                vi_[q] = ii if ok else none32
+                vj_[q] = jj
+                vk_[q] = kk
         neg += row_neg
         outside += row_out
         dmax = max(dmax, row_max)
