@@ -535,6 +535,54 @@ def evidence_shape(lo, hi, shift):
 
 
 @_jit
+def merge_block_codes(codes, cslots, bcoords, first_slot):
+    """The block table (sorted codes, their slots) with the blocks ``bcoords`` (N, 3), none
+    of them in it yet, added at slots ``first_slot + row``: one merge, as a stable sort of
+    the concatenation orders it (new blocks after an equal code, were there one)."""
+    n_new = bcoords.shape[0]
+    new_codes = np.empty(n_new, dtype=np.int64)
+    for r in range(n_new):
+        new_codes[r] = block_code(bcoords[r, 0], bcoords[r, 1], bcoords[r, 2])
+    order = np.argsort(new_codes, kind="mergesort")
+    n = codes.shape[0]
+    out_codes = np.empty(n + n_new, dtype=np.int64)
+    out_slots = np.empty(n + n_new, dtype=np.int64)
+    i = 0
+    j = 0
+    for o in range(n + n_new):
+        if j >= n_new or (i < n and codes[i] <= new_codes[order[j]]):
+            out_codes[o] = codes[i]
+            out_slots[o] = cslots[i]
+            i += 1
+        else:
+            out_codes[o] = new_codes[order[j]]
+            out_slots[o] = first_slot + order[j]
+            j += 1
+    return out_codes, out_slots
+
+
+@_jit
+def add_frame_blocks(fslots, b0, n_new, first_slot, codes, cslots, coords):
+    """Give the ``n_new`` blocks marked -2 in ``fslots`` (:func:`frame_slots`) the slots from
+    ``first_slot`` on, in C order of the frame's block grid, and write their coordinates
+    into ``coords`` (capacity checked by the caller). Returns the new block table
+    (:func:`merge_block_codes`)."""
+    new = np.empty((n_new, 3), dtype=np.int64)
+    r = 0
+    for i in range(fslots.shape[0]):
+        for j in range(fslots.shape[1]):
+            for k in range(fslots.shape[2]):
+                if fslots[i, j, k] == -2:
+                    fslots[i, j, k] = first_slot + r
+                    new[r, 0] = b0[0] + i
+                    new[r, 1] = b0[1] + j
+                    new[r, 2] = b0[2] + k
+                    coords[first_slot + r] = new[r]
+                    r += 1
+    return merge_block_codes(codes, cslots, new, first_slot)
+
+
+@_jit
 def frame_slots(ev, b0, codes, cslots):
     """Pool slots (ev.shape) of the frame's blocks: -1 without evidence, -2 with evidence
     but not allocated yet; block (i, j, k) of ``ev`` is block ``b0 + (i, j, k)``.

@@ -165,17 +165,20 @@ class OccupancyMap:
     def _allocate_new(self, bcoords: NDArray[np.int64]) -> NDArray[np.int64]:
         """Slots (N,) of new blocks (N, 3), none of them allocated yet, in the given order."""
         n_new = len(bcoords)
+        self._reserve(n_new)
+        first = self._n
+        self._coords[first : first + n_new] = bcoords
+        self._n += n_new
+        self._codes, self._cslots = K.merge_block_codes(
+            self._codes, self._cslots, np.ascontiguousarray(bcoords, dtype=np.int64), first
+        )
+        return np.arange(first, first + n_new, dtype=np.int64)
+
+    def _reserve(self, n_new: int) -> None:
+        """Grow the pool (by half, at least) when ``n_new`` more blocks would not fit."""
         cap = self._logodds.shape[0]
         if self._n + n_new > cap:
             self._grow_pool(max(self._n + n_new, int(cap * 1.5) + 64))
-        new = np.arange(self._n, self._n + n_new, dtype=np.int64)
-        self._coords[new] = bcoords
-        self._n += n_new
-        codes = np.concatenate([self._codes, _codes(bcoords)])
-        cs = np.concatenate([self._cslots, new])
-        order = np.argsort(codes, kind="stable")
-        self._codes, self._cslots = codes[order], cs[order]
-        return new
 
     def observed_voxel_count(self) -> int:
         """Number of voxels with any evidence (log-odds not exactly 0)."""
@@ -333,8 +336,11 @@ class OccupancyMap:
         fslots, n_missing = K.frame_slots(ev, b0, self._codes, self._cslots)
         if n_missing:
             # New blocks get slots in C order of the frame's block grid.
-            new = np.argwhere(fslots == -2)
-            fslots[new[:, 0], new[:, 1], new[:, 2]] = self._allocate_new(new + b0)
+            self._reserve(n_missing)
+            self._codes, self._cslots = K.add_frame_blocks(
+                fslots, b0, n_missing, self._n, self._codes, self._cslots, self._coords
+            )
+            self._n += n_missing
         elif not ev.any():
             return 0
         stamp_value = self.update_count + 1
