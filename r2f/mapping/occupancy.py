@@ -95,6 +95,10 @@ class OccupancyMap:
     """Clamped log-odds voxel map (see the module docstring for the sensor model)."""
 
     _MAX_FRAME_VOXELS = 1 << 27  # scratch volume limit of one frame (128 MB of uint8)
+    # Frame volumes up to this many voxels (bytes) reuse one buffer kept by the map: a
+    # fresh array per frame costs page faults (~0.1 MB at 640x480 and 0.1 m). Larger ones,
+    # from unusually deep returns, are allocated for their frame only.
+    _KEEP_FRAME_VOXELS = 1 << 22
 
     def __init__(self, config: OccupancyConfig | None = None) -> None:
         self.config = config if config is not None else OccupancyConfig()
@@ -102,6 +106,7 @@ class OccupancyMap:
         self._b3 = self.config.block_size**3
         self._corner_key: tuple[float, ...] | None = None
         self._corner_rays = np.zeros((4, 2))
+        self._frame_buffer = np.zeros(0, dtype=np.uint8)
         self.clear()
 
     # ----------------------------------------------------------------- state
@@ -186,7 +191,9 @@ class OccupancyMap:
 
     @property
     def nbytes(self) -> int:
-        """Bytes held by the map's arrays (allocated capacity included)."""
+        """Bytes held by the map's arrays (allocated capacity included; the kept frame
+        buffer of :meth:`integrate`, at most ``_KEEP_FRAME_VOXELS`` bytes, is scratch and not
+        counted)."""
         return int(
             self._codes.nbytes
             + self._cslots.nbytes
@@ -319,7 +326,7 @@ class OccupancyMap:
                     f"depth returns reach {zmax:.1f} m: the frame would span {n_vox} voxels; "
                     "set OccupancyConfig.max_integration_range to bound it"
                 )
-            vol = np.zeros(shape, dtype=np.uint8)
+            vol = self._frame_volume(shape, n_vox)
             ev = np.zeros(K.evidence_shape(lo, hi, shift), dtype=np.uint8)
             neg, outside = frame(*geo, float(zmax), stride, vol, lo, ev, shift)
             if neg:
@@ -353,6 +360,16 @@ class OccupancyMap:
             raise RuntimeError("occupancy map: a block with evidence had no slot (bug)")
         self.update_count = stamp_value
         return int(n)
+
+    def _frame_volume(self, shape: tuple[int, int, int], n_vox: int) -> NDArray[np.uint8]:
+        """A zeroed (shape) uint8 frame volume, in the kept buffer when it is small enough."""
+        if n_vox > self._KEEP_FRAME_VOXELS:
+            return np.zeros(shape, dtype=np.uint8)
+        if self._frame_buffer.size < n_vox:
+            self._frame_buffer = np.empty(min(2 * n_vox, self._KEEP_FRAME_VOXELS), dtype=np.uint8)
+        vol = self._frame_buffer[:n_vox].reshape(shape)
+        vol.fill(0)
+        return vol
 
     def _validate(
         self, depth: ArrayLike, intr: CameraIntrinsics, pose: ArrayLike
@@ -411,8 +428,10 @@ class OccupancyMap:
         log.debug("occupancy block pool capacity %d blocks", cap)
 
     def compact(self) -> None:
-        """Trim the block pool's spare capacity to the allocated blocks (frees memory)."""
+        """Trim the block pool's spare capacity to the allocated blocks and drop the kept
+        frame buffer (frees memory)."""
         self._grow_pool(self.n_blocks)
+        self._frame_buffer = np.zeros(0, dtype=np.uint8)
 
     # ----------------------------------------------------------- 2D views
     def band_index_range(self, floor_y: float, band: tuple[float, float]) -> tuple[int, int]:
