@@ -27,6 +27,9 @@ import numpy as np
 _jit = nb.njit(cache=True, nogil=True)
 _jit_inline = nb.njit(cache=True, nogil=True, inline="always")
 _jit_parallel = nb.njit(cache=True, nogil=True, parallel=True)
+# Float division without the zero-divisor branch, which keeps a loop from being vectorised
+# (the kernels using it never divide by zero).
+_jit_vector_div = nb.njit(cache=True, nogil=True, error_model="numpy")
 
 CODE_BITS = 21
 CODE_OFFSET = 1 << (CODE_BITS - 1)
@@ -248,7 +251,7 @@ def _clip(lo_k, hi_k, g0, gk):
     return lo_k, hi_k
 
 
-@_jit
+@_jit_vector_div
 def _projective_free(
     depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_far, vol, lo, ev, shift, i_first, i_stop
 ):
@@ -260,7 +263,12 @@ def _projective_free(
     ``r_max``, whichever is larger; ``inf`` when unknown): a voxel is free only in front
     of a finite return, or within ``r_max`` (so ``z <= r_max``) of an out-of-range pixel,
     so the columns are clipped there before any projection. Only the volume's slabs
-    ``vol[i_first:i_stop]`` are visited."""
+    ``vol[i_first:i_stop]`` are visited.
+
+    Each column runs in two passes: the pixel index and camera depth of every centre,
+    without branches (the compiler vectorises it, divisions included), then the depth
+    tests on those. The arithmetic is the per-voxel test's, operation for operation:
+    ``floor(u)`` lies in [0, w) exactly when ``0 <= u < w``, and there it is the truncation."""
     h, w = depth.shape
     ny, nz = vol.shape[1], vol.shape[2]
     b0x = lo[0] >> shift
@@ -273,6 +281,12 @@ def _projective_free(
     xk = rot[2, 0] * voxel
     yk = rot[2, 1] * voxel
     zk = rot[2, 2] * voxel
+    fw = np.float64(w)
+    fh = np.float64(h)
+    flat_depth = depth.reshape(-1)
+    col_pixel = np.empty(nz, dtype=np.int64)  # flat pixel index of each centre, -1: none
+    col_z = np.empty(nz)
+    col_r2 = np.empty(nz)
     for i in range(i_first, i_stop):
         cxw = (lo[0] + i + 0.5) * voxel - t[0]
         for j in range(ny):
@@ -291,27 +305,38 @@ def _projective_free(
                 k0, k1 = _clip(k0, k1, z_far - z0, -zk)  # z0 + zk * k <= z_far
             bi = ((lo[0] + i) >> shift) - b0x
             bj = ((lo[1] + j) >> shift) - b0y
-            for k in range(max(k0, 0), min(k1, nz - 1) + 1):
+            k_first = max(k0, 0)
+            n_k = min(k1, nz - 1) + 1 - k_first
+            for q in range(n_k):
+                k = k_first + q
                 z = z0 + zk * k
-                if z <= 1e-6:
-                    continue
                 x = x0 + xk * k
-                ui = math.floor(fx * x / z + cx + 0.5)
-                if ui < 0 or ui >= w:
-                    continue
                 y = y0 + yk * k
-                vi = math.floor(fy * y / z + cy + 0.5)
-                if vi < 0 or vi >= h:
-                    continue
-                d = depth[vi, ui]
+                front = z > 1e-6
+                z_div = z if front else 1.0
+                uf = fx * x / z_div + cx + 0.5
+                vf = fy * y / z_div + cy + 0.5
+                ok = front & (uf >= 0.0) & (uf < fw) & (vf >= 0.0) & (vf < fh)
+                ui = np.int64(uf if ok else 0.0)
+                vi = np.int64(vf if ok else 0.0)
+                col_pixel[q] = vi * w + ui if ok else -1
+                col_z[q] = z
+                col_r2[q] = x * x + y * y + z * z
+            for q in range(n_k):
+                p = col_pixel[q]
+                if p < 0:
+                    continue  # behind the camera or outside the image
+                d = flat_depth[p]
                 if not (d > 0.0):
                     continue  # nan or zero: no measurement
-                r2 = x * x + y * y + z * z
+                z = col_z[q]
+                r2 = col_r2[q]
                 if d < np.inf:
                     if z >= d or r2 > m2max:
                         continue  # behind the surface, or beyond the integration range
                 elif r2 > r2max:
                     continue  # out-of-range ray: free only up to r_max
+                k = k_first + q
                 if vol[i, j, k] == 0:
                     vol[i, j, k] = 2
                     ev[bi, bj, ((lo[2] + k) >> shift) - b0z] = 1
