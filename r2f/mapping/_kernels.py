@@ -228,10 +228,10 @@ def _hits(
             while bits_left != 0:
                 low = bits_left & (~bits_left + np.uint64(1))
                 bits_left ^= low
-                q = 8 * word + np.int64((low * np.uint64(0x0001020304050607)) >> np.uint64(56))
-                ii = vi_[q]
-                jj = vj_[q]
-                kk = vk_[q]
+                q_set = 8 * word + int((low * np.uint64(0x0001020304050607)) >> np.uint64(56))
+                ii = vi_[q_set]
+                jj = vj_[q_set]
+                kk = vk_[q_set]
                 flat[(ii * ny32 + jj) * nz32 + kk] = 1
                 bx = ((lo0 + ii) >> shift32) - b0x32
                 by = ((lo1 + jj) >> shift32) - b0y32
