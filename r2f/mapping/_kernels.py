@@ -134,6 +134,10 @@ def _hits(
     vi_ = np.empty(nu, dtype=np.int32)
     vj_ = np.empty(nu, dtype=np.int32)
     vk_ = np.empty(nu, dtype=np.int32)
+    # The previous visited row's voxels (-1: none), swapped with the current row's after each.
+    up_i = np.full(nu, -1, dtype=np.int32)
+    up_j = np.zeros(nu, dtype=np.int32)
+    up_k = np.zeros(nu, dtype=np.int32)
     n_words = (nu + 7) // 8
     starts_words = np.zeros(n_words, dtype=np.uint64)
     starts = starts_words.view(np.uint8)
@@ -213,12 +217,16 @@ def _hits(
         neg += row_neg
         outside += row_out
         dmax = max(dmax, row_max)
-        # Where the key changes from the previous pixel's (vectorised), then only those
-        # pixels, found eight at a time: neighbouring pixels mostly share a voxel.
-        starts[0] = vi_[0] >= 0
+        # Where the voxel differs from both the left pixel's and the one above (vectorised),
+        # then only those pixels, found eight at a time: neighbouring pixels mostly share a
+        # voxel. A skipped pixel's voxel is written anyway: by the left or upper pixel, or by
+        # the one that pixel in turn shares it with, back to a start.
+        starts[0] = (vi_[0] >= 0) & ((vi_[0] != up_i[0]) | (vj_[0] != up_j[0]) | (vk_[0] != up_k[0]))
         for q in range(1, nu):
-            starts[q] = (vi_[q] >= 0) & (
-                (vi_[q] != vi_[q - 1]) | (vj_[q] != vj_[q - 1]) | (vk_[q] != vk_[q - 1])
+            starts[q] = (
+                (vi_[q] >= 0)
+                & ((vi_[q] != vi_[q - 1]) | (vj_[q] != vj_[q - 1]) | (vk_[q] != vk_[q - 1]))
+                & ((vi_[q] != up_i[q]) | (vj_[q] != up_j[q]) | (vk_[q] != up_k[q]))
             )
         for word in range(n_words):
             bits_left = starts_words[word]
@@ -236,6 +244,9 @@ def _hits(
                 bx = ((lo0 + ii) >> shift32) - b0x32
                 by = ((lo1 + jj) >> shift32) - b0y32
                 ev_flat[(bx * ev_ny + by) * ev_nz + ((lo2 + kk) >> shift32) - b0z32] = 1
+        vi_, up_i = up_i, vi_
+        vj_, up_j = up_j, vj_
+        vk_, up_k = up_k, vk_
     return neg, outside, float(np.array([dmax], dtype=np.int32).view(np.float32)[0])
 
 
