@@ -565,6 +565,25 @@ def frame_bounds(corner_rays, rot, t, zmax, voxel):
     return lo, hi
 
 
+@_jit
+def frame_setup(corner_rays, rot, t, zmax, voxel, shift):
+    """:func:`frame_bounds` with what the caller checks and allocates from them, in one call:
+    (lo, hi, volume shape, evidence shape (:func:`evidence_shape`), whether every block
+    coordinate lies in the code range)."""
+    lo, hi = frame_bounds(corner_rays, rot, t, zmax, voxel)
+    in_code_range = True
+    for a in range(3):
+        if (lo[a] >> shift) < -CODE_OFFSET or (hi[a] >> shift) >= CODE_OFFSET:
+            in_code_range = False
+    shape = (hi[0] - lo[0] + 1, hi[1] - lo[1] + 1, hi[2] - lo[2] + 1)
+    ev_shape = (
+        (hi[0] >> shift) - (lo[0] >> shift) + 1,
+        (hi[1] >> shift) - (lo[1] >> shift) + 1,
+        (hi[2] >> shift) - (lo[2] >> shift) + 1,
+    )
+    return lo, hi, shape, ev_shape, in_code_range
+
+
 def evidence_shape(lo, hi, shift):
     """Shape of the per-block evidence array of a frame volume over voxels [lo, hi]."""
     return tuple(int((b >> shift) - (a >> shift) + 1) for a, b in zip(lo, hi, strict=True))
@@ -677,6 +696,30 @@ def apply_frame_blocks(vol, lo, fslots, logodds, stamp, stamp_value, shift, l_hi
                 if touched:
                     stamp[s] = stamp_value
     return n
+
+
+@_jit
+def commit_frame(
+    vol, lo, ev, codes, cslots, coords, n_used, logodds, stamp, stamp_value, shift, l_hit, l_miss, lmin, lmax
+):
+    """Apply a frame volume to the map in one call: the slots of its blocks with evidence
+    (:func:`frame_slots`), new blocks from slot ``n_used`` on (:func:`add_frame_blocks`),
+    then the evidence (:func:`apply_frame_blocks`).
+
+    Returns (voxels updated, 0 without evidence, -1 for a bug; new blocks; block codes;
+    their slots). When the pool (``coords``, ``logodds``, ``stamp``, of equal length) lacks
+    room for the new blocks nothing is changed and the first value is -2: grow it and call
+    again."""
+    b0 = np.empty(3, dtype=np.int64)
+    for a in range(3):
+        b0[a] = lo[a] >> shift
+    fslots, n_missing = frame_slots(ev, b0, codes, cslots)
+    if n_missing:
+        if n_used + n_missing > coords.shape[0]:
+            return -2, n_missing, codes, cslots
+        codes, cslots = add_frame_blocks(fslots, b0, n_missing, n_used, codes, cslots, coords)
+    n = apply_frame_blocks(vol, lo, fslots, logodds, stamp, stamp_value, shift, l_hit, l_miss, lmin, lmax)
+    return n, n_missing, codes, cslots
 
 
 @_jit

@@ -314,12 +314,13 @@ class OccupancyMap:
         # simulator writes inf beyond r_max). If some land deeper, redo with the deepest.
         zmax = free_range
         for _attempt in range(2):
-            lo, hi = self._frustum_voxel_bounds(intrinsics, rot, t, zmax)
-            if (lo.min() >> shift) < -K.CODE_OFFSET or (hi.max() >> shift) >= K.CODE_OFFSET:
+            lo, _hi, shape, ev_shape, in_code_range = K.frame_setup(
+                self._corner_rays_of(intrinsics), rot, t, float(zmax), float(c.voxel_size), shift
+            )
+            if not in_code_range:
                 raise ValueError(
                     "position too far from the origin for the block index (beyond +-2**20 blocks)"
                 )
-            shape = (int(hi[0] - lo[0] + 1), int(hi[1] - lo[1] + 1), int(hi[2] - lo[2] + 1))
             n_vox = shape[0] * shape[1] * shape[2]
             if n_vox > self._MAX_FRAME_VOXELS:
                 raise ValueError(
@@ -327,7 +328,7 @@ class OccupancyMap:
                     "set OccupancyConfig.max_integration_range to bound it"
                 )
             vol = self._frame_volume(shape, n_vox)
-            ev = np.zeros(K.evidence_shape(lo, hi, shift), dtype=np.uint8)
+            ev = np.zeros(ev_shape, dtype=np.uint8)
             neg, outside = frame(*geo, float(zmax), stride, vol, lo, ev, shift)
             if neg:
                 raise ValueError(
@@ -339,26 +340,26 @@ class OccupancyMap:
             zmax = max(free_range, min(dmax, max_range)) * (1.0 + 1e-6) + c.voxel_size
         else:  # pragma: no cover - the second volume holds every return by construction
             raise RuntimeError("occupancy map: returns outside the frame volume (bug)")
-        b0 = lo >> shift
-        fslots, n_missing = K.frame_slots(ev, b0, self._codes, self._cslots)
-        if n_missing:
-            # New blocks get slots in C order of the frame's block grid.
-            self._reserve(n_missing)
-            self._codes, self._cslots = K.add_frame_blocks(
-                fslots, b0, n_missing, self._n, self._codes, self._cslots, self._coords
-            )
-            self._n += n_missing
-        elif not ev.any():
-            return 0
         stamp_value = self.update_count + 1
-        n = K.apply_frame_blocks(
-            vol, lo, fslots, self._logodds, self._stamp, stamp_value, shift,
+        odds = (
             np.float32(c.log_odds_hit), np.float32(c.log_odds_miss),
             np.float32(c.log_odds_min), np.float32(c.log_odds_max),
         )
+        while True:
+            # New blocks get slots in C order of the frame's block grid.
+            n, n_new, codes, cslots = K.commit_frame(
+                vol, lo, ev, self._codes, self._cslots, self._coords, self._n, self._logodds, self._stamp,
+                stamp_value, shift, *odds,
+            )
+            if n != -2:
+                break
+            self._reserve(n_new)  # the pool was full: nothing changed yet
+        self._codes, self._cslots = codes, cslots
+        self._n += n_new
         if n < 0:
             raise RuntimeError("occupancy map: a block with evidence had no slot (bug)")
-        self.update_count = stamp_value
+        if n:  # no evidence: no update
+            self.update_count = stamp_value
         return int(n)
 
     def _frame_volume(self, shape: tuple[int, int, int], n_vox: int) -> NDArray[np.uint8]:
@@ -405,6 +406,10 @@ class OccupancyMap:
         self, intr: CameraIntrinsics, rot: NDArray[np.float64], t: NDArray[np.float64], zmax: float
     ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         """Inclusive voxel-index AABB of the view frustum truncated at depth ``zmax``."""
+        return K.frame_bounds(self._corner_rays_of(intr), rot, t, float(zmax), float(self.voxel_size))
+
+    def _corner_rays_of(self, intr: CameraIntrinsics) -> NDArray[np.float64]:
+        """(4, 2) camera x / z, y / z of the outer image corners (cached per intrinsics)."""
         key = (intr.width, intr.height, intr.fx, intr.fy, intr.cx, intr.cy)
         if self._corner_key != key:
             us = np.array([-0.5, intr.width - 0.5])
@@ -414,7 +419,7 @@ class OccupancyMap:
                 [(uu.ravel() - intr.cx) / intr.fx, (vv.ravel() - intr.cy) / intr.fy], axis=-1
             )
             self._corner_key = key
-        return K.frame_bounds(self._corner_rays, rot, t, float(zmax), float(self.voxel_size))
+        return self._corner_rays
 
     def _grow_pool(self, cap: int) -> None:
         n = self.n_blocks

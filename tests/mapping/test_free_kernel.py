@@ -127,3 +127,30 @@ def test_new_frame_blocks_get_slots_in_c_order_of_the_block_grid():
     assert fslots[0, 0, 0] == 0
     np.testing.assert_array_equal(coords[1 : len(marked) + 1], marked + b0)
     assert np.all(np.diff(codes) > 0) and sorted(cslots.tolist()) == list(range(len(marked) + 1))
+
+
+def test_frame_setup_equals_bounds_shapes_and_range_check():
+    """The one-call frame setup: frame_bounds, the volume and evidence shapes, and the code
+    range check the map made from them in Python."""
+    from scipy.spatial.transform import Rotation
+
+    intr = CameraIntrinsics.from_hfov(640, 480, 79.0)
+    m = OccupancyMap()
+    rays = m._corner_rays_of(intr)
+    rng = np.random.default_rng(8)
+    shift = 3
+    for k in range(50):
+        rot = np.ascontiguousarray(Rotation.random(random_state=k).as_matrix())
+        t = rng.normal(0.0, 30.0, 3)
+        if k % 10 == 9:
+            t[k % 3] = (1 << 20) * 0.8 * (1 if k % 20 == 9 else -1)  # beyond +-2**20 blocks of 0.8 m
+        zmax = float(rng.uniform(0.2, 12.0))
+        lo, hi, shape, ev_shape, in_range = K.frame_setup(rays, rot, t, zmax, 0.1, shift)
+        ref_lo, ref_hi = K.frame_bounds(rays, rot, t, zmax, 0.1)
+        np.testing.assert_array_equal(lo, ref_lo)
+        np.testing.assert_array_equal(hi, ref_hi)
+        assert shape == tuple(int(b - a + 1) for a, b in zip(ref_lo, ref_hi, strict=True))
+        assert ev_shape == K.evidence_shape(ref_lo, ref_hi, shift)
+        ref_in = (ref_lo.min() >> shift) >= -K.CODE_OFFSET and (ref_hi.max() >> shift) < K.CODE_OFFSET
+        assert in_range == ref_in
+        assert in_range == (k % 10 != 9)
