@@ -27,6 +27,9 @@ import numpy as np
 _jit = nb.njit(cache=True, nogil=True)
 _jit_inline = nb.njit(cache=True, nogil=True, inline="always")
 _jit_parallel = nb.njit(cache=True, nogil=True, parallel=True)
+# Float division without the zero-divisor branch, which keeps a loop from being vectorised
+# (the kernels using it never divide by zero).
+_jit_vector_div = nb.njit(cache=True, nogil=True, error_model="numpy")
 
 CODE_BITS = 21
 CODE_OFFSET = 1 << (CODE_BITS - 1)
@@ -114,6 +117,16 @@ def _hits(
     b0z32 = lo2 >> shift32
     # Without a range limit m2 is inf and the range test below always passes.
     m2 = max_range * max_range
+    # Rows whose largest valid depth is at most z_inside need no bounds test (compared as
+    # bits, like the row maximum: the largest float32 not above z_inside), and without a
+    # range limit no range test either.
+    fast_rows = m2 == np.inf
+    z_inside_bits = np.int32(-1)
+    if z_inside > 0.0:
+        z_in32 = np.float32(z_inside)
+        if np.float64(z_in32) > z_inside:  # rounded up: the float32 below is the largest not above
+            z_in32 = np.nextafter(z_in32, np.float32(0.0))
+        z_inside_bits = np.array([z_in32], dtype=np.float32).view(np.int32)[0]
     nu = (w + stride - 1) // stride
     xs = np.empty(nu)
     for q in range(nu):
@@ -121,6 +134,10 @@ def _hits(
     vi_ = np.empty(nu, dtype=np.int32)
     vj_ = np.empty(nu, dtype=np.int32)
     vk_ = np.empty(nu, dtype=np.int32)
+    # The previous visited row's voxels (-1: none), swapped with the current row's after each.
+    up_i = np.full(nu, -1, dtype=np.int32)
+    up_j = np.zeros(nu, dtype=np.int32)
+    up_k = np.zeros(nu, dtype=np.int32)
     n_words = (nu + 7) // 8
     starts_words = np.zeros(n_words, dtype=np.uint64)
     starts = starts_words.view(np.uint8)
@@ -155,52 +172,81 @@ def _hits(
         row_max = np.int32(0)
         for q in range(nu):
             bits = row_bits[q]
+            # d < 0 holds for the patterns from the smallest negative subnormal (0x80000001)
+            # to -inf (0xff800000), as int32 [-2**31 + 1, -2**23]; -0 and negative nans lie outside.
+            row_neg += (bits > np.int32(-0x7FFFFFFF - 1)) & (bits <= np.int32(-0x800000))
             bits = bits if (bits > 0) & (bits < np.int32(0x7F800000)) else np.int32(0)
             row_max = bits if bits > row_max else row_max
-        for q in range(nu):
-            d32 = row[q]
-            d = np.float64(d32)
-            xc = xs[q]
-            valid = (d > 0.0) & (d < np.inf)
-            row_neg += 1 if d < 0.0 else 0
-            in_range = valid & ((xc * xc + yc2 + 1.0) * d * d <= m2)
-            fi = (r0 * xc + b0) * d + o0
-            fj = (r1 * xc + b1) * d + o1
-            fk = (r2 * xc + b2) * d + o2
-            # Bounds on the floats (int() of a huge value is undefined): 1 <= f < n + 1.
-            inside = (d <= z_inside) | (
-                (fi >= 1.0) & (fi < fnx) & (fj >= 1.0) & (fj < fny) & (fk >= 1.0) & (fk < fnz)
-            )
-            ok = in_range & inside
-            row_out += in_range & ~inside
-            ii = np.int32(fi if ok else 1.0) - one32
-            jj = np.int32(fj if ok else 1.0) - one32
-            kk = np.int32(fk if ok else 1.0) - one32
-            vi_[q] = ii if ok else none32
-            vj_[q] = jj
-            vk_[q] = kk
+        if fast_rows and row_max <= z_inside_bits:
+            # Every return of the row is at most z_inside deep, so inside the volume, and
+            # there is no range limit: a pixel hits exactly when its depth is valid.
+            for q in range(nu):
+                d = np.float64(row[q])
+                xc = xs[q]
+                ok = (d > 0.0) & (d < np.inf)
+                fi = (r0 * xc + b0) * d + o0
+                fj = (r1 * xc + b1) * d + o1
+                fk = (r2 * xc + b2) * d + o2
+                ii = np.int32(fi if ok else 1.0) - one32
+                jj = np.int32(fj if ok else 1.0) - one32
+                kk = np.int32(fk if ok else 1.0) - one32
+                vi_[q] = ii if ok else none32
+                vj_[q] = jj
+                vk_[q] = kk
+        else:
+            for q in range(nu):
+                d = np.float64(row[q])
+                xc = xs[q]
+                valid = (d > 0.0) & (d < np.inf)
+                in_range = valid & ((xc * xc + yc2 + 1.0) * d * d <= m2)
+                fi = (r0 * xc + b0) * d + o0
+                fj = (r1 * xc + b1) * d + o1
+                fk = (r2 * xc + b2) * d + o2
+                # Bounds on the floats (int() of a huge value is undefined): 1 <= f < n + 1.
+                inside = (d <= z_inside) | (
+                    (fi >= 1.0) & (fi < fnx) & (fj >= 1.0) & (fj < fny) & (fk >= 1.0) & (fk < fnz)
+                )
+                ok = in_range & inside
+                row_out += in_range & ~inside
+                ii = np.int32(fi if ok else 1.0) - one32
+                jj = np.int32(fj if ok else 1.0) - one32
+                kk = np.int32(fk if ok else 1.0) - one32
+                vi_[q] = ii if ok else none32
+                vj_[q] = jj
+                vk_[q] = kk
         neg += row_neg
         outside += row_out
         dmax = max(dmax, row_max)
-        # Where the key changes from the previous pixel's (vectorised), then only those
-        # pixels, found eight at a time: neighbouring pixels mostly share a voxel.
-        starts[0] = vi_[0] >= 0
+        # Where the voxel differs from both the left pixel's and the one above (vectorised),
+        # then only those pixels, found eight at a time: neighbouring pixels mostly share a
+        # voxel. A skipped pixel's voxel is written anyway: by the left or upper pixel, or by
+        # the one that pixel in turn shares it with, back to a start.
+        starts[0] = (vi_[0] >= 0) & ((vi_[0] != up_i[0]) | (vj_[0] != up_j[0]) | (vk_[0] != up_k[0]))
         for q in range(1, nu):
-            starts[q] = (vi_[q] >= 0) & (
-                (vi_[q] != vi_[q - 1]) | (vj_[q] != vj_[q - 1]) | (vk_[q] != vk_[q - 1])
+            starts[q] = (
+                (vi_[q] >= 0)
+                & ((vi_[q] != vi_[q - 1]) | (vj_[q] != vj_[q - 1]) | (vk_[q] != vk_[q - 1]))
+                & ((vi_[q] != up_i[q]) | (vj_[q] != up_j[q]) | (vk_[q] != up_k[q]))
             )
         for word in range(n_words):
-            if starts_words[word] == 0:
-                continue
-            for q in range(8 * word, min(8 * word + 8, nu)):
-                if starts[q]:
-                    ii = vi_[q]
-                    jj = vj_[q]
-                    kk = vk_[q]
-                    flat[(ii * ny32 + jj) * nz32 + kk] = 1
-                    bx = ((lo0 + ii) >> shift32) - b0x32
-                    by = ((lo1 + jj) >> shift32) - b0y32
-                    ev_flat[(bx * ev_ny + by) * ev_nz + ((lo2 + kk) >> shift32) - b0z32] = 1
+            bits_left = starts_words[word]
+            # Visit only the set bytes (one per start; bytes past nu stay 0): the lowest set
+            # bit is 2**(8 j) for byte j, and 2**(8 j) * 0x0001020304050607 has j in its top
+            # byte. Little-endian byte order of the uint8 view, as on every platform numba targets.
+            while bits_left != 0:
+                low = bits_left & (~bits_left + np.uint64(1))
+                bits_left ^= low
+                q_set = 8 * word + int((low * np.uint64(0x0001020304050607)) >> np.uint64(56))
+                ii = vi_[q_set]
+                jj = vj_[q_set]
+                kk = vk_[q_set]
+                flat[(ii * ny32 + jj) * nz32 + kk] = 1
+                bx = ((lo0 + ii) >> shift32) - b0x32
+                by = ((lo1 + jj) >> shift32) - b0y32
+                ev_flat[(bx * ev_ny + by) * ev_nz + ((lo2 + kk) >> shift32) - b0z32] = 1
+        vi_, up_i = up_i, vi_
+        vj_, up_j = up_j, vj_
+        vk_, up_k = up_k, vk_
     return neg, outside, float(np.array([dmax], dtype=np.int32).view(np.float32)[0])
 
 
@@ -216,7 +262,7 @@ def _clip(lo_k, hi_k, g0, gk):
     return lo_k, hi_k
 
 
-@_jit
+@_jit_vector_div
 def _projective_free(
     depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_far, vol, lo, ev, shift, i_first, i_stop
 ):
@@ -228,7 +274,12 @@ def _projective_free(
     ``r_max``, whichever is larger; ``inf`` when unknown): a voxel is free only in front
     of a finite return, or within ``r_max`` (so ``z <= r_max``) of an out-of-range pixel,
     so the columns are clipped there before any projection. Only the volume's slabs
-    ``vol[i_first:i_stop]`` are visited."""
+    ``vol[i_first:i_stop]`` are visited.
+
+    Each column runs in two passes: the pixel index and camera depth of every centre,
+    without branches (the compiler vectorises it, divisions included), then the depth
+    tests on those. The arithmetic is the per-voxel test's, operation for operation:
+    ``floor(u)`` lies in [0, w) exactly when ``0 <= u < w``, and there it is the truncation."""
     h, w = depth.shape
     ny, nz = vol.shape[1], vol.shape[2]
     b0x = lo[0] >> shift
@@ -241,6 +292,12 @@ def _projective_free(
     xk = rot[2, 0] * voxel
     yk = rot[2, 1] * voxel
     zk = rot[2, 2] * voxel
+    fw = np.float64(w)
+    fh = np.float64(h)
+    flat_depth = depth.reshape(-1)
+    col_pixel = np.empty(nz, dtype=np.int64)  # flat pixel index of each centre, -1: none
+    col_z = np.empty(nz)
+    col_r2 = np.empty(nz)
     for i in range(i_first, i_stop):
         cxw = (lo[0] + i + 0.5) * voxel - t[0]
         for j in range(ny):
@@ -259,27 +316,38 @@ def _projective_free(
                 k0, k1 = _clip(k0, k1, z_far - z0, -zk)  # z0 + zk * k <= z_far
             bi = ((lo[0] + i) >> shift) - b0x
             bj = ((lo[1] + j) >> shift) - b0y
-            for k in range(max(k0, 0), min(k1, nz - 1) + 1):
+            k_first = max(k0, 0)
+            n_k = min(k1, nz - 1) + 1 - k_first
+            for q in range(n_k):
+                k = k_first + q
                 z = z0 + zk * k
-                if z <= 1e-6:
-                    continue
                 x = x0 + xk * k
-                ui = math.floor(fx * x / z + cx + 0.5)
-                if ui < 0 or ui >= w:
-                    continue
                 y = y0 + yk * k
-                vi = math.floor(fy * y / z + cy + 0.5)
-                if vi < 0 or vi >= h:
-                    continue
-                d = depth[vi, ui]
+                front = z > 1e-6
+                z_div = z if front else 1.0
+                uf = fx * x / z_div + cx + 0.5
+                vf = fy * y / z_div + cy + 0.5
+                ok = front & (uf >= 0.0) & (uf < fw) & (vf >= 0.0) & (vf < fh)
+                ui = np.int64(uf if ok else 0.0)
+                vi = np.int64(vf if ok else 0.0)
+                col_pixel[q] = vi * w + ui if ok else -1
+                col_z[q] = z
+                col_r2[q] = x * x + y * y + z * z
+            for q in range(n_k):
+                p = col_pixel[q]
+                if p < 0:
+                    continue  # behind the camera or outside the image
+                d = flat_depth[p]
                 if not (d > 0.0):
                     continue  # nan or zero: no measurement
-                r2 = x * x + y * y + z * z
+                z = col_z[q]
+                r2 = col_r2[q]
                 if d < np.inf:
                     if z >= d or r2 > m2max:
                         continue  # behind the surface, or beyond the integration range
                 elif r2 > r2max:
                     continue  # out-of-range ray: free only up to r_max
+                k = k_first + q
                 if vol[i, j, k] == 0:
                     vol[i, j, k] = 2
                     ev[bi, bj, ((lo[2] + k) >> shift) - b0z] = 1
@@ -497,9 +565,76 @@ def frame_bounds(corner_rays, rot, t, zmax, voxel):
     return lo, hi
 
 
+@_jit
+def frame_setup(corner_rays, rot, t, zmax, voxel, shift):
+    """:func:`frame_bounds` with what the caller checks and allocates from them, in one call:
+    (lo, hi, volume shape, evidence shape (:func:`evidence_shape`), whether every block
+    coordinate lies in the code range)."""
+    lo, hi = frame_bounds(corner_rays, rot, t, zmax, voxel)
+    in_code_range = True
+    for a in range(3):
+        if (lo[a] >> shift) < -CODE_OFFSET or (hi[a] >> shift) >= CODE_OFFSET:
+            in_code_range = False
+    shape = (hi[0] - lo[0] + 1, hi[1] - lo[1] + 1, hi[2] - lo[2] + 1)
+    ev_shape = (
+        (hi[0] >> shift) - (lo[0] >> shift) + 1,
+        (hi[1] >> shift) - (lo[1] >> shift) + 1,
+        (hi[2] >> shift) - (lo[2] >> shift) + 1,
+    )
+    return lo, hi, shape, ev_shape, in_code_range
+
+
 def evidence_shape(lo, hi, shift):
     """Shape of the per-block evidence array of a frame volume over voxels [lo, hi]."""
     return tuple(int((b >> shift) - (a >> shift) + 1) for a, b in zip(lo, hi, strict=True))
+
+
+@_jit
+def merge_block_codes(codes, cslots, bcoords, first_slot):
+    """The block table (sorted codes, their slots) with the blocks ``bcoords`` (N, 3), none
+    of them in it yet, added at slots ``first_slot + row``: one merge, as a stable sort of
+    the concatenation orders it (new blocks after an equal code, were there one)."""
+    n_new = bcoords.shape[0]
+    new_codes = np.empty(n_new, dtype=np.int64)
+    for r in range(n_new):
+        new_codes[r] = block_code(bcoords[r, 0], bcoords[r, 1], bcoords[r, 2])
+    order = np.argsort(new_codes, kind="mergesort")
+    n = codes.shape[0]
+    out_codes = np.empty(n + n_new, dtype=np.int64)
+    out_slots = np.empty(n + n_new, dtype=np.int64)
+    i = 0
+    j = 0
+    for o in range(n + n_new):
+        if j >= n_new or (i < n and codes[i] <= new_codes[order[j]]):
+            out_codes[o] = codes[i]
+            out_slots[o] = cslots[i]
+            i += 1
+        else:
+            out_codes[o] = new_codes[order[j]]
+            out_slots[o] = first_slot + order[j]
+            j += 1
+    return out_codes, out_slots
+
+
+@_jit
+def add_frame_blocks(fslots, b0, n_new, first_slot, codes, cslots, coords):
+    """Give the ``n_new`` blocks marked -2 in ``fslots`` (:func:`frame_slots`) the slots from
+    ``first_slot`` on, in C order of the frame's block grid, and write their coordinates
+    into ``coords`` (capacity checked by the caller). Returns the new block table
+    (:func:`merge_block_codes`)."""
+    new = np.empty((n_new, 3), dtype=np.int64)
+    r = 0
+    for i in range(fslots.shape[0]):
+        for j in range(fslots.shape[1]):
+            for k in range(fslots.shape[2]):
+                if fslots[i, j, k] == -2:
+                    fslots[i, j, k] = first_slot + r
+                    new[r, 0] = b0[0] + i
+                    new[r, 1] = b0[1] + j
+                    new[r, 2] = b0[2] + k
+                    coords[first_slot + r] = new[r]
+                    r += 1
+    return merge_block_codes(codes, cslots, new, first_slot)
 
 
 @_jit
@@ -561,6 +696,30 @@ def apply_frame_blocks(vol, lo, fslots, logodds, stamp, stamp_value, shift, l_hi
                 if touched:
                     stamp[s] = stamp_value
     return n
+
+
+@_jit
+def commit_frame(
+    vol, lo, ev, codes, cslots, coords, n_used, logodds, stamp, stamp_value, shift, l_hit, l_miss, lmin, lmax
+):
+    """Apply a frame volume to the map in one call: the slots of its blocks with evidence
+    (:func:`frame_slots`), new blocks from slot ``n_used`` on (:func:`add_frame_blocks`),
+    then the evidence (:func:`apply_frame_blocks`).
+
+    Returns (voxels updated, 0 without evidence, -1 for a bug; new blocks; block codes;
+    their slots). When the pool (``coords``, ``logodds``, ``stamp``, of equal length) lacks
+    room for the new blocks nothing is changed and the first value is -2: grow it and call
+    again."""
+    b0 = np.empty(3, dtype=np.int64)
+    for a in range(3):
+        b0[a] = lo[a] >> shift
+    fslots, n_missing = frame_slots(ev, b0, codes, cslots)
+    if n_missing:
+        if n_used + n_missing > coords.shape[0]:
+            return -2, n_missing, codes, cslots
+        codes, cslots = add_frame_blocks(fslots, b0, n_missing, n_used, codes, cslots, coords)
+    n = apply_frame_blocks(vol, lo, fslots, logodds, stamp, stamp_value, shift, l_hit, l_miss, lmin, lmax)
+    return n, n_missing, codes, cslots
 
 
 @_jit

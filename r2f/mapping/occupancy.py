@@ -95,6 +95,10 @@ class OccupancyMap:
     """Clamped log-odds voxel map (see the module docstring for the sensor model)."""
 
     _MAX_FRAME_VOXELS = 1 << 27  # scratch volume limit of one frame (128 MB of uint8)
+    # Frame volumes up to this many voxels (bytes) reuse one buffer kept by the map: a
+    # fresh array per frame costs page faults (~0.1 MB at 640x480 and 0.1 m). Larger ones,
+    # from unusually deep returns, are allocated for their frame only.
+    _KEEP_FRAME_VOXELS = 1 << 22
 
     def __init__(self, config: OccupancyConfig | None = None) -> None:
         self.config = config if config is not None else OccupancyConfig()
@@ -102,6 +106,7 @@ class OccupancyMap:
         self._b3 = self.config.block_size**3
         self._corner_key: tuple[float, ...] | None = None
         self._corner_rays = np.zeros((4, 2))
+        self._frame_buffer = np.zeros(0, dtype=np.uint8)
         self.clear()
 
     # ----------------------------------------------------------------- state
@@ -165,17 +170,20 @@ class OccupancyMap:
     def _allocate_new(self, bcoords: NDArray[np.int64]) -> NDArray[np.int64]:
         """Slots (N,) of new blocks (N, 3), none of them allocated yet, in the given order."""
         n_new = len(bcoords)
+        self._reserve(n_new)
+        first = self._n
+        self._coords[first : first + n_new] = bcoords
+        self._n += n_new
+        self._codes, self._cslots = K.merge_block_codes(
+            self._codes, self._cslots, np.ascontiguousarray(bcoords, dtype=np.int64), first
+        )
+        return np.arange(first, first + n_new, dtype=np.int64)
+
+    def _reserve(self, n_new: int) -> None:
+        """Grow the pool (by half, at least) when ``n_new`` more blocks would not fit."""
         cap = self._logodds.shape[0]
         if self._n + n_new > cap:
             self._grow_pool(max(self._n + n_new, int(cap * 1.5) + 64))
-        new = np.arange(self._n, self._n + n_new, dtype=np.int64)
-        self._coords[new] = bcoords
-        self._n += n_new
-        codes = np.concatenate([self._codes, _codes(bcoords)])
-        cs = np.concatenate([self._cslots, new])
-        order = np.argsort(codes, kind="stable")
-        self._codes, self._cslots = codes[order], cs[order]
-        return new
 
     def observed_voxel_count(self) -> int:
         """Number of voxels with any evidence (log-odds not exactly 0)."""
@@ -183,7 +191,9 @@ class OccupancyMap:
 
     @property
     def nbytes(self) -> int:
-        """Bytes held by the map's arrays (allocated capacity included)."""
+        """Bytes held by the map's arrays (allocated capacity included; the kept frame
+        buffer of :meth:`integrate`, at most ``_KEEP_FRAME_VOXELS`` bytes, is scratch and not
+        counted)."""
         return int(
             self._codes.nbytes
             + self._cslots.nbytes
@@ -304,20 +314,21 @@ class OccupancyMap:
         # simulator writes inf beyond r_max). If some land deeper, redo with the deepest.
         zmax = free_range
         for _attempt in range(2):
-            lo, hi = self._frustum_voxel_bounds(intrinsics, rot, t, zmax)
-            if (lo.min() >> shift) < -K.CODE_OFFSET or (hi.max() >> shift) >= K.CODE_OFFSET:
+            lo, _hi, shape, ev_shape, in_code_range = K.frame_setup(
+                self._corner_rays_of(intrinsics), rot, t, float(zmax), float(c.voxel_size), shift
+            )
+            if not in_code_range:
                 raise ValueError(
                     "position too far from the origin for the block index (beyond +-2**20 blocks)"
                 )
-            shape = (int(hi[0] - lo[0] + 1), int(hi[1] - lo[1] + 1), int(hi[2] - lo[2] + 1))
             n_vox = shape[0] * shape[1] * shape[2]
             if n_vox > self._MAX_FRAME_VOXELS:
                 raise ValueError(
                     f"depth returns reach {zmax:.1f} m: the frame would span {n_vox} voxels; "
                     "set OccupancyConfig.max_integration_range to bound it"
                 )
-            vol = np.zeros(shape, dtype=np.uint8)
-            ev = np.zeros(K.evidence_shape(lo, hi, shift), dtype=np.uint8)
+            vol = self._frame_volume(shape, n_vox)
+            ev = np.zeros(ev_shape, dtype=np.uint8)
             neg, outside = frame(*geo, float(zmax), stride, vol, lo, ev, shift)
             if neg:
                 raise ValueError(
@@ -329,24 +340,37 @@ class OccupancyMap:
             zmax = max(free_range, min(dmax, max_range)) * (1.0 + 1e-6) + c.voxel_size
         else:  # pragma: no cover - the second volume holds every return by construction
             raise RuntimeError("occupancy map: returns outside the frame volume (bug)")
-        b0 = lo >> shift
-        fslots, n_missing = K.frame_slots(ev, b0, self._codes, self._cslots)
-        if n_missing:
-            # New blocks get slots in C order of the frame's block grid.
-            new = np.argwhere(fslots == -2)
-            fslots[new[:, 0], new[:, 1], new[:, 2]] = self._allocate_new(new + b0)
-        elif not ev.any():
-            return 0
         stamp_value = self.update_count + 1
-        n = K.apply_frame_blocks(
-            vol, lo, fslots, self._logodds, self._stamp, stamp_value, shift,
+        odds = (
             np.float32(c.log_odds_hit), np.float32(c.log_odds_miss),
             np.float32(c.log_odds_min), np.float32(c.log_odds_max),
         )
+        while True:
+            # New blocks get slots in C order of the frame's block grid.
+            n, n_new, codes, cslots = K.commit_frame(
+                vol, lo, ev, self._codes, self._cslots, self._coords, self._n, self._logodds, self._stamp,
+                stamp_value, shift, *odds,
+            )
+            if n != -2:
+                break
+            self._reserve(n_new)  # the pool was full: nothing changed yet
+        self._codes, self._cslots = codes, cslots
+        self._n += n_new
         if n < 0:
             raise RuntimeError("occupancy map: a block with evidence had no slot (bug)")
-        self.update_count = stamp_value
+        if n:  # no evidence: no update
+            self.update_count = stamp_value
         return int(n)
+
+    def _frame_volume(self, shape: tuple[int, int, int], n_vox: int) -> NDArray[np.uint8]:
+        """A zeroed (shape) uint8 frame volume, in the kept buffer when it is small enough."""
+        if n_vox > self._KEEP_FRAME_VOXELS:
+            return np.zeros(shape, dtype=np.uint8)
+        if self._frame_buffer.size < n_vox:
+            self._frame_buffer = np.empty(min(2 * n_vox, self._KEEP_FRAME_VOXELS), dtype=np.uint8)
+        vol = self._frame_buffer[:n_vox].reshape(shape)
+        vol.fill(0)
+        return vol
 
     def _validate(
         self, depth: ArrayLike, intr: CameraIntrinsics, pose: ArrayLike
@@ -382,6 +406,10 @@ class OccupancyMap:
         self, intr: CameraIntrinsics, rot: NDArray[np.float64], t: NDArray[np.float64], zmax: float
     ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         """Inclusive voxel-index AABB of the view frustum truncated at depth ``zmax``."""
+        return K.frame_bounds(self._corner_rays_of(intr), rot, t, float(zmax), float(self.voxel_size))
+
+    def _corner_rays_of(self, intr: CameraIntrinsics) -> NDArray[np.float64]:
+        """(4, 2) camera x / z, y / z of the outer image corners (cached per intrinsics)."""
         key = (intr.width, intr.height, intr.fx, intr.fy, intr.cx, intr.cy)
         if self._corner_key != key:
             us = np.array([-0.5, intr.width - 0.5])
@@ -391,7 +419,7 @@ class OccupancyMap:
                 [(uu.ravel() - intr.cx) / intr.fx, (vv.ravel() - intr.cy) / intr.fy], axis=-1
             )
             self._corner_key = key
-        return K.frame_bounds(self._corner_rays, rot, t, float(zmax), float(self.voxel_size))
+        return self._corner_rays
 
     def _grow_pool(self, cap: int) -> None:
         n = self.n_blocks
@@ -405,8 +433,10 @@ class OccupancyMap:
         log.debug("occupancy block pool capacity %d blocks", cap)
 
     def compact(self) -> None:
-        """Trim the block pool's spare capacity to the allocated blocks (frees memory)."""
+        """Trim the block pool's spare capacity to the allocated blocks and drop the kept
+        frame buffer (frees memory)."""
         self._grow_pool(self.n_blocks)
+        self._frame_buffer = np.zeros(0, dtype=np.uint8)
 
     # ----------------------------------------------------------- 2D views
     def band_index_range(self, floor_y: float, band: tuple[float, float]) -> tuple[int, int]:
