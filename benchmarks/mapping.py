@@ -19,7 +19,9 @@ Per frame, side by side under the same machine load:
   (OctoMap's own fast path for dense clouds, one ray per end voxel) is used for
   the timed run unless ``octomap_discretize=False``.
 
-Reported: per-frame times, speedup, ``agreement`` (fraction of voxels observed
+Reported: per-frame times (r2f's frames alternate with OctoMap's, so each starts with the caches
+OctoMap left; ``r2f_consecutive_ms_per_frame`` is the same frames into a fresh map one after the
+other, the maps asserted identical), speedup, ``agreement`` (fraction of voxels observed
 by both maps whose free/occupied class agrees), bytes per observed voxel, and
 frontier extraction + region clustering time on the final whole-house map.
 Run: ``python -m benchmarks.mapping [--frames N] [--json]`` (or ``r2f bench mapping``).
@@ -204,7 +206,18 @@ def run_mapping_benchmark(
             t3 = time.perf_counter()
             fr.update(fe.update(omap, floor_y), agent_position=pose[:3, 3] - np.array([0.0, 1.25, 0.0]))
             t_front.append(time.perf_counter() - t3)
+    # The same frames again into a fresh map, one after the other: each r2f frame above starts
+    # right after an OctoMap insertion of tens of ms, with cold caches; a robot's loop sits
+    # between the two (render/encode between frames). Both figures are reported.
+    consecutive_map, t_consecutive = OccupancyMap(oc), []
+    for depth, pose in stream:
+        t0 = time.perf_counter()
+        consecutive_map.integrate(depth, intr, pose)
+        t_consecutive.append(time.perf_counter() - t0)
     blas_one.restore_original_limits()
+    for a, b in zip(consecutive_map.observed_voxels(), omap.observed_voxels(), strict=True):
+        if not np.array_equal(a, b):
+            raise RuntimeError("the consecutive r2f pass built another map than the interleaved one")
     # Agreement on voxels observed by both maps.
     idx, lo = omap.observed_voxels()
     ours = omap.classify_log_odds(lo)
@@ -244,6 +257,8 @@ def run_mapping_benchmark(
         "image": f"{intr.width}x{intr.height}",
         "r2f_ms_per_frame": round(r2f_ms, 3),
         "r2f_ms_per_frame_median": round(1e3 * float(np.median(t_r2f)), 3),
+        "r2f_consecutive_ms_per_frame": round(1e3 * float(np.mean(t_consecutive)), 3),
+        "r2f_consecutive_ms_per_frame_median": round(1e3 * float(np.median(t_consecutive)), 3),
         "octomap_ms_per_frame": round(oct_ms, 3),
         "octomap_ms_per_frame_median": round(1e3 * float(np.median(t_oct)), 3),
         "r2f_cpu_ms_per_frame": round(1e3 * float(np.mean(c_r2f)), 3),
