@@ -44,9 +44,9 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import sparse
 
 from r2f.geometry import bin_center_direction, direction_bins, n_direction_bins, world_directions
+from r2f.mapping._ray_kernels import eroded_out_of_range_pixels, group_ray_sums
 from r2f.similarity import query_matrix
 from r2f.types import FeatureMap, Observation
 
@@ -577,8 +577,14 @@ class SemanticRayFrontiers:
         """Pixel columns ``u`` (N,) and rows ``v`` (N,) of this frame's rays, plus the
         out-of-range pixel counts before and after erosion."""
         cfg = self.config
-        mask, n_oor = out_of_range_mask(obs.depth, cfg.r_max, cfg.erosion_px)
-        flat = np.flatnonzero(mask)
+        depth = np.asarray(obs.depth)
+        if depth.ndim == 2 and depth.dtype in (np.float32, np.float64):
+            # One numba pass, the same indices as np.flatnonzero(out_of_range_mask(...)); r_max
+            # in the image's dtype, as numpy compares a float32 image with a Python float.
+            flat, n_oor = eroded_out_of_range_pixels(depth, depth.dtype.type(cfg.r_max), cfg.erosion_px)
+        else:
+            mask, n_oor = out_of_range_mask(depth, cfg.r_max, cfg.erosion_px)
+            flat = np.flatnonzero(mask)
         n_er = int(flat.size)
         if n_er > cfg.max_rays:
             flat = flat[self._rng.choice(n_er, size=cfg.max_rays, replace=False)]
@@ -633,9 +639,11 @@ class SemanticRayFrontiers:
             w = np.maximum(1.0 - cost[sel] / (cfg.w_perp + cfg.w_r), cfg.min_ray_weight)
         slots_cur = np.fromiter((self._slot(int(i)) for i in self._ids), dtype=np.int64, count=self._ids.size)
         slots = slots_cur[idx[sel]]
-        # Group rays by (slot, bin).
-        keys = slots * self.n_bins + bins
-        ukeys, inv = np.unique(keys, return_inverse=True)
+        # Group rays by (slot, bin); per-group sums in float32 for the features (within one
+        # frame, added into the float64 running sums), float64 for weights and directions.
+        ukeys, inv, feat_sums, row_weights, dir_sums = group_ray_sums(
+            slots * self.n_bins + bins, w, w.astype(np.float32), np.ascontiguousarray(feats), d_sel
+        )
         us, ub = ukeys // self.n_bins, ukeys % self.n_bins
         rows = self._row_of[us, ub]
         new = rows < 0
@@ -653,15 +661,9 @@ class SemanticRayFrontiers:
             self._dir_sums[fresh] = 0.0
             self._best[fresh] = -np.inf
             self._origin_sums[fresh] = 0.0
-        # Per-frame group sums: a (U, n_a) sparse one-hot of weights times the features
-        # (float32 within one frame, added into the float64 running sums).
-        n_a = sel.size
-        onehot = sparse.csr_matrix((w.astype(np.float32), (inv, np.arange(n_a))), shape=(ukeys.size, n_a))
-        self._sums[rows] += onehot @ feats
-        row_weights = np.bincount(inv, weights=w, minlength=ukeys.size)
+        self._sums[rows] += feat_sums
         self._weights[rows] += row_weights
-        for k in range(3):
-            self._dir_sums[rows, k] += np.bincount(inv, weights=w * d_sel[:, k], minlength=ukeys.size)
+        self._dir_sums[rows] += dir_sums
         if cfg.handover:  # the mean camera position of a bin is only needed to hand it over
             self._origin_sums[rows] += row_weights[:, None] * obs.pose[:3, 3]
         if cfg.pooling == "max":
