@@ -21,26 +21,32 @@ import numba as nb
 import numpy as np
 
 _jit = nb.njit(cache=True, nogil=True)
-_jit_inline = nb.njit(cache=True, nogil=True, inline="always")
+
+_ALL_EIGHT = np.uint64(0x0101010101010101)
+"""Eight uint8 ones read as one uint64 (any byte order)."""
 
 
 @_jit
-def eroded_out_of_range_pixels(depth, r_max, r):
-    """Row-major flat indices of the pixels whose ``(2 r + 1)`` square window (outside the
+def eroded_out_of_range_pixels(depth, r_max, r, out):
+    """Write to ``out`` ((H * W,) int64, reused between frames: a fresh buffer costs its page
+    faults) the row-major flat indices of the pixels whose ``(2 r + 1)`` square window (outside the
     image counts as out of range) is all out of range (``depth >= r_max``; nan never is), and
-    the number of out-of-range pixels before erosion.
+    return their count and the number of out-of-range pixels before erosion.
 
     ``r_max`` must have ``depth``'s dtype: numpy compares a float32 image with a Python float
-    in float32. The inner loops run over one row, branch-free, through 1-D views indexed from
-    0 (numba's negative-index wraparound on ``a[i + k]`` or 2-D indexing keeps a loop scalar).
+    in float32. The inner loops run over one row, branch-free, through 1-D views (2-D indexing
+    keeps a loop scalar).
     """
     h, w = depth.shape
-    out = np.empty(h * w, dtype=np.int64)
     # Per column: consecutive out-of-range rows ending at the current row, r virtual ones above.
     run = np.full(w, r, dtype=np.int32)
     padded = np.ones(w + 2 * r, dtype=np.uint8)  # a row's column-window result, True borders
     inner = padded[r : r + w]
-    ok = np.empty(w, dtype=np.uint8)
+    scratch_a = np.empty(w + 2 * r, dtype=np.uint8)
+    scratch_b = np.empty(w + 2 * r, dtype=np.uint8)
+    ok = np.empty(w, dtype=np.uint8)  # the row's eroded mask
+    n_words = w // 8
+    words = ok[: 8 * n_words].view(np.uint64)
     n = 0
     n_oor = 0
     for e in range(h + r):
@@ -60,24 +66,38 @@ def eroded_out_of_range_pixels(depth, r_max, r):
         need = np.int32(min(c + r, h - 1) - (c - r) + 1)
         for j in range(w):
             inner[j] = np.uint8(run[j] >= need)
-        ok[:] = padded[:w]
-        for k in range(1, 2 * r + 1):
-            shifted = padded[k : k + w]
-            for j in range(w):
-                ok[j] &= shifted[j]
-        count = 0
+        # AND over the row window by doubling, between distinct buffers through views indexed
+        # from 0, so that each loop vectorises (r is not a compile-time constant).
+        src = padded
+        span = 1
+        step = 0
+        while span < 2 * r + 1:
+            shift = min(span, 2 * r + 1 - span)
+            dst = scratch_a if step % 2 == 0 else scratch_b
+            ahead = src[shift:]
+            for j in range(w + 2 * r - span - shift + 1):
+                dst[j] = src[j] & ahead[j]
+            src = dst
+            span += shift
+            step += 1
         for j in range(w):
-            count += ok[j]
+            ok[j] = src[j]
+        # Compaction eight pixels at a time: whole chunks in or out skip the per-pixel step.
         base = c * w
-        if count == w:
-            for j in range(w):
-                out[n + j] = base + j
-            n += w
-        elif count > 0:
-            for j in range(w):
-                out[n] = base + j
-                n += ok[j]
-    return out[:n], n_oor
+        for q in range(n_words):
+            x = words[q]
+            if x == _ALL_EIGHT:
+                for t in range(8):
+                    out[n + t] = base + 8 * q + t
+                n += 8
+            elif x != 0:
+                for t in range(8):
+                    out[n] = base + 8 * q + t
+                    n += ok[8 * q + t]
+        for j in range(8 * n_words, w):
+            out[n] = base + j
+            n += ok[j]
+    return n, n_oor
 
 
 @_jit

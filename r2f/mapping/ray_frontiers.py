@@ -327,6 +327,8 @@ class SemanticRayFrontiers:
         else:
             self._rng = np.random.default_rng(self.config.seed if rng is None else rng)
         self.n_bins = n_direction_bins(self.config.bin_deg)
+        # Output buffer of the out-of-range pixel kernel, kept between frames.
+        self._pixel_scratch = np.zeros(0, dtype=np.int64)
         self._query: NDArray[np.float64] | None = None
         self._canonical: NDArray[np.float64] | None = None
         self._clear()
@@ -581,7 +583,12 @@ class SemanticRayFrontiers:
         if depth.ndim == 2 and depth.dtype in (np.float32, np.float64):
             # One numba pass, the same indices as np.flatnonzero(out_of_range_mask(...)); r_max
             # in the image's dtype, as numpy compares a float32 image with a Python float.
-            flat, n_oor = eroded_out_of_range_pixels(depth, depth.dtype.type(cfg.r_max), cfg.erosion_px)
+            if self._pixel_scratch.size < depth.size:
+                self._pixel_scratch = np.empty(depth.size, dtype=np.int64)
+            n_er, n_oor = eroded_out_of_range_pixels(
+                depth, depth.dtype.type(cfg.r_max), cfg.erosion_px, self._pixel_scratch
+            )
+            flat = self._pixel_scratch[:n_er]  # a view: only copies of it leave this method
         else:
             mask, n_oor = out_of_range_mask(depth, cfg.r_max, cfg.erosion_px)
             flat = np.flatnonzero(mask)
