@@ -48,11 +48,11 @@ def eroded_out_of_range_pixels(depth, r_max, r, out):
     n_words = w // 8
     words = ok[: 8 * n_words].view(np.uint64)
     n = 0
-    n_oor = 0
+    n_oor = np.int64(0)
     for e in range(h + r):
         if e < h:
             row = depth[e]
-            row_oor = 0
+            row_oor = np.int32(0)
             for j in range(w):
                 hit = np.int32(row[j] >= r_max)
                 run[j] = (run[j] + 1) * hit
