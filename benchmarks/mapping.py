@@ -215,9 +215,9 @@ def run_mapping_benchmark(
         consecutive_map.integrate(depth, intr, pose)
         t_consecutive.append(time.perf_counter() - t0)
     blas_one.restore_original_limits()
-    for a, b in zip(consecutive_map.observed_voxels(), omap.observed_voxels(), strict=True):
-        if not np.array_equal(a, b):
-            raise RuntimeError("the consecutive r2f pass built another map than the interleaved one")
+    (idx_a, lo_a), (idx_b, lo_b) = consecutive_map.observed_voxels(), omap.observed_voxels()
+    if not (np.array_equal(idx_a, idx_b) and np.array_equal(lo_a, lo_b)):
+        raise RuntimeError("the consecutive r2f pass built another map than the interleaved one")
     # Agreement on voxels observed by both maps.
     idx, lo = omap.observed_voxels()
     ours = omap.classify_log_odds(lo)
