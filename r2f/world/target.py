@@ -229,6 +229,16 @@ class TargetEstimate:
             else None
         )
 
+    def _footprint_cells(
+        self, blob: NDArray[np.float64], anchor: NDArray[np.float64], occupied_at: OccupiedAt, floor_y: float
+    ) -> NDArray[np.float64]:
+        """:func:`map_footprint` of ``blob`` (K, 3) around ``anchor`` (3,) with this config's settings."""
+        cfg = self.config
+        return map_footprint(
+            blob, anchor, occupied_at, cfg.cell, cfg.cluster_radius, floor_y,
+            cfg.footprint_min_height, cfg.footprint_clear_above,
+        )  # fmt: skip
+
     def _extent_centre(
         self,
         blob: NDArray[np.float64],
@@ -244,10 +254,7 @@ class TargetEstimate:
         q = cfg.extent_percentile
         lo, hi = np.percentile(blob, [q, 100.0 - q], axis=0)
         if occupied_at is not None:
-            cells = map_footprint(
-                blob, anchor, occupied_at, cfg.cell, cfg.cluster_radius, floor_y,
-                cfg.footprint_min_height, cfg.footprint_clear_above,
-            )  # fmt: skip
+            cells = self._footprint_cells(blob, anchor, occupied_at, floor_y)
             if len(cells):
                 lo[[0, 2]] = np.minimum(lo[[0, 2]], cells.min(axis=0))
                 hi[[0, 2]] = np.maximum(hi[[0, 2]], cells.max(axis=0))
@@ -279,10 +286,7 @@ class TargetEstimate:
         u, v = frame.along, frame.across
         along_lo, along_hi = frame.along_extent
         across_lo, across_hi = frame.across_extent
-        cells = map_footprint(
-            blob, self.anchor, occupied_at, cfg.cell, cfg.cluster_radius, floor_y,
-            cfg.footprint_min_height, cfg.footprint_clear_above,
-        )  # fmt: skip
+        cells = self._footprint_cells(blob, self.anchor, occupied_at, floor_y)
         far = float(along_hi)
         if len(cells):
             ca, cv = cells @ u, cells @ v

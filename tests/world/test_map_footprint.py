@@ -60,14 +60,19 @@ def test_footprint_covers_the_bed_but_not_the_wall_the_wardrobe_or_the_floor() -
     assert np.all(in_x & (cells[:, 1] >= -0.06) & (cells[:, 1] <= 2.46))
 
 
-def test_footprint_moves_the_approach_target_to_the_middle_of_the_bed() -> None:
-    occ = house_map()
-    pts = near_face_points()
-    det = Detection(
+def near_face_detection(pts: NDArray[np.float64]) -> Detection:
+    """A measured detection whose target points are ``pts``, seen from in front of the bed."""
+    return Detection(
         score=0.95, consecutive=3, fired=True, goal_point=pts.mean(axis=0), pixel=(0.0, 0.0),
         patch=(0, 0), direction=np.array([0.0, 0.0, 1.0]), distance=1.0, depth_valid=True,
         camera_position=np.array([1.0, 1.25, -1.5]), target_points=pts, tau_g=0.7,
     )  # fmt: skip
+
+
+def test_footprint_moves_the_approach_target_to_the_middle_of_the_bed() -> None:
+    occ = house_map()
+    pts = near_face_points()
+    det = near_face_detection(pts)
     estimates = {}
     for grow in (False, True):
         t = TargetEstimate(TargetConfig(map_footprint=grow, cluster_radius=3.0))
@@ -86,11 +91,7 @@ def test_no_points_or_no_lookup_gives_no_footprint() -> None:
     assert none.shape == (0, 2)
     # Without the map's lookup (a policy that never set it) the option changes nothing.
     pts = near_face_points()
-    det = Detection(
-        score=0.95, consecutive=3, fired=True, goal_point=pts.mean(axis=0), pixel=(0.0, 0.0),
-        patch=(0, 0), direction=np.array([0.0, 0.0, 1.0]), distance=1.0, depth_valid=True,
-        camera_position=np.array([1.0, 1.25, -1.5]), target_points=pts, tau_g=0.7,
-    )  # fmt: skip
+    det = near_face_detection(pts)
     points = []
     for grow in (False, True):
         t = TargetEstimate(TargetConfig(map_footprint=grow, cluster_radius=3.0))
