@@ -37,6 +37,7 @@ from r2f.policy.config import PolicyConfig
 from r2f.types import Action, Observation
 from r2f.world import WorldModel
 from r2f.world.detector import Detection
+from r2f.world.footprint_prior import FootprintPriors, default_footprint_priors
 from r2f.world.frontier_validity import connected_floor_frontiers, connected_to_agent, segments_blocked
 from r2f.world.target import TargetEstimate
 
@@ -146,7 +147,17 @@ class FrontierNavigationPolicy(abc.ABC):
         self.planner = planner
         self.controller = WaypointController(self.controller_config)
         self.stall = StallDetector(self.controller_config)
+        self.footprint_priors = self._load_footprint_priors()
         self.reset()
+
+    def _load_footprint_priors(self) -> FootprintPriors | None:
+        """The category footprint table when :attr:`TargetConfig.category_footprint_prior` is on."""
+        cfg = self.config.target
+        if not cfg.category_footprint_prior:
+            return None
+        if cfg.footprint_priors is None:
+            return default_footprint_priors()
+        return FootprintPriors.load(cfg.footprint_priors)
 
     # -- episode ----------------------------------------------------------
     def reset(self, query: TargetQuery | None = None) -> None:
@@ -161,6 +172,8 @@ class FrontierNavigationPolicy(abc.ABC):
         self.stalls_on_goal = 0
         self.no_goal_turns = 0
         self.target = TargetEstimate(self.config.target)
+        if self.footprint_priors is not None and query is not None:
+            self.target.footprint_prior = self.footprint_priors.first_of(query.forms)
         self.approach_steps = 0
         self._cap_from = 0
         self._path_lengths: tuple[float, float] | None = None

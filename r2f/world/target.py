@@ -22,8 +22,16 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from r2f.world.detector import Detection
+from r2f.world.footprint_prior import FootprintPrior
 
-__all__ = ["TargetConfig", "TargetEstimate", "connected_blob", "map_footprint", "square_footprint_centre"]
+__all__ = [
+    "TargetConfig",
+    "TargetEstimate",
+    "connected_blob",
+    "footprint_prior_centre",
+    "map_footprint",
+    "square_footprint_centre",
+]
 
 OccupiedAt = Callable[[NDArray[np.float64]], NDArray[np.bool_]]
 """World points (N, 3) -> (N,) whether the own map holds an occupied voxel there."""
@@ -86,6 +94,17 @@ class TargetConfig:
     :attr:`TargetEstimate.hidden_centre` lies half the missing depth behind the visible centre.
     A bed whose top is above the camera shows only its near face; the visible centre then lies
     on that face, ~1.2 m in front of the centre that success counts from. False: no estimate."""
+    category_footprint_prior: bool = False
+    """Estimate the hidden part from the target category's footprint statistics instead
+    (:mod:`r2f.world.footprint_prior`, :attr:`TargetEstimate.footprint_prior` set by the policy
+    from the query; categories without one keep the square prior): a face narrower than nearly
+    every long side of the category is an end, so the long side lies behind it (a bed seen from
+    its foot, a sofa from its arm); a wider face is a long side, and the short side lies behind.
+    The square prior gets both of those wrong: it sends a sofa seen end-on to its end (0.9 m
+    hidden instead of 2.2 m) and a single bed seen from its foot 0.4 m short."""
+    footprint_priors: str | None = None
+    """Path of a footprint table (``scripts/build_footprint_priors.py``) for
+    ``category_footprint_prior``; None: the table shipped with the package."""
 
     def __post_init__(self) -> None:
         for name in ("footprint_min_height", "footprint_clear_above"):
@@ -139,6 +158,9 @@ class TargetEstimate:
         """The own map's occupancy lookup (set by the policy) for :attr:`TargetConfig.map_footprint`."""
         self.floor_y = 0.0
         """The floor height (m) under the target, with ``occupied_at``."""
+        self.footprint_prior: FootprintPrior | None = None
+        """The target category's footprint (set by the policy) for
+        :attr:`TargetConfig.category_footprint_prior`."""
         self.clear()
 
     def clear(self) -> None:
@@ -223,11 +245,18 @@ class TargetEstimate:
             return
         grow = self.occupied_at if cfg.map_footprint else None
         self.point = self._extent_centre(near, anchor, grow, self.floor_y)
-        self.hidden_centre = (
-            square_footprint_centre(near, det.camera_position, cfg.extent_percentile)
-            if cfg.square_footprint_prior
-            else None
-        )
+        self.hidden_centre = self._hidden_centre(near, det.camera_position)
+
+    def _hidden_centre(
+        self, blob: NDArray[np.float64], camera: NDArray[np.float64]
+    ) -> NDArray[np.float64] | None:
+        """The centre of the object's footprint with its hidden part, by the configured prior."""
+        cfg = self.config
+        if cfg.category_footprint_prior and self.footprint_prior is not None:
+            return footprint_prior_centre(blob, camera, cfg.extent_percentile, self.footprint_prior)
+        if cfg.square_footprint_prior:
+            return square_footprint_centre(blob, camera, cfg.extent_percentile)
+        return None
 
     def _footprint_cells(
         self, blob: NDArray[np.float64], anchor: NDArray[np.float64], occupied_at: OccupiedAt, floor_y: float
@@ -348,6 +377,34 @@ def square_footprint_centre(
     if hidden <= 0.0:
         return None
     centre_xz = u * ((along_lo + along_hi) / 2.0 + hidden / 2.0) + v * (across_lo + across_hi) / 2.0
+    return np.array([centre_xz[0], float(np.median(p[:, 1])), centre_xz[1]])
+
+
+def footprint_prior_centre(
+    points: NDArray[np.float64], camera: NDArray[np.float64], percentile: float, prior: FootprintPrior
+) -> NDArray[np.float64] | None:
+    """The centre (3,) of an object of footprint ``prior`` whose visible points (N, 3) are ``points``.
+
+    In the floor frame of the view (:class:`ViewFrame`), the visible face's width is the robust
+    across extent; the object's depth along the view is :meth:`FootprintPrior.depth_behind` of
+    it, and the part of that depth not seen is assumed hidden behind the visible points: the
+    centre is the middle of the extents moved half of it away from the camera. None when
+    nothing is hidden (the visible points are as deep already) or the view direction is undefined.
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(p) == 0:
+        return None
+    frame = ViewFrame.of(p, camera, percentile)
+    if frame is None:
+        return None
+    along_lo, along_hi = frame.along_extent
+    across_lo, across_hi = frame.across_extent
+    hidden = prior.depth_behind(across_hi - across_lo) - (along_hi - along_lo)
+    if hidden <= 0.0:
+        return None
+    centre_xz = frame.along * ((along_lo + along_hi) / 2.0 + hidden / 2.0) + frame.across * (
+        (across_lo + across_hi) / 2.0
+    )
     return np.array([centre_xz[0], float(np.median(p[:, 1])), centre_xz[1]])
 
 
