@@ -580,6 +580,8 @@ class FrontierNavigationPolicy(abc.ABC):
         if hidden is None or not self.target_measured or not self.config.approach_hidden_centre:
             return None
         push = float(np.linalg.norm((hidden - visible)[[0, 2]]))
+        if push < self.config.hidden_centre_min_shift:
+            return None  # follow the visible centre live: the hidden part changes nothing
         lengths = self.planner.path_lengths(obs.agent_position, np.stack([visible, hidden]))
         if np.isfinite(lengths[1]) and lengths[1] <= lengths[0] + 2.0 * push:
             return hidden

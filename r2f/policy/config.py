@@ -107,9 +107,18 @@ class PolicyConfig:
     approach_hidden_centre: bool = False
     """Approach the estimated centre of a large object's hidden footprint (the square-footprint
     prior, :class:`r2f.world.target.TargetConfig`) instead of the middle of its visible face,
-    when the detour to it is short (:meth:`FrontierNavigationPolicy._approach_goal`). Off: with
-    ``stop_distance`` 0.25 on the whole tuning split it fixed face-only bed stops (21-2) but lost
-    as many elsewhere (SR -0.7 points [-3.0, +1.1]; benchmarks/RESULTS.md "Geometry of the failures")."""
+    when the detour to it is short (:meth:`FrontierNavigationPolicy._approach_goal`). Off here (the
+    paper stops at the visible face); on in the ``ours`` preset together with
+    ``target.category_footprint_prior``: whole tuning split SR +0.7 points [-0.8, +2.6], validation
+    part SR +1.5 [+0.4, +3.4] (8 too-far stops fixed, 2 made; SPL +0.0 / +0.3; benchmarks/RESULTS.md,
+    session 8). With the square prior alone it fixed face-only bed stops but lost as many elsewhere
+    (SR -0.7 points [-3.0, +1.1] on the tuning split; RESULTS "Geometry of the failures")."""
+    hidden_centre_min_shift: float = 0.25
+    """With ``approach_hidden_centre``, the hidden centre is approached only when it lies at least
+    this far (m) from the visible centre (the controller's goal radius: a smaller shift changes no
+    stop); otherwise the approach follows the visible centre as it is refined (a chair, a plant).
+    Chosen by reasoning, not tuned: on the VLN tuning split without it, chairs approached at a
+    cached hidden centre 0.01-0.15 m from the visible one took other views (51-0)."""
     target: TargetConfig = field(default_factory=TargetConfig)
     """How the approach target is estimated from the detector's target points."""
     final_leg: FinalLegConfig = field(default_factory=FinalLegConfig)
@@ -184,7 +193,7 @@ class PolicyConfig:
         for name in (
             "goal_snap_max", "min_goal_distance", "revisit_radius", "stop_distance", "accept_distance",
             "rejected_radius", "bump_motion", "min_floor_frontier_distance", "turn_cost_lookahead",
-            "distance_weight",
+            "distance_weight", "hidden_centre_min_shift",
         ):  # fmt: skip
             value = getattr(self, name)
             if not 0.0 <= value < float("inf"):
