@@ -722,6 +722,149 @@ def commit_frame(
     return n, n_missing, codes, cslots
 
 
+# Outcomes of :func:`integrate_frame` (its first return value).
+FRAME_OK = 0
+"""Committed; the second value is the number of voxels updated (-1: a block had no slot, a bug)."""
+FRAME_POSE_NOT_FINITE = 1
+FRAME_POSE_NOT_RIGID = 2
+FRAME_BEYOND_CODE_RANGE = 3
+FRAME_TOO_MANY_VOXELS = 4
+"""The frame volume would exceed ``max_voxels``; the second value is its voxel count."""
+FRAME_NEEDS_SCRATCH = 5
+"""``scratch`` is too small; the second value is the number of bytes needed."""
+FRAME_NEGATIVE_DEPTH = 6
+"""The second value is the number of negative (or -inf) pixels."""
+FRAME_RETURNS_OUTSIDE = 7
+"""Finite returns lie beyond ``zmax``: call again with a deeper ``zmax``."""
+FRAME_POOL_FULL = 8
+"""The pool lacks room for the new blocks (the third value): grow it and call again with
+``resume`` (the frame is kept in ``scratch``; nothing else was changed)."""
+
+METHOD_PROJECTIVE = 0
+METHOD_RAYCAST = 1
+
+
+@_jit_inline
+def _frame_scratch(
+    pose, corner_rays, zmax, voxel, shift, ortho_tol, last_row_tol, max_voxels, scratch, resume
+):
+    """First part of :func:`integrate_frame`: (outcome, its value, rot, t, lo, frame volume,
+    evidence flags); the last five are meaningful only when the outcome is ``FRAME_OK``."""
+    rot = np.empty((3, 3))
+    t = np.empty(3)
+    lo = np.zeros(3, dtype=np.int64)
+    no_volume = np.empty((0, 0, 0), dtype=np.uint8)
+    if not resume:
+        finite, ortho, det, last_row = pose_defects(pose)
+        if not finite:
+            return FRAME_POSE_NOT_FINITE, 0, rot, t, lo, no_volume, no_volume
+        if ortho > ortho_tol or det < 0 or last_row > last_row_tol:
+            return FRAME_POSE_NOT_RIGID, 0, rot, t, lo, no_volume, no_volume
+    rot[:, :] = pose[:3, :3]
+    t[:] = pose[:3, 3]
+    lo, _hi, shape, ev_shape, in_code_range = frame_setup(corner_rays, rot, t, zmax, voxel, shift)
+    if not in_code_range:
+        return FRAME_BEYOND_CODE_RANGE, 0, rot, t, lo, no_volume, no_volume
+    n_vox = shape[0] * shape[1] * shape[2]
+    if n_vox > max_voxels:
+        return FRAME_TOO_MANY_VOXELS, n_vox, rot, t, lo, no_volume, no_volume
+    n_ev = ev_shape[0] * ev_shape[1] * ev_shape[2]
+    if n_vox + n_ev > scratch.shape[0]:
+        return FRAME_NEEDS_SCRATCH, n_vox + n_ev, rot, t, lo, no_volume, no_volume
+    if not resume:
+        scratch[: n_vox + n_ev] = 0
+    vol = scratch[:n_vox].reshape(shape)
+    ev = scratch[n_vox : n_vox + n_ev].reshape(ev_shape)
+    return FRAME_OK, 0, rot, t, lo, vol, ev
+
+
+@_jit_inline
+def _frame_commit(
+    vol, lo, ev, codes, cslots, coords, n_used, logodds, stamp, stamp_value, shift, l_hit, l_miss, lmin, lmax
+):
+    """Last part of :func:`integrate_frame`: :func:`commit_frame` with the log-odds rounded to
+    float32, and its outcome."""
+    n, n_new, codes_out, cslots_out = commit_frame(
+        vol, lo, ev, codes, cslots, coords, n_used, logodds, stamp, stamp_value, shift,
+        np.float32(l_hit), np.float32(l_miss), np.float32(lmin), np.float32(lmax),
+    )
+    if n == -2:
+        return FRAME_POOL_FULL, 0, n_new, codes, cslots
+    return FRAME_OK, n, n_new, codes_out, cslots_out
+
+
+@_jit
+def integrate_frame(
+    depth, pose, zmax, scratch, resume, codes, cslots, coords, n_used, logodds, stamp, stamp_value,
+    corner_rays, fx, fy, cx, cy, voxel, r_max, max_range, stride, method, shift,
+    ortho_tol, last_row_tol, max_voxels, l_hit, l_miss, lmin, lmax,
+):
+    """One frame of :meth:`OccupancyMap.integrate` in one call (after OctoMap's insertion, or
+    a render, every call into numba costs ~25 us): the pose checks (:func:`pose_defects`,
+    ``ortho_tol`` on ``R^T R - I``, ``last_row_tol``), :func:`frame_setup`, the frame volume
+    and its evidence flags carved from ``scratch`` (uint8, zeroed here), the inverse sensor
+    model (``method``: :func:`frame_projective` or :func:`frame_raycast`), then
+    :func:`commit_frame` with the log-odds rounded to float32.
+
+    ``pose`` is the (4, 4) camera-to-world transform; the others are as in the kernels named
+    (the arguments from ``corner_rays`` on are the same for every frame of a camera and map).
+    With ``resume`` the pose checks and the sensor model are skipped: ``scratch`` still holds
+    the frame of the previous call with the same arguments (after ``FRAME_POOL_FULL``).
+
+    Returns (outcome ``FRAME_*``, its value, new blocks, block codes, their slots); the map is
+    changed only when the outcome is ``FRAME_OK``."""
+    outcome, value, rot, t, lo, vol, ev = _frame_scratch(
+        pose, corner_rays, zmax, voxel, shift, ortho_tol, last_row_tol, max_voxels, scratch, resume
+    )
+    if outcome != FRAME_OK:
+        return outcome, value, 0, codes, cslots
+    if not resume:
+        if method == METHOD_PROJECTIVE:
+            neg, outside = frame_projective(
+                depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, zmax, stride, vol, lo, ev, shift
+            )
+        else:
+            neg, outside = frame_raycast(
+                depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, zmax, stride, vol, lo, ev, shift
+            )
+        if neg:
+            return FRAME_NEGATIVE_DEPTH, neg, 0, codes, cslots
+        if outside:
+            return FRAME_RETURNS_OUTSIDE, outside, 0, codes, cslots
+    return _frame_commit(
+        vol, lo, ev, codes, cslots, coords, n_used, logodds, stamp, stamp_value, shift,
+        l_hit, l_miss, lmin, lmax,
+    )
+
+
+@_jit
+def integrate_frame_threads(
+    depth, pose, zmax, scratch, resume, codes, cslots, coords, n_used, logodds, stamp, stamp_value,
+    corner_rays, fx, fy, cx, cy, voxel, r_max, max_range, stride, n_chunks, shift,
+    ortho_tol, last_row_tol, max_voxels, l_hit, l_miss, lmin, lmax,
+):
+    """:func:`integrate_frame` with :func:`frame_projective_threads` over ``n_chunks`` (in its
+    own kernel: linking the threaded one into :func:`integrate_frame` would start numba's
+    threading layer in every process that integrates)."""
+    outcome, value, rot, t, lo, vol, ev = _frame_scratch(
+        pose, corner_rays, zmax, voxel, shift, ortho_tol, last_row_tol, max_voxels, scratch, resume
+    )
+    if outcome != FRAME_OK:
+        return outcome, value, 0, codes, cslots
+    if not resume:
+        neg, outside = frame_projective_threads(
+            depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, zmax, stride, vol, lo, ev, shift, n_chunks
+        )
+        if neg:
+            return FRAME_NEGATIVE_DEPTH, neg, 0, codes, cslots
+        if outside:
+            return FRAME_RETURNS_OUTSIDE, outside, 0, codes, cslots
+    return _frame_commit(
+        vol, lo, ev, codes, cslots, coords, n_used, logodds, stamp, stamp_value, shift,
+        l_hit, l_miss, lmin, lmax,
+    )
+
+
 @_jit
 def lookup(codes, cslots, logodds, shift, idx):
     """Log-odds (N,) float32 of voxel indices ``idx`` (N, 3); 0 where not allocated."""

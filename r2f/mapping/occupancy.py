@@ -43,6 +43,12 @@ from r2f.types import CameraIntrinsics
 
 log = logging.getLogger(__name__)
 
+_FLOAT32 = np.dtype(np.float32)
+_POSE_ORTHONORMAL_TOL = 1e-4
+"""Largest |R^T R - I| entry of a pose's rotation accepted as orthonormal."""
+_POSE_LAST_ROW_TOL = 1e-9
+"""Largest deviation of a pose's last row from (0, 0, 0, 1) accepted."""
+
 
 def _codes(bcoords: NDArray[np.int64]) -> NDArray[np.int64]:
     """Block codes (N,) of block coordinates (N, 3); ValueError outside the supported range."""
@@ -95,9 +101,10 @@ class OccupancyMap:
     """Clamped log-odds voxel map (see the module docstring for the sensor model)."""
 
     _MAX_FRAME_VOXELS = 1 << 27  # scratch volume limit of one frame (128 MB of uint8)
-    # Frame volumes up to this many voxels (bytes) reuse one buffer kept by the map: a
-    # fresh array per frame costs page faults (~0.1 MB at 640x480 and 0.1 m). Larger ones,
-    # from unusually deep returns, are allocated for their frame only.
+    # A frame's scratch (its volume, one byte per voxel, and one evidence flag per block) up
+    # to this many bytes reuses one buffer kept by the map: a fresh array per frame costs
+    # page faults (~0.1 MB at 640x480 and 0.1 m). Larger ones, from unusually deep returns,
+    # are allocated for their frame only.
     _KEEP_FRAME_VOXELS = 1 << 22
 
     def __init__(self, config: OccupancyConfig | None = None) -> None:
@@ -107,6 +114,14 @@ class OccupancyMap:
         self._corner_key: tuple[float, ...] | None = None
         self._corner_rays = np.zeros((4, 2))
         self._frame_buffer = np.zeros(0, dtype=np.uint8)
+        # What integrate() checked and derived (_prepare_frame) for the intrinsics object and
+        # config state it saw last.
+        self._intrinsics: CameraIntrinsics | None = None
+        self._config_state: dict[str, Any] = {}
+        self._image_shape: tuple[int, int] | None = None
+        self._frame_kernel: Any = K.integrate_frame
+        self._frame_args: tuple[Any, ...] = ()
+        self._free_range = 0.0
         self.clear()
 
     # ----------------------------------------------------------------- state
@@ -293,88 +308,116 @@ class OccupancyMap:
             ValueError: naming the problem (wrong shapes, zero-size image, non-finite or
                 non-rigid pose, negative or ``-inf`` depth). The map is left untouched.
         """
-        d, rot, t = self._validate(depth, intrinsics, pose)
+        d = np.ascontiguousarray(depth)
+        p = np.ascontiguousarray(pose, dtype=np.float64)
+        c = self.config
+        # Inputs are checked, and the kernel's constant arguments derived, once per intrinsics
+        # object (frozen) and config state: after other work (OctoMap's insertion in the
+        # benchmark, a render in a step) each Python operation here runs cold, ~5-10 us.
+        if not (
+            intrinsics is self._intrinsics and c.__dict__ == self._config_state and d.dtype == _FLOAT32
+            and d.shape == self._image_shape and p.shape == (4, 4)
+        ):
+            d, p = self._prepare_frame(depth, intrinsics, pose)
+        kernel, frame_args = self._frame_kernel, self._frame_args
+        stamp_value = self.update_count + 1
+        scratch = self._frame_buffer
+        resume = False
+        # Out-of-range rays reach z <= free_range; finite returns usually do too (a
+        # simulator writes inf beyond r_max). If some land deeper, redo with the deepest.
+        zmax = self._free_range
+        deeper = False
+        while True:
+            outcome, value, n_new, codes, cslots = kernel(
+                d, p, zmax, scratch, resume, self._codes, self._cslots, self._coords, self._n,
+                self._logodds, self._stamp, stamp_value, *frame_args,
+            )
+            if outcome == K.FRAME_OK:
+                break
+            if outcome == K.FRAME_NEEDS_SCRATCH:
+                scratch = self._scratch(value)
+            elif outcome == K.FRAME_POOL_FULL:
+                self._reserve(n_new)  # nothing changed yet; the frame waits in scratch
+                resume = True
+            elif outcome == K.FRAME_RETURNS_OUTSIDE:
+                if deeper:  # pragma: no cover - the second volume holds every return by construction
+                    raise RuntimeError("occupancy map: returns outside the frame volume (bug)")
+                free_range = self._free_range
+                max_range = math.inf if c.max_integration_range is None else float(c.max_integration_range)
+                dmax = float(K.scan_depth(d)[1])
+                zmax = max(free_range, min(dmax, max_range)) * (1.0 + 1e-6) + c.voxel_size
+                deeper = True
+            else:
+                raise ValueError(self._frame_error(outcome, value, zmax))
+        self._codes, self._cslots = codes, cslots
+        self._n += n_new
+        if value < 0:
+            raise RuntimeError("occupancy map: a block with evidence had no slot (bug)")
+        if value:  # no evidence: no update
+            self.update_count = stamp_value
+        return value
+
+    def _prepare_frame(
+        self, depth: ArrayLike, intr: CameraIntrinsics, pose: ArrayLike
+    ) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
+        """:meth:`_checked_inputs`, then the kernel and its constant arguments for ``intr``
+        and the config as it is now (kept for the next frames)."""
+        d, p = self._checked_inputs(depth, intr, pose)
         c = self.config
         max_range = math.inf if c.max_integration_range is None else float(c.max_integration_range)
         free_range = min(c.r_max, max_range)
-        geo = (
-            d, float(intrinsics.fx), float(intrinsics.fy), float(intrinsics.cx), float(intrinsics.cy),
-            rot, t, float(c.voxel_size), float(free_range), float(max_range),
-        )
-        if c.method == "projective" and c.parallel:
-            n_chunks = numba.get_num_threads()
-
-            def frame(*args: Any) -> tuple[int, int]:
-                return K.frame_projective_threads(*args, n_chunks)  # type: ignore[call-arg]
+        kernel = K.integrate_frame
+        if c.method == "projective":
+            stride, method = int(c.hit_stride), K.METHOD_PROJECTIVE
+            if c.parallel:  # the threaded kernel takes the number of chunks in method's place
+                kernel, method = K.integrate_frame_threads, numba.get_num_threads()
         else:
-            frame = K.frame_projective if c.method == "projective" else K.frame_raycast
-        stride = int(c.hit_stride if c.method == "projective" else c.ray_stride)
-        shift = self._shift
-        # Out-of-range rays reach z <= free_range; finite returns usually do too (a
-        # simulator writes inf beyond r_max). If some land deeper, redo with the deepest.
-        zmax = free_range
-        for _attempt in range(2):
-            lo, _hi, shape, ev_shape, in_code_range = K.frame_setup(
-                self._corner_rays_of(intrinsics), rot, t, float(zmax), float(c.voxel_size), shift
-            )
-            if not in_code_range:
-                raise ValueError(
-                    "position too far from the origin for the block index (beyond +-2**20 blocks)"
-                )
-            n_vox = shape[0] * shape[1] * shape[2]
-            if n_vox > self._MAX_FRAME_VOXELS:
-                raise ValueError(
-                    f"depth returns reach {zmax:.1f} m: the frame would span {n_vox} voxels; "
-                    "set OccupancyConfig.max_integration_range to bound it"
-                )
-            vol = self._frame_volume(shape, n_vox)
-            ev = np.zeros(ev_shape, dtype=np.uint8)
-            neg, outside = frame(*geo, float(zmax), stride, vol, lo, ev, shift)
-            if neg:
-                raise ValueError(
-                    f"depth has {neg} negative (or -inf) pixels; depth must be >= 0, inf or nan"
-                )
-            if not outside:
-                break
-            dmax = float(K.scan_depth(d)[1])
-            zmax = max(free_range, min(dmax, max_range)) * (1.0 + 1e-6) + c.voxel_size
-        else:  # pragma: no cover - the second volume holds every return by construction
-            raise RuntimeError("occupancy map: returns outside the frame volume (bug)")
-        stamp_value = self.update_count + 1
-        odds = (
-            np.float32(c.log_odds_hit), np.float32(c.log_odds_miss),
-            np.float32(c.log_odds_min), np.float32(c.log_odds_max),
+            stride, method = int(c.ray_stride), K.METHOD_RAYCAST
+        self._frame_kernel = kernel
+        self._frame_args = (
+            self._corner_rays_of(intr), float(intr.fx), float(intr.fy), float(intr.cx), float(intr.cy),
+            float(c.voxel_size), float(free_range), float(max_range), stride, method, self._shift,
+            _POSE_ORTHONORMAL_TOL, _POSE_LAST_ROW_TOL, self._MAX_FRAME_VOXELS,
+            float(c.log_odds_hit), float(c.log_odds_miss), float(c.log_odds_min), float(c.log_odds_max),
         )
-        while True:
-            # New blocks get slots in C order of the frame's block grid.
-            n, n_new, codes, cslots = K.commit_frame(
-                vol, lo, ev, self._codes, self._cslots, self._coords, self._n, self._logodds, self._stamp,
-                stamp_value, shift, *odds,
+        self._free_range = free_range
+        self._config_state = dict(c.__dict__)
+        self._image_shape = (intr.height, intr.width)
+        self._intrinsics = intr
+        return np.ascontiguousarray(d), np.ascontiguousarray(p)
+
+    @staticmethod
+    def _frame_error(outcome: int, value: int, zmax: float) -> str:
+        """The message of a bad-input outcome of :func:`K.integrate_frame`."""
+        if outcome == K.FRAME_POSE_NOT_FINITE:
+            return "pose contains non-finite values"
+        if outcome == K.FRAME_POSE_NOT_RIGID:
+            return "pose is not a rigid transform (rotation not orthonormal or bad last row)"
+        if outcome == K.FRAME_BEYOND_CODE_RANGE:
+            return "position too far from the origin for the block index (beyond +-2**20 blocks)"
+        if outcome == K.FRAME_TOO_MANY_VOXELS:
+            return (
+                f"depth returns reach {zmax:.1f} m: the frame would span {value} voxels; "
+                "set OccupancyConfig.max_integration_range to bound it"
             )
-            if n != -2:
-                break
-            self._reserve(n_new)  # the pool was full: nothing changed yet
-        self._codes, self._cslots = codes, cslots
-        self._n += n_new
-        if n < 0:
-            raise RuntimeError("occupancy map: a block with evidence had no slot (bug)")
-        if n:  # no evidence: no update
-            self.update_count = stamp_value
-        return int(n)
+        if outcome == K.FRAME_NEGATIVE_DEPTH:
+            return f"depth has {value} negative (or -inf) pixels; depth must be >= 0, inf or nan"
+        raise RuntimeError(f"occupancy map: unknown frame outcome {outcome} (bug)")
 
-    def _frame_volume(self, shape: tuple[int, int, int], n_vox: int) -> NDArray[np.uint8]:
-        """A zeroed (shape) uint8 frame volume, in the kept buffer when it is small enough."""
-        if n_vox > self._KEEP_FRAME_VOXELS:
-            return np.zeros(shape, dtype=np.uint8)
-        if self._frame_buffer.size < n_vox:
-            self._frame_buffer = np.empty(min(2 * n_vox, self._KEEP_FRAME_VOXELS), dtype=np.uint8)
-        vol = self._frame_buffer[:n_vox].reshape(shape)
-        vol.fill(0)
-        return vol
+    def _scratch(self, n_bytes: int) -> NDArray[np.uint8]:
+        """A uint8 scratch buffer of at least ``n_bytes`` for one frame's volume and evidence
+        flags: the kept buffer when it is small enough."""
+        if n_bytes > self._KEEP_FRAME_VOXELS:
+            return np.empty(n_bytes, dtype=np.uint8)
+        if self._frame_buffer.size < n_bytes:
+            self._frame_buffer = np.empty(min(2 * n_bytes, self._KEEP_FRAME_VOXELS), dtype=np.uint8)
+        return self._frame_buffer
 
-    def _validate(
+    def _checked_inputs(
         self, depth: ArrayLike, intr: CameraIntrinsics, pose: ArrayLike
-    ) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.float64]]:
+    ) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
+        """Depth as float32 and pose as float64 after every check :meth:`integrate` does in
+        Python, in this order (the pose's values are checked by the kernel)."""
         if not isinstance(intr, CameraIntrinsics):
             raise ValueError(f"intrinsics must be a CameraIntrinsics, got {type(intr).__name__}")
         d = np.asarray(depth)
@@ -394,13 +437,7 @@ class OccupancyMap:
         p = np.asarray(pose, dtype=np.float64)
         if p.shape != (4, 4):
             raise ValueError(f"pose must be a 4x4 camera-to-world matrix, got shape {p.shape}")
-        finite, ortho, det, last_row = K.pose_defects(p)
-        if not finite:
-            raise ValueError("pose contains non-finite values")
-        if ortho > 1e-4 or det < 0 or last_row > 1e-9:
-            raise ValueError("pose is not a rigid transform (rotation not orthonormal or bad last row)")
-        rot = np.ascontiguousarray(p[:3, :3])
-        return np.ascontiguousarray(d, dtype=np.float32), rot, np.ascontiguousarray(p[:3, 3])
+        return np.ascontiguousarray(d, dtype=np.float32), p
 
     def _frustum_voxel_bounds(
         self, intr: CameraIntrinsics, rot: NDArray[np.float64], t: NDArray[np.float64], zmax: float
