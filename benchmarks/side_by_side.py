@@ -6,7 +6,7 @@ this tree's; each round alternates which side runs first, so both see the same m
 
 * ``mapping``: :meth:`OccupancyMap.integrate` on the mapping benchmark's frames
   (:func:`benchmarks.mapping.render_stream`), frame by frame; asserts identical maps (values,
-  block slot order, change stamps, update counts) after every round. ``--parallel``: this
+  block slot order, change stamps, update counts, block table) after every round. ``--parallel``: this
   tree's threaded kernel (``OccupancyConfig.parallel``) as "new" against this tree's serial
   one as "old" (CPU times then count the calling thread only).
 * ``label``: :meth:`LabelEncoder.encode_semantic` on the semantic frames of the demo episode
@@ -126,6 +126,8 @@ def bench_mapping(old_tree: Path, rounds: int, frames: int, parallel: bool = Fal
             and np.array_equal(a.block_coords(), b.block_coords())
             and np.array_equal(a.block_log_odds(), b.block_log_odds())
             and np.array_equal(a._stamp[: a.n_blocks], b._stamp[: b.n_blocks])
+            and np.array_equal(a._codes[: a.n_blocks], b._codes[: b.n_blocks])
+            and np.array_equal(a._cslots[: a.n_blocks], b._cslots[: b.n_blocks])
         ):
             raise SystemExit("mapping: old and new maps differ")
     res = {

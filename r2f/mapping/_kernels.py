@@ -2,9 +2,10 @@
 
 Storage layout shared by the kernels:
 
-* ``codes`` / ``cslots``: (n,) int64 sorted block codes (:func:`block_code`) and the
-  pool slot of each: the block hash table (binary search; it grows only when a
-  frame observes new blocks, so its size is the number of observed blocks).
+* ``codes`` / ``cslots``: (capacity,) int64; their first n entries (n = allocated blocks)
+  are the sorted block codes (:func:`block_code`) and the pool slot of each: the block
+  hash table (binary search; it grows only when a frame observes new blocks, in place:
+  :func:`add_frame_blocks`). Kernels that only read it take the n-entry prefix.
 * ``logodds``: (capacity, B**3) float32 pool; voxel ``(ix, iy, iz)`` lives in block
   ``(ix >> s, iy >> s, iz >> s)`` (``B = 2**s``) at local index
   ``((ix & m) * B + (iy & m)) * B + (iz & m)`` with ``m = B - 1``.
@@ -77,8 +78,29 @@ def scan_depth(depth):
 
 
 @_jit
+def hit_work_bytes(width, stride):
+    """Bytes of the work buffer of :func:`_hits_into` for images ``width`` pixels wide (a
+    multiple of 8: every array carved from it stays 8-byte aligned)."""
+    nu = (width + stride - 1) // stride
+    return 8 * nu + 8 * ((nu + 7) // 8) + 4 * 6 * ((nu + 1) // 2 * 2)
+
+
+@_jit
 def _hits(
     depth, fx, fy, cx, cy, rot, t, inv_voxel, max_range, z_inside, stride, vol, lo, ev, shift, v_first, v_stop
+):
+    """:func:`_hits_into` with a work buffer of its own."""
+    work = np.empty(hit_work_bytes(depth.shape[1], stride), dtype=np.uint8)
+    return _hits_into(
+        depth, fx, fy, cx, cy, rot, t, inv_voxel, max_range, z_inside, stride, vol, lo, ev, shift,
+        v_first, v_stop, work,
+    )
+
+
+@_jit
+def _hits_into(
+    depth, fx, fy, cx, cy, rot, t, inv_voxel, max_range, z_inside, stride, vol, lo, ev, shift,
+    v_first, v_stop, work,
 ):
     """Mark the voxels holding the surface points of every ``stride``-th pixel with 1 in
     the frame volume ``vol`` (voxel ``lo + (i, j, k)`` at ``vol[i, j, k]``), and their
@@ -93,6 +115,11 @@ def _hits(
     pixel, or -1 without a hit; where the voxel differs from the previous pixel's), then
     writes only where it changes (neighbouring pixels mostly share a voxel). The float
     arithmetic is the scalar kernel's, operation for operation, so the voxels are the same.
+
+    ``work``: uint8 scratch of at least :func:`hit_work_bytes` bytes, 8-byte aligned, for the
+    per-row arrays (no allocation here: after other code freed many small blocks, the first
+    allocation above 1 kB makes glibc's malloc consolidate them, measured at ~0.5 ms right
+    after an OctoMap insertion).
 
     Returns (number of negative or -inf pixels, number of hits outside the volume,
     largest finite depth of the pixels visited, 0 if none)."""
@@ -128,19 +155,26 @@ def _hits(
             z_in32 = np.nextafter(z_in32, np.float32(0.0))
         z_inside_bits = np.array([z_in32], dtype=np.float32).view(np.int32)[0]
     nu = (w + stride - 1) // stride
-    xs = np.empty(nu)
+    n_words = (nu + 7) // 8
+    nu_even = (nu + 1) // 2 * 2  # int32 arrays of an even length keep the next one 8-aligned
+    xs = work[: 8 * nu].view(np.float64)
     for q in range(nu):
         xs[q] = (q * stride - cx) / fx
-    vi_ = np.empty(nu, dtype=np.int32)
-    vj_ = np.empty(nu, dtype=np.int32)
-    vk_ = np.empty(nu, dtype=np.int32)
-    # The previous visited row's voxels (-1: none), swapped with the current row's after each.
-    up_i = np.full(nu, -1, dtype=np.int32)
-    up_j = np.zeros(nu, dtype=np.int32)
-    up_k = np.zeros(nu, dtype=np.int32)
-    n_words = (nu + 7) // 8
-    starts_words = np.zeros(n_words, dtype=np.uint64)
+    at = 8 * nu
+    starts_words = work[at : at + 8 * n_words].view(np.uint64)
+    starts_words[:] = 0
     starts = starts_words.view(np.uint8)
+    at += 8 * n_words
+    vi_ = work[at : at + 4 * nu].view(np.int32)
+    vj_ = work[at + 4 * nu_even : at + 4 * nu_even + 4 * nu].view(np.int32)
+    vk_ = work[at + 8 * nu_even : at + 8 * nu_even + 4 * nu].view(np.int32)
+    # The previous visited row's voxels (-1: none), swapped with the current row's after each.
+    up_i = work[at + 12 * nu_even : at + 12 * nu_even + 4 * nu].view(np.int32)
+    up_j = work[at + 16 * nu_even : at + 16 * nu_even + 4 * nu].view(np.int32)
+    up_k = work[at + 20 * nu_even : at + 20 * nu_even + 4 * nu].view(np.int32)
+    up_i[:] = -1
+    up_j[:] = 0
+    up_k[:] = 0
     # Voxel coordinates relative to the volume, plus 1 so that truncation toward zero
     # is a floor for every coordinate inside (and maps everything below it outside).
     r0 = rot[0, 0] * inv_voxel
@@ -262,9 +296,21 @@ def _clip(lo_k, hi_k, g0, gk):
     return lo_k, hi_k
 
 
-@_jit_vector_div
+@_jit
 def _projective_free(
     depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_far, vol, lo, ev, shift, i_first, i_stop
+):
+    """:func:`_projective_free_into` with a work buffer of its own."""
+    work = np.empty(24 * vol.shape[2], dtype=np.uint8)
+    _projective_free_into(
+        depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_far, vol, lo, ev, shift,
+        i_first, i_stop, work,
+    )
+
+
+@_jit_vector_div
+def _projective_free_into(
+    depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_far, vol, lo, ev, shift, i_first, i_stop, work
 ):
     """Mark with 2 the not-hit voxels of the frame volume whose centre lies in front of
     the surface of the pixel it projects to (or within r_max of an out-of-range pixel),
@@ -279,7 +325,10 @@ def _projective_free(
     Each column runs in two passes: the pixel index and camera depth of every centre,
     without branches (the compiler vectorises it, divisions included), then the depth
     tests on those. The arithmetic is the per-voxel test's, operation for operation:
-    ``floor(u)`` lies in [0, w) exactly when ``0 <= u < w``, and there it is the truncation."""
+    ``floor(u)`` lies in [0, w) exactly when ``0 <= u < w``, and there it is the truncation.
+
+    ``work``: uint8 scratch of at least ``24 * vol.shape[2]`` bytes, 8-byte aligned, for the
+    column arrays (see :func:`_hits_into` on why not allocated here)."""
     h, w = depth.shape
     ny, nz = vol.shape[1], vol.shape[2]
     b0x = lo[0] >> shift
@@ -295,9 +344,9 @@ def _projective_free(
     fw = np.float64(w)
     fh = np.float64(h)
     flat_depth = depth.reshape(-1)
-    col_pixel = np.empty(nz, dtype=np.int64)  # flat pixel index of each centre, -1: none
-    col_z = np.empty(nz)
-    col_r2 = np.empty(nz)
+    col_pixel = work[: 8 * nz].view(np.int64)  # flat pixel index of each centre, -1: none
+    col_z = work[8 * nz : 16 * nz].view(np.float64)
+    col_r2 = work[16 * nz : 24 * nz].view(np.float64)
     for i in range(i_first, i_stop):
         cxw = (lo[0] + i + 0.5) * voxel - t[0]
         for j in range(ny):
@@ -450,23 +499,42 @@ def evidence_blocks(vol, lo, shift):
 
 
 @_jit
+def frame_work_bytes(width, hit_stride, nz):
+    """Bytes of the work buffer of :func:`frame_projective_into` (a multiple of 8)."""
+    return max(hit_work_bytes(width, hit_stride), 24 * nz)
+
+
+@_jit
 def frame_projective(
     depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_inside, hit_stride, vol, lo, ev, shift
 ):
+    """:func:`frame_projective_into` with a work buffer of its own."""
+    work = np.empty(frame_work_bytes(depth.shape[1], hit_stride, vol.shape[2]), dtype=np.uint8)
+    return frame_projective_into(
+        depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_inside, hit_stride, vol, lo, ev, shift, work
+    )
+
+
+@_jit
+def frame_projective_into(
+    depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_inside, hit_stride, vol, lo, ev, shift, work
+):
     """Projective inverse sensor model of one frame into the frame volume, and the
-    volume's blocks with evidence into ``ev`` (:func:`evidence_shape`, zeros on entry).
+    volume's blocks with evidence into ``ev`` (:func:`evidence_shape`, zeros on entry);
+    ``work``: uint8 scratch of :func:`frame_work_bytes`, 8-byte aligned.
 
     Returns (negative pixels, hits outside the volume); when either is non-zero the
     volume is incomplete and must be discarded."""
-    neg, outside, dmax = _hits(
+    neg, outside, dmax = _hits_into(
         depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, max_range, z_inside, hit_stride, vol, lo, ev, shift,
-        0, depth.shape[0],
+        0, depth.shape[0], work,
     )
     if neg == 0 and outside == 0:
         # dmax covers every pixel only with stride 1; otherwise no far clip.
         z_far = max(dmax, r_max) if hit_stride == 1 else np.inf
-        _projective_free(
-            depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_far, vol, lo, ev, shift, 0, vol.shape[0]
+        _projective_free_into(
+            depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_far, vol, lo, ev, shift,
+            0, vol.shape[0], work,
         )
     return neg, outside
 
@@ -619,30 +687,52 @@ def merge_block_codes(codes, cslots, bcoords, first_slot):
 @_jit
 def add_frame_blocks(fslots, b0, n_new, first_slot, codes, cslots, coords):
     """Give the ``n_new`` blocks marked -2 in ``fslots`` (:func:`frame_slots`) the slots from
-    ``first_slot`` on, in C order of the frame's block grid, and write their coordinates
-    into ``coords`` (capacity checked by the caller). Returns the new block table
-    (:func:`merge_block_codes`)."""
-    new = np.empty((n_new, 3), dtype=np.int64)
+    ``first_slot`` on, in C order of the frame's block grid, write their coordinates into
+    ``coords``, and merge them into the block table in place: ``codes`` / ``cslots`` hold
+    ``first_slot`` sorted entries (one per allocated block) and room for ``n_new`` more
+    (capacity checked by the caller). The table is the one :func:`merge_block_codes` gives:
+    C order of the grid is ascending code order (:func:`block_code` orders block
+    coordinates lexicographically), so the new codes arrive sorted and one merge from the
+    back places them."""
     r = 0
     for i in range(fslots.shape[0]):
         for j in range(fslots.shape[1]):
             for k in range(fslots.shape[2]):
                 if fslots[i, j, k] == -2:
                     fslots[i, j, k] = first_slot + r
-                    new[r, 0] = b0[0] + i
-                    new[r, 1] = b0[1] + j
-                    new[r, 2] = b0[2] + k
-                    coords[first_slot + r] = new[r]
+                    coords[first_slot + r, 0] = b0[0] + i
+                    coords[first_slot + r, 1] = b0[1] + j
+                    coords[first_slot + r, 2] = b0[2] + k
                     r += 1
-    return merge_block_codes(codes, cslots, new, first_slot)
+    # Merge from the back: old entry at ia, new block at first_slot + jb, output at o.
+    ia = first_slot - 1
+    jb = n_new - 1
+    new_code = np.int64(0)
+    if jb >= 0:
+        s = first_slot + jb
+        new_code = block_code(coords[s, 0], coords[s, 1], coords[s, 2])
+    for o in range(first_slot + n_new - 1, -1, -1):
+        if jb < 0:
+            break  # the old entries below o are in place already
+        if ia >= 0 and codes[ia] > new_code:
+            codes[o] = codes[ia]
+            cslots[o] = cslots[ia]
+            ia -= 1
+        else:
+            codes[o] = new_code
+            cslots[o] = first_slot + jb
+            jb -= 1
+            if jb >= 0:
+                s = first_slot + jb
+                new_code = block_code(coords[s, 0], coords[s, 1], coords[s, 2])
 
 
 @_jit
-def frame_slots(ev, b0, codes, cslots):
-    """Pool slots (ev.shape) of the frame's blocks: -1 without evidence, -2 with evidence
-    but not allocated yet; block (i, j, k) of ``ev`` is block ``b0 + (i, j, k)``.
-    Returns (slots, number of -2 entries)."""
-    out = np.full(ev.shape, -1, dtype=np.int64)
+def frame_slots(ev, b0, codes, cslots, out):
+    """Pool slots of the frame's blocks into ``out`` (int64, ev.shape): -1 without evidence, -2
+    with evidence but not allocated yet; block (i, j, k) of ``ev`` is block ``b0 + (i, j, k)``.
+    Returns the number of -2 entries."""
+    out[:] = -1
     n_missing = 0
     for i in range(ev.shape[0]):
         for j in range(ev.shape[1]):
@@ -653,7 +743,7 @@ def frame_slots(ev, b0, codes, cslots):
                         s = -2
                         n_missing += 1
                     out[i, j, k] = s
-    return out, n_missing
+    return n_missing
 
 
 @_jit
@@ -700,26 +790,29 @@ def apply_frame_blocks(vol, lo, fslots, logodds, stamp, stamp_value, shift, l_hi
 
 @_jit
 def commit_frame(
-    vol, lo, ev, codes, cslots, coords, n_used, logodds, stamp, stamp_value, shift, l_hit, l_miss, lmin, lmax
+    vol, lo, ev, fslots, codes, cslots, coords, n_used, logodds, stamp, stamp_value, shift,
+    l_hit, l_miss, lmin, lmax,
 ):
     """Apply a frame volume to the map in one call: the slots of its blocks with evidence
-    (:func:`frame_slots`), new blocks from slot ``n_used`` on (:func:`add_frame_blocks`),
-    then the evidence (:func:`apply_frame_blocks`).
+    (:func:`frame_slots`, into ``fslots``: int64, ev.shape), new blocks from slot ``n_used``
+    on (:func:`add_frame_blocks`), then the evidence (:func:`apply_frame_blocks`).
 
-    Returns (voxels updated, 0 without evidence, -1 for a bug; new blocks; block codes;
-    their slots). When the pool (``coords``, ``logodds``, ``stamp``, of equal length) lacks
-    room for the new blocks nothing is changed and the first value is -2: grow it and call
-    again."""
+    ``codes`` / ``cslots`` / ``coords`` / ``logodds`` / ``stamp`` are the pool's arrays, of
+    equal length (its capacity); the block table is their first ``n_used`` entries.
+
+    Returns (voxels updated, 0 without evidence, -1 for a bug; new blocks). When the pool
+    lacks room for the new blocks nothing is changed and the first value is -2: grow it
+    and call again."""
     b0 = np.empty(3, dtype=np.int64)
     for a in range(3):
         b0[a] = lo[a] >> shift
-    fslots, n_missing = frame_slots(ev, b0, codes, cslots)
+    n_missing = frame_slots(ev, b0, codes[:n_used], cslots[:n_used], fslots)
     if n_missing:
         if n_used + n_missing > coords.shape[0]:
-            return -2, n_missing, codes, cslots
-        codes, cslots = add_frame_blocks(fslots, b0, n_missing, n_used, codes, cslots, coords)
+            return -2, n_missing
+        add_frame_blocks(fslots, b0, n_missing, n_used, codes, cslots, coords)
     n = apply_frame_blocks(vol, lo, fslots, logodds, stamp, stamp_value, shift, l_hit, l_miss, lmin, lmax)
-    return n, n_missing, codes, cslots
+    return n, n_missing
 
 
 # Outcomes of :func:`integrate_frame` (its first return value).
@@ -746,51 +839,58 @@ METHOD_RAYCAST = 1
 
 @_jit_inline
 def _frame_scratch(
-    pose, corner_rays, zmax, voxel, shift, ortho_tol, last_row_tol, max_voxels, scratch, resume
+    pose, corner_rays, zmax, voxel, shift, width, stride, ortho_tol, last_row_tol, max_voxels, scratch, resume
 ):
     """First part of :func:`integrate_frame`: (outcome, its value, rot, t, lo, frame volume,
-    evidence flags); the last five are meaningful only when the outcome is ``FRAME_OK``."""
+    evidence flags, their slots, the sensor model's work buffer); the others are meaningful
+    only when the outcome is ``FRAME_OK``. ``scratch`` holds the work buffer (8-byte
+    aligned at its start), the slots (int64), the volume and the flags, in this order."""
     rot = np.empty((3, 3))
     t = np.empty(3)
     lo = np.zeros(3, dtype=np.int64)
     no_volume = np.empty((0, 0, 0), dtype=np.uint8)
+    no_slots = np.empty((0, 0, 0), dtype=np.int64)
     if not resume:
         finite, ortho, det, last_row = pose_defects(pose)
         if not finite:
-            return FRAME_POSE_NOT_FINITE, 0, rot, t, lo, no_volume, no_volume
+            return FRAME_POSE_NOT_FINITE, 0, rot, t, lo, no_volume, no_volume, no_slots, scratch
         if ortho > ortho_tol or det < 0 or last_row > last_row_tol:
-            return FRAME_POSE_NOT_RIGID, 0, rot, t, lo, no_volume, no_volume
+            return FRAME_POSE_NOT_RIGID, 0, rot, t, lo, no_volume, no_volume, no_slots, scratch
     rot[:, :] = pose[:3, :3]
     t[:] = pose[:3, 3]
     lo, _hi, shape, ev_shape, in_code_range = frame_setup(corner_rays, rot, t, zmax, voxel, shift)
     if not in_code_range:
-        return FRAME_BEYOND_CODE_RANGE, 0, rot, t, lo, no_volume, no_volume
+        return FRAME_BEYOND_CODE_RANGE, 0, rot, t, lo, no_volume, no_volume, no_slots, scratch
     n_vox = shape[0] * shape[1] * shape[2]
     if n_vox > max_voxels:
-        return FRAME_TOO_MANY_VOXELS, n_vox, rot, t, lo, no_volume, no_volume
+        return FRAME_TOO_MANY_VOXELS, n_vox, rot, t, lo, no_volume, no_volume, no_slots, scratch
     n_ev = ev_shape[0] * ev_shape[1] * ev_shape[2]
-    if n_vox + n_ev > scratch.shape[0]:
-        return FRAME_NEEDS_SCRATCH, n_vox + n_ev, rot, t, lo, no_volume, no_volume
+    n_work = frame_work_bytes(width, stride, shape[2])
+    at_vol = n_work + 8 * n_ev
+    if at_vol + n_vox + n_ev > scratch.shape[0]:
+        return FRAME_NEEDS_SCRATCH, at_vol + n_vox + n_ev, rot, t, lo, no_volume, no_volume, no_slots, scratch
     if not resume:
-        scratch[: n_vox + n_ev] = 0
-    vol = scratch[:n_vox].reshape(shape)
-    ev = scratch[n_vox : n_vox + n_ev].reshape(ev_shape)
-    return FRAME_OK, 0, rot, t, lo, vol, ev
+        scratch[at_vol : at_vol + n_vox + n_ev] = 0
+    vol = scratch[at_vol : at_vol + n_vox].reshape(shape)
+    ev = scratch[at_vol + n_vox : at_vol + n_vox + n_ev].reshape(ev_shape)
+    fslots = scratch[n_work:at_vol].view(np.int64).reshape(ev_shape)
+    return FRAME_OK, 0, rot, t, lo, vol, ev, fslots, scratch[:n_work]
 
 
 @_jit_inline
 def _frame_commit(
-    vol, lo, ev, codes, cslots, coords, n_used, logodds, stamp, stamp_value, shift, l_hit, l_miss, lmin, lmax
+    vol, lo, ev, fslots, codes, cslots, coords, n_used, logodds, stamp, stamp_value, shift,
+    l_hit, l_miss, lmin, lmax,
 ):
     """Last part of :func:`integrate_frame`: :func:`commit_frame` with the log-odds rounded to
     float32, and its outcome."""
-    n, n_new, codes_out, cslots_out = commit_frame(
-        vol, lo, ev, codes, cslots, coords, n_used, logodds, stamp, stamp_value, shift,
+    n, n_new = commit_frame(
+        vol, lo, ev, fslots, codes, cslots, coords, n_used, logodds, stamp, stamp_value, shift,
         np.float32(l_hit), np.float32(l_miss), np.float32(lmin), np.float32(lmax),
     )
     if n == -2:
-        return FRAME_POOL_FULL, 0, n_new, codes, cslots
-    return FRAME_OK, n, n_new, codes_out, cslots_out
+        return FRAME_POOL_FULL, 0, n_new
+    return FRAME_OK, n, n_new
 
 
 @_jit
@@ -799,40 +899,47 @@ def integrate_frame(
     corner_rays, fx, fy, cx, cy, voxel, r_max, max_range, stride, method, shift,
     ortho_tol, last_row_tol, max_voxels, l_hit, l_miss, lmin, lmax,
 ):
-    """One frame of :meth:`OccupancyMap.integrate` in one call (after OctoMap's insertion, or
-    a render, every call into numba costs ~25 us): the pose checks (:func:`pose_defects`,
-    ``ortho_tol`` on ``R^T R - I``, ``last_row_tol``), :func:`frame_setup`, the frame volume
-    and its evidence flags carved from ``scratch`` (uint8, zeroed here), the inverse sensor
-    model (``method``: :func:`frame_projective` or :func:`frame_raycast`), then
-    :func:`commit_frame` with the log-odds rounded to float32.
+    """One frame of :meth:`OccupancyMap.integrate` in one call, allocating nothing above a few
+    hundred bytes: the pose checks (:func:`pose_defects`, ``ortho_tol`` on ``R^T R - I``,
+    ``last_row_tol``), :func:`frame_setup`, the frame volume, its evidence flags, their slots
+    and the work buffers carved from ``scratch`` (uint8; the volume and flags zeroed here),
+    the inverse sensor model (``method``: :func:`frame_projective_into` or
+    :func:`frame_raycast`), then :func:`commit_frame` with the log-odds rounded to float32.
 
-    ``pose`` is the (4, 4) camera-to-world transform; the others are as in the kernels named
-    (the arguments from ``corner_rays`` on are the same for every frame of a camera and map).
-    With ``resume`` the pose checks and the sensor model are skipped: ``scratch`` still holds
-    the frame of the previous call with the same arguments (after ``FRAME_POOL_FULL``).
+    Why one call: after other work (OctoMap's insertion in the benchmark, a render in a step)
+    every call into numba costs ~25 us and returning arrays ~20 us more; why no allocations:
+    see :func:`_hits_into`.
 
-    Returns (outcome ``FRAME_*``, its value, new blocks, block codes, their slots); the map is
-    changed only when the outcome is ``FRAME_OK``."""
-    outcome, value, rot, t, lo, vol, ev = _frame_scratch(
-        pose, corner_rays, zmax, voxel, shift, ortho_tol, last_row_tol, max_voxels, scratch, resume
+    ``pose`` is the (4, 4) camera-to-world transform; ``codes`` ... ``stamp`` the pool's
+    arrays with ``n_used`` blocks (:func:`commit_frame`, changed in place); the others are as
+    in the kernels named (the arguments from ``corner_rays`` on are the same for every frame
+    of a camera and map). With ``resume`` the pose checks and the sensor model are skipped:
+    ``scratch`` still holds the frame of the previous call with the same arguments (after
+    ``FRAME_POOL_FULL``).
+
+    Returns (outcome ``FRAME_*``, its value, new blocks); the map is changed only when the
+    outcome is ``FRAME_OK``."""
+    outcome, value, rot, t, lo, vol, ev, fslots, work = _frame_scratch(
+        pose, corner_rays, zmax, voxel, shift, depth.shape[1], stride, ortho_tol, last_row_tol, max_voxels,
+        scratch, resume,
     )
     if outcome != FRAME_OK:
-        return outcome, value, 0, codes, cslots
+        return outcome, value, 0
     if not resume:
         if method == METHOD_PROJECTIVE:
-            neg, outside = frame_projective(
-                depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, zmax, stride, vol, lo, ev, shift
+            neg, outside = frame_projective_into(
+                depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, zmax, stride, vol, lo, ev, shift, work
             )
         else:
             neg, outside = frame_raycast(
                 depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, zmax, stride, vol, lo, ev, shift
             )
         if neg:
-            return FRAME_NEGATIVE_DEPTH, neg, 0, codes, cslots
+            return FRAME_NEGATIVE_DEPTH, neg, 0
         if outside:
-            return FRAME_RETURNS_OUTSIDE, outside, 0, codes, cslots
+            return FRAME_RETURNS_OUTSIDE, outside, 0
     return _frame_commit(
-        vol, lo, ev, codes, cslots, coords, n_used, logodds, stamp, stamp_value, shift,
+        vol, lo, ev, fslots, codes, cslots, coords, n_used, logodds, stamp, stamp_value, shift,
         l_hit, l_miss, lmin, lmax,
     )
 
@@ -845,22 +952,23 @@ def integrate_frame_threads(
 ):
     """:func:`integrate_frame` with :func:`frame_projective_threads` over ``n_chunks`` (in its
     own kernel: linking the threaded one into :func:`integrate_frame` would start numba's
-    threading layer in every process that integrates)."""
-    outcome, value, rot, t, lo, vol, ev = _frame_scratch(
-        pose, corner_rays, zmax, voxel, shift, ortho_tol, last_row_tol, max_voxels, scratch, resume
+    threading layer in every process that integrates; its threads allocate their work)."""
+    outcome, value, rot, t, lo, vol, ev, fslots, _work = _frame_scratch(
+        pose, corner_rays, zmax, voxel, shift, depth.shape[1], stride, ortho_tol, last_row_tol, max_voxels,
+        scratch, resume,
     )
     if outcome != FRAME_OK:
-        return outcome, value, 0, codes, cslots
+        return outcome, value, 0
     if not resume:
         neg, outside = frame_projective_threads(
             depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, zmax, stride, vol, lo, ev, shift, n_chunks
         )
         if neg:
-            return FRAME_NEGATIVE_DEPTH, neg, 0, codes, cslots
+            return FRAME_NEGATIVE_DEPTH, neg, 0
         if outside:
-            return FRAME_RETURNS_OUTSIDE, outside, 0, codes, cslots
+            return FRAME_RETURNS_OUTSIDE, outside, 0
     return _frame_commit(
-        vol, lo, ev, codes, cslots, coords, n_used, logodds, stamp, stamp_value, shift,
+        vol, lo, ev, fslots, codes, cslots, coords, n_used, logodds, stamp, stamp_value, shift,
         l_hit, l_miss, lmin, lmax,
     )
 

@@ -101,10 +101,11 @@ class OccupancyMap:
     """Clamped log-odds voxel map (see the module docstring for the sensor model)."""
 
     _MAX_FRAME_VOXELS = 1 << 27  # scratch volume limit of one frame (128 MB of uint8)
-    # A frame's scratch (its volume, one byte per voxel, and one evidence flag per block) up
-    # to this many bytes reuses one buffer kept by the map: a fresh array per frame costs
-    # page faults (~0.1 MB at 640x480 and 0.1 m). Larger ones, from unusually deep returns,
-    # are allocated for their frame only.
+    # A frame's scratch (its volume, one byte per voxel; per block an evidence flag and a
+    # slot; the sensor model's row and column arrays) up to this many bytes reuses one
+    # buffer kept by the map: a fresh array per frame costs page faults (~0.1 MB at 640x480
+    # and 0.1 m), and any allocation above 1 kB can cost a glibc heap consolidation (see
+    # K._hits_into). Larger ones, from unusually deep returns, are allocated for their frame.
     _KEEP_FRAME_VOXELS = 1 << 22
 
     def __init__(self, config: OccupancyConfig | None = None) -> None:
@@ -127,8 +128,10 @@ class OccupancyMap:
     # ----------------------------------------------------------------- state
     def clear(self) -> None:
         """Forget everything (all voxels unknown)."""
-        self._codes = np.zeros(0, dtype=np.int64)  # sorted block codes (the hash table)
-        self._cslots = np.zeros(0, dtype=np.int64)  # slot of each code
+        # The block table: the first n_blocks entries are the sorted block codes and the slot
+        # of each; capacity as the pool's, so a frame's new blocks merge in place.
+        self._codes = np.zeros(0, dtype=np.int64)
+        self._cslots = np.zeros(0, dtype=np.int64)
         self._logodds = np.zeros((0, self._b3), dtype=np.float32)
         self._coords = np.zeros((0, 3), dtype=np.int64)
         self._stamp = np.zeros(0, dtype=np.int64)
@@ -168,9 +171,10 @@ class OccupancyMap:
         """Pool slots (N,) of block coordinates (N, 3); -1 for blocks not allocated."""
         codes = _codes(np.asarray(bcoords, dtype=np.int64).reshape(-1, 3))
         out = np.full(len(codes), -1, dtype=np.int64)
-        if len(self._codes) and len(codes):
-            pos = np.minimum(np.searchsorted(self._codes, codes), len(self._codes) - 1)
-            hit = self._codes[pos] == codes
+        table = self._codes[: self._n]
+        if len(table) and len(codes):
+            pos = np.minimum(np.searchsorted(table, codes), len(table) - 1)
+            hit = table[pos] == codes
             out[hit] = self._cslots[pos[hit]]
         return out
 
@@ -188,10 +192,12 @@ class OccupancyMap:
         self._reserve(n_new)
         first = self._n
         self._coords[first : first + n_new] = bcoords
-        self._n += n_new
-        self._codes, self._cslots = K.merge_block_codes(
-            self._codes, self._cslots, np.ascontiguousarray(bcoords, dtype=np.int64), first
+        codes, cslots = K.merge_block_codes(
+            self._codes[:first], self._cslots[:first], np.ascontiguousarray(bcoords, dtype=np.int64), first
         )
+        self._codes[: first + n_new] = codes
+        self._cslots[: first + n_new] = cslots
+        self._n += n_new
         return np.arange(first, first + n_new, dtype=np.int64)
 
     def _reserve(self, n_new: int) -> None:
@@ -233,7 +239,8 @@ class OccupancyMap:
     def log_odds_at_index(self, idx: ArrayLike) -> NDArray[np.float32]:
         """Log-odds (N,) of voxel indices (N, 3); 0 for never-observed voxels."""
         i = np.ascontiguousarray(np.asarray(idx, dtype=np.int64).reshape(-1, 3))
-        return K.lookup(self._codes, self._cslots, self._logodds, self._shift, i)
+        n = self._n
+        return K.lookup(self._codes[:n], self._cslots[:n], self._logodds, self._shift, i)
 
     def log_odds(self, points: ArrayLike) -> NDArray[np.float32]:
         """Log-odds (N,) at world points (N, 3)."""
@@ -328,7 +335,7 @@ class OccupancyMap:
         zmax = self._free_range
         deeper = False
         while True:
-            outcome, value, n_new, codes, cslots = kernel(
+            outcome, value, n_new = kernel(
                 d, p, zmax, scratch, resume, self._codes, self._cslots, self._coords, self._n,
                 self._logodds, self._stamp, stamp_value, *frame_args,
             )
@@ -349,7 +356,6 @@ class OccupancyMap:
                 deeper = True
             else:
                 raise ValueError(self._frame_error(outcome, value, zmax))
-        self._codes, self._cslots = codes, cslots
         self._n += n_new
         if value < 0:
             raise RuntimeError("occupancy map: a block with evidence had no slot (bug)")
@@ -405,8 +411,8 @@ class OccupancyMap:
         raise RuntimeError(f"occupancy map: unknown frame outcome {outcome} (bug)")
 
     def _scratch(self, n_bytes: int) -> NDArray[np.uint8]:
-        """A uint8 scratch buffer of at least ``n_bytes`` for one frame's volume and evidence
-        flags: the kept buffer when it is small enough."""
+        """A uint8 scratch buffer of at least ``n_bytes`` for one frame (K.integrate_frame):
+        the kept buffer when it is small enough."""
         if n_bytes > self._KEEP_FRAME_VOXELS:
             return np.empty(n_bytes, dtype=np.uint8)
         if self._frame_buffer.size < n_bytes:
@@ -463,10 +469,15 @@ class OccupancyMap:
         lo = np.zeros((cap, self._b3), dtype=np.float32)
         co = np.zeros((cap, 3), dtype=np.int64)
         st = np.zeros(cap, dtype=np.int64)
+        codes = np.zeros(cap, dtype=np.int64)
+        cslots = np.zeros(cap, dtype=np.int64)
         lo[:n] = self._logodds[:n]
         co[:n] = self._coords[:n]
         st[:n] = self._stamp[:n]
+        codes[:n] = self._codes[:n]
+        cslots[:n] = self._cslots[:n]
         self._logodds, self._coords, self._stamp = lo, co, st
+        self._codes, self._cslots = codes, cslots
         log.debug("occupancy block pool capacity %d blocks", cap)
 
     def compact(self) -> None:

@@ -18,10 +18,10 @@ from tests.mapping.test_occupancy import _pose
 
 
 def integrate_by_kernels(m: OccupancyMap, depth, intr: CameraIntrinsics, pose) -> int:
-    """`OccupancyMap.integrate` as the map did it before the one-call kernel: pose check,
-    frame setup, a zeroed volume and evidence array, the sensor model (a deeper second try
-    when returns land outside), then the commit (growing the pool when it is full); the
-    config read afresh every frame."""
+    """`OccupancyMap.integrate` as the map did it before the one-call kernel, with the config
+    read afresh every frame: pose check, frame setup, a zeroed volume and evidence array and
+    the sensor model by their own kernels (allocating their work arrays; a deeper second try
+    when returns land outside), then the commit in numpy (:func:`commit_by_numpy`)."""
     c = m.config
     d = np.ascontiguousarray(depth, dtype=np.float32)
     p = np.asarray(pose, dtype=np.float64)
@@ -58,23 +58,47 @@ def integrate_by_kernels(m: OccupancyMap, depth, intr: CameraIntrinsics, pose) -
         assert attempt == 0
         dmax = float(K.scan_depth(d)[1])
         zmax = max(free_range, min(dmax, max_range)) * (1.0 + 1e-6) + c.voxel_size
-    stamp_value = m.update_count + 1
-    odds = (np.float32(c.log_odds_hit), np.float32(c.log_odds_miss),
-            np.float32(c.log_odds_min), np.float32(c.log_odds_max))
-    while True:
-        n, n_new, codes, cslots = K.commit_frame(
-            vol, lo, ev, m._codes[: m._n], m._cslots[: m._n], m._coords, m._n, m._logodds, m._stamp,
-            stamp_value, shift, *odds,
-        )
-        if n != -2:
-            break
-        m._reserve(n_new)
-    m._codes, m._cslots = codes, cslots
-    m._n += n_new
-    assert n >= 0
-    if n:
-        m.update_count = stamp_value
-    return int(n)
+    return commit_by_numpy(m, vol, lo, ev)
+
+
+def commit_by_numpy(m: OccupancyMap, vol, lo, ev) -> int:
+    """The commit in numpy: blocks with evidence get slots (new ones from n_blocks on, in C
+    order of the frame's block grid; the pool grown first when they do not fit), the block
+    table re-sorted, each voxel with evidence gets the hit or miss log-odds added in float32
+    and clamped, each block holding one is stamped."""
+    c = m.config
+    shift = c.block_size.bit_length() - 1
+    b0 = lo >> shift
+    blocks = np.argwhere(ev)
+    slots = m.block_slots(blocks + b0)
+    missing = slots < 0
+    n_missing = int(missing.sum())
+    if m._n + n_missing > m._logodds.shape[0]:
+        m._reserve(n_missing)
+    first = m._n
+    slots[missing] = first + np.arange(n_missing)
+    m._coords[first : first + n_missing] = (blocks + b0)[missing]
+    n = first + n_missing
+    q = m._coords[:n] + K.CODE_OFFSET
+    codes = (q[:, 0] << (2 * K.CODE_BITS)) | (q[:, 1] << K.CODE_BITS) | q[:, 2]
+    order = np.argsort(codes, kind="stable")
+    m._codes[:n], m._cslots[:n] = codes[order], order
+    m._n = n
+    grid_slot = np.full(ev.shape, -1, dtype=np.int64)
+    grid_slot[tuple(blocks.T)] = slots
+    idx = np.argwhere(vol)
+    vox = idx + lo
+    s = grid_slot[tuple(((vox >> shift) - b0).T)]
+    assert np.all(s >= 0)
+    mask = c.block_size - 1
+    loc = (((vox[:, 0] & mask) << shift) + (vox[:, 1] & mask) << shift) + (vox[:, 2] & mask)
+    add = np.where(vol[tuple(idx.T)] == 1, np.float32(c.log_odds_hit), np.float32(c.log_odds_miss))
+    value = m._logodds[s, loc] + add.astype(np.float32)
+    m._logodds[s, loc] = np.minimum(np.maximum(value, np.float32(c.log_odds_min)), np.float32(c.log_odds_max))
+    if len(idx):
+        m.update_count += 1
+        m._stamp[np.unique(s)] = m.update_count
+    return len(idx)
 
 
 def _state(m: OccupancyMap):
@@ -236,3 +260,40 @@ def test_frame_kernel_outcomes_directly():
     m._reserve(n_new)
     outcome, n, n_done = run(deep, pose, zmax=6.2, buf=big, resume=True)
     assert outcome == K.FRAME_OK and n > 0 and n_done == n_new
+
+
+def test_a_frame_leaves_freed_small_heap_blocks_alone():
+    """A frame allocates nothing large: glibc's malloc consolidates all freed small blocks
+    (fastbins) at the first allocation above 1 kB, ~0.5 ms after an OctoMap insertion, and
+    a frame must not be the one to pay it. Measured with ``mallinfo2`` (glibc >= 2.33): the
+    bytes in fastbins before and after a warm frame at 640x480."""
+    import ctypes
+
+    libc = ctypes.CDLL(None)
+    if not hasattr(libc, "mallinfo2"):
+        pytest.skip("needs glibc's mallinfo2")
+
+    class MallInfo2(ctypes.Structure):
+        _fields_ = [(name, ctypes.c_size_t) for name in (
+            "arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks", "fordblks",
+            "keepcost",
+        )]
+
+    libc.mallinfo2.restype = MallInfo2
+    libc.malloc.restype = ctypes.c_void_p
+    libc.malloc.argtypes = [ctypes.c_size_t]
+    libc.free.argtypes = [ctypes.c_void_p]
+    intr = CameraIntrinsics.from_hfov(640, 480, 79.0)
+    pose = _pose([0.2, 1.2, 0.1])
+    d = render_box_room(intr, pose, (-2, 0, -2), (2, 2.5, 2))
+    m = OccupancyMap()
+    m.integrate(d, intr, pose)
+    m.integrate(d, intr, pose)  # the scratch and the pool are sized: a warm frame follows
+    blocks = [libc.malloc(48) for _ in range(20000)]
+    for b in blocks:
+        libc.free(b)
+    before = libc.mallinfo2().fsmblks
+    assert m.integrate(d, intr, pose) > 0
+    after = libc.mallinfo2().fsmblks
+    assert before > 500_000  # the freed blocks sit in fastbins
+    assert after > before // 2  # not consolidated (the kernels before this gave 512 bytes)

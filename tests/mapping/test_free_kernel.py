@@ -113,20 +113,34 @@ def test_block_table_merge_equals_a_stable_sort_of_the_concatenation():
     np.testing.assert_array_equal(got_slots, all_slots[ref])
 
 
-def test_new_frame_blocks_get_slots_in_c_order_of_the_block_grid():
+def test_new_frame_blocks_get_slots_in_c_order_and_merge_in_place():
+    """New blocks of a frame get the slots from n_blocks on in C order of its block grid, their
+    coordinates, and enter the block table in place as the general merge puts them (old
+    blocks inside the grid and on both sides of it in code order)."""
     rng = np.random.default_rng(6)
     fslots = np.where(rng.random((5, 4, 6)) < 0.3, -2, -1).astype(np.int64)
-    fslots[0, 0, 0] = 0  # an allocated block keeps its slot
     b0 = np.array([-3, 7, 2], dtype=np.int64)
+    inside = np.argwhere(fslots == -1)[rng.choice(int((fslots == -1).sum()), size=9, replace=False)]
+    around = np.array([[-1, 0, 0], [0, -2, 9], [5, 0, 0], [2, 4, -1], [9, 9, 9]], dtype=np.int64)
+    old = np.concatenate([inside, around]) + b0
+    n_old = len(old)
+    fslots[tuple(inside.T)] = np.arange(len(inside))  # allocated blocks keep their slots
+    q = old + K.CODE_OFFSET
+    old_codes = (q[:, 0] << (2 * K.CODE_BITS)) | (q[:, 1] << K.CODE_BITS) | q[:, 2]
+    order = np.argsort(old_codes, kind="stable")
     marked = np.argwhere(fslots == -2)
-    coords = np.zeros((len(marked) + 4, 3), dtype=np.int64)
-    codes, cslots = K.add_frame_blocks(
-        fslots, b0, len(marked), 1, np.array([0], dtype=np.int64), np.array([0], dtype=np.int64), coords
-    )
-    np.testing.assert_array_equal(fslots[tuple(marked.T)], np.arange(1, len(marked) + 1))
-    assert fslots[0, 0, 0] == 0
-    np.testing.assert_array_equal(coords[1 : len(marked) + 1], marked + b0)
-    assert np.all(np.diff(codes) > 0) and sorted(cslots.tolist()) == list(range(len(marked) + 1))
+    cap = n_old + len(marked) + 3
+    codes, cslots = np.zeros(cap, dtype=np.int64), np.zeros(cap, dtype=np.int64)
+    codes[:n_old], cslots[:n_old] = old_codes[order], order
+    ref_codes, ref_slots = K.merge_block_codes(codes[:n_old], cslots[:n_old], marked + b0, n_old)
+    coords = np.zeros((cap, 3), dtype=np.int64)
+    coords[:n_old] = old
+    K.add_frame_blocks(fslots, b0, len(marked), n_old, codes, cslots, coords)
+    np.testing.assert_array_equal(fslots[tuple(marked.T)], n_old + np.arange(len(marked)))
+    np.testing.assert_array_equal(coords[n_old : n_old + len(marked)], marked + b0)
+    np.testing.assert_array_equal(codes[: n_old + len(marked)], ref_codes)
+    np.testing.assert_array_equal(cslots[: n_old + len(marked)], ref_slots)
+    assert np.all(np.diff(ref_codes) > 0)
 
 
 def test_frame_setup_equals_bounds_shapes_and_range_check():
