@@ -387,7 +387,9 @@ class OccupancyMap:
             float(c.log_odds_hit), float(c.log_odds_miss), float(c.log_odds_min), float(c.log_odds_max),
         )
         self._free_range = free_range
-        self._config_state = dict(c.__dict__)
+        # The threaded kernel's chunk count follows numba.set_num_threads, so it is read for
+        # every frame (an empty state never matches).
+        self._config_state = {} if kernel is K.integrate_frame_threads else dict(c.__dict__)
         self._image_shape = (intr.height, intr.width)
         self._intrinsics = intr
         return np.ascontiguousarray(d), np.ascontiguousarray(p)
