@@ -268,6 +268,7 @@ def test_a_frame_leaves_freed_small_heap_blocks_alone():
     a frame must not be the one to pay it. Measured with ``mallinfo2`` (glibc >= 2.33): the
     bytes in fastbins before and after a warm frame at 640x480."""
     import ctypes
+    import gc
 
     libc = ctypes.CDLL(None)
     if not hasattr(libc, "mallinfo2"):
@@ -292,8 +293,14 @@ def test_a_frame_leaves_freed_small_heap_blocks_alone():
     blocks = [libc.malloc(48) for _ in range(20000)]
     for b in blocks:
         libc.free(b)
-    before = libc.mallinfo2().fsmblks
-    assert m.integrate(d, intr, pose) > 0
-    after = libc.mallinfo2().fsmblks
+    gc.collect()
+    gc.disable()  # a collection freeing a large block would consolidate too
+    try:
+        before = libc.mallinfo2().fsmblks
+        n = m.integrate(d, intr, pose)
+        after = libc.mallinfo2().fsmblks
+    finally:
+        gc.enable()
+    assert n > 0
     assert before > 500_000  # the freed blocks sit in fastbins
     assert after > before // 2  # not consolidated (the kernels before this gave 512 bytes)
