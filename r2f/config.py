@@ -146,6 +146,11 @@ def _ours() -> ExperimentConfig:
     # Frontier goals must be joined to the agent by free floor of its own map (frontiers seen
     # through windows are not), for every policy.
     a.state_machine.frontier_validity = dataclasses.replace(a.state_machine.frontier_validity, connected=True)
+    # A large object seen by one end is approached at the centre its category's footprint puts
+    # behind that end (r2f/data/footprint_priors.json, measured on the tuning houses), where the
+    # detour to it is short; success counts from the centre (benchmarks/RESULTS.md, session 8).
+    a.state_machine.approach_hidden_centre = True
+    a.state_machine.target = dataclasses.replace(a.state_machine.target, category_footprint_prior=True)
     return cfg
 
 

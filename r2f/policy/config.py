@@ -109,16 +109,22 @@ class PolicyConfig:
     prior, :class:`r2f.world.target.TargetConfig`) instead of the middle of its visible face,
     when the detour to it is short (:meth:`FrontierNavigationPolicy._approach_goal`). Off here (the
     paper stops at the visible face); on in the ``ours`` preset together with
-    ``target.category_footprint_prior``: whole tuning split SR +0.7 points [-0.8, +2.6], validation
-    part SR +1.5 [+0.4, +3.4] (8 too-far stops fixed, 2 made; SPL +0.0 / +0.3; benchmarks/RESULTS.md,
-    session 8). With the square prior alone it fixed face-only bed stops but lost as many elsewhere
-    (SR -0.7 points [-3.0, +1.1] on the tuning split; RESULTS "Geometry of the failures")."""
+    ``target.category_footprint_prior`` and ``hidden_centre_min_shift``: whole tuning split SR +0.0
+    points [-1.5, +1.5] (2 too-far stops fixed, 2 made), validation part SR +1.1 [+0.0, +2.6] (3
+    fixed, 0 made), VLN tuning split SR +0.7 [-1.4, +2.8]; SPL -0.2 / +0.1 / +0.0
+    (benchmarks/RESULTS.md, session 8). With the square prior alone it fixed face-only bed stops
+    but lost as many elsewhere (SR -0.7 points [-3.0, +1.1] on the tuning split; RESULTS "Geometry
+    of the failures")."""
     hidden_centre_min_shift: float = 0.25
     """With ``approach_hidden_centre``, the hidden centre is approached only when it lies at least
     this far (m) from the visible centre (the controller's goal radius: a smaller shift changes no
     stop); otherwise the approach follows the visible centre as it is refined (a chair, a plant).
-    Chosen by reasoning, not tuned: on the VLN tuning split without it, chairs approached at a
-    cached hidden centre 0.01-0.15 m from the visible one took other views (51-0)."""
+    Measured with the category footprint prior, against the preset without the hidden-centre
+    approach: with 0 (always the hidden centre) SR +0.7 / +1.5 / -1.4 points on the tuning split,
+    the validation part and the VLN tuning split; with 0.25, +0.0 / +1.1 / +0.7 (0.25 lost two
+    beds whose small shift had tipped a knife-edge stop into the disc; 0 lost VLN chairs approached
+    at a cached centre 0.01-0.15 m from the visible one, which then took other views, 51-0). 0.25
+    is kept: non-negative on all three splits, fewer side effects."""
     target: TargetConfig = field(default_factory=TargetConfig)
     """How the approach target is estimated from the detector's target points."""
     final_leg: FinalLegConfig = field(default_factory=FinalLegConfig)

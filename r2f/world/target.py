@@ -101,7 +101,9 @@ class TargetConfig:
     every long side of the category is an end, so the long side lies behind it (a bed seen from
     its foot, a sofa from its arm); a wider face is a long side, and the short side lies behind.
     The square prior gets both of those wrong: it sends a sofa seen end-on to its end (0.9 m
-    hidden instead of 2.2 m) and a single bed seen from its foot 0.4 m short."""
+    hidden instead of 2.2 m) and a single bed seen from its foot 0.4 m short. A king-size bed
+    (2.1 x 2.4 m) seen from its foot looks like a single bed's side and is still placed short.
+    Off here; on in the ``ours`` preset (measured: :attr:`PolicyConfig.approach_hidden_centre`)."""
     footprint_priors: str | None = None
     """Path of a footprint table (``scripts/build_footprint_priors.py``) for
     ``category_footprint_prior``; None: the table shipped with the package."""
