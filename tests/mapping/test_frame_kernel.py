@@ -42,8 +42,19 @@ def integrate_by_kernels(m: OccupancyMap, depth, intr: CameraIntrinsics, pose) -
         assert in_range
         vol = np.zeros(shape, dtype=np.uint8)
         ev = np.zeros(ev_shape, dtype=np.uint8)
-        geo = (d, float(intr.fx), float(intr.fy), float(intr.cx), float(intr.cy), rot, t, float(c.voxel_size),
-               float(free_range), float(max_range), float(zmax))
+        geo = (
+            d,
+            float(intr.fx),
+            float(intr.fy),
+            float(intr.cx),
+            float(intr.cy),
+            rot,
+            t,
+            float(c.voxel_size),
+            float(free_range),
+            float(max_range),
+            float(zmax),
+        )
         if c.method == "raycast":
             neg, outside = K.frame_raycast(*geo, int(c.ray_stride), vol, lo, ev, shift)
         elif c.parallel:
@@ -104,8 +115,14 @@ def commit_by_numpy(m: OccupancyMap, vol, lo, ev) -> int:
 def _state(m: OccupancyMap):
     n = m.n_blocks
     return (
-        n, m.update_count, m._codes[:n].tolist(), m._cslots[:n].tolist(), m._coords[:n].tolist(),
-        m._logodds[:n].tobytes(), m._stamp[:n].tolist(), m._logodds.shape[0],
+        n,
+        m.update_count,
+        m._codes[:n].tolist(),
+        m._cslots[:n].tolist(),
+        m._coords[:n].tolist(),
+        m._logodds[:n].tobytes(),
+        m._stamp[:n].tolist(),
+        m._logodds.shape[0],
     )
 
 
@@ -121,11 +138,19 @@ def _frames(n: int, seed: int, one_camera: bool = False):
         x0 = 1.7 * k
         pose = _pose(
             [x0 + rng.uniform(-0.3, 0.3), rng.uniform(0.9, 1.4), rng.uniform(-0.3, 0.3)],
-            yaw=rng.uniform(-math.pi, math.pi), pitch=rng.uniform(-0.3, 0.3), roll=rng.uniform(-0.1, 0.1),
+            yaw=rng.uniform(-math.pi, math.pi),
+            pitch=rng.uniform(-0.3, 0.3),
+            roll=rng.uniform(-0.1, 0.1),
         )
         r_max = 9.0 if k % 3 == 1 else 1.5
-        d = render_box_room(intr, pose, (x0 - 2.3, 0.0, -4.1), (x0 + 2.9, 2.5, 3.6), r_max=r_max,
-                            obstacles=[((x0 + 0.2, 0.0, -0.9), (x0 + 0.6, 0.8, -0.5))])
+        d = render_box_room(
+            intr,
+            pose,
+            (x0 - 2.3, 0.0, -4.1),
+            (x0 + 2.9, 2.5, 3.6),
+            r_max=r_max,
+            obstacles=[((x0 + 0.2, 0.0, -0.9), (x0 + 0.6, 0.8, -0.5))],
+        )
         d.reshape(-1)[rng.choice(d.size, size=d.size // 25, replace=False)] = np.nan
         out.append((intr, d, pose))
     return out
@@ -204,15 +229,23 @@ def _room_frame():
     "mutate, message",
     [
         # beyond +-2**20 blocks of 0.8 m
-        (lambda d, p, i: (d, p + np.pad([[0.0], [0.0], [1.01 * 0.8 * 2**20]], ((0, 1), (3, 0))), i),
-         "too far from the origin"),
+        (
+            lambda d, p, i: (d, p + np.pad([[0.0], [0.0], [1.01 * 0.8 * 2**20]], ((0, 1), (3, 0))), i),
+            "too far from the origin",
+        ),
         (lambda d, p, i: (np.where(np.isfinite(d), np.float32(1e4), d), p, i), "max_integration_range"),
-        (lambda d, p, i: (d, p, CameraIntrinsics(i.width, i.height, math.nan, i.fy, i.cx, i.cy)),
-         "positive focal lengths"),
-        (lambda d, p, i: (d, p, CameraIntrinsics(i.width, i.height, i.fx, -i.fy, i.cx, i.cy)),
-         "positive focal lengths"),
-        (lambda d, p, i: (d, p, CameraIntrinsics(i.width + 1, i.height, i.fx, i.fy, i.cx, i.cy)),
-         "does not match"),
+        (
+            lambda d, p, i: (d, p, CameraIntrinsics(i.width, i.height, math.nan, i.fy, i.cx, i.cy)),
+            "positive focal lengths",
+        ),
+        (
+            lambda d, p, i: (d, p, CameraIntrinsics(i.width, i.height, i.fx, -i.fy, i.cx, i.cy)),
+            "positive focal lengths",
+        ),
+        (
+            lambda d, p, i: (d, p, CameraIntrinsics(i.width + 1, i.height, i.fx, i.fy, i.cx, i.cy)),
+            "does not match",
+        ),
     ],
 )
 def test_more_bad_input_raises_and_leaves_map_untouched(mutate, message):
@@ -240,8 +273,19 @@ def test_frame_kernel_outcomes_directly():
 
     def run(depth, p, zmax=m._free_range, buf=scratch, resume=False):
         return K.integrate_frame(
-            depth, np.ascontiguousarray(p, dtype=np.float64), zmax, buf, resume, m._codes, m._cslots,
-            m._coords, m._n, m._logodds, m._stamp, m.update_count + 1, *m._frame_args,
+            depth,
+            np.ascontiguousarray(p, dtype=np.float64),
+            zmax,
+            buf,
+            resume,
+            m._codes,
+            m._cslots,
+            m._coords,
+            m._n,
+            m._logodds,
+            m._stamp,
+            m.update_count + 1,
+            *m._frame_args,
         )[:3]
 
     assert run(d, np.where(np.eye(4, dtype=bool), np.nan, pose)) == (K.FRAME_POSE_NOT_FINITE, 0, 0)
@@ -262,45 +306,62 @@ def test_frame_kernel_outcomes_directly():
     assert outcome == K.FRAME_OK and n > 0 and n_done == n_new
 
 
-def test_a_frame_leaves_freed_small_heap_blocks_alone():
+_HEAP_PROBE = """
+import ctypes, gc, sys
+from r2f.mapping.occupancy import OccupancyMap
+from r2f.types import CameraIntrinsics
+from tests.mapping.scenes import render_box_room
+from tests.mapping.test_occupancy import _pose
+
+libc = ctypes.CDLL(None)
+if not hasattr(libc, "mallinfo2"):
+    print("skip")
+    sys.exit(0)
+
+class MallInfo2(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_size_t) for n in (
+        "arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks",
+        "fordblks", "keepcost")]
+
+libc.mallinfo2.restype = MallInfo2
+libc.malloc.restype = ctypes.c_void_p
+libc.malloc.argtypes = [ctypes.c_size_t]
+libc.free.argtypes = [ctypes.c_void_p]
+intr = CameraIntrinsics.from_hfov(640, 480, 79.0)
+pose = _pose([0.2, 1.2, 0.1])
+d = render_box_room(intr, pose, (-2, 0, -2), (2, 2.5, 2))
+m = OccupancyMap()
+m.integrate(d, intr, pose)
+m.integrate(d, intr, pose)  # the scratch and the pool are sized: a warm frame follows
+blocks = [libc.malloc(48) for _ in range(20000)]
+for b in blocks:
+    libc.free(b)
+gc.collect()
+gc.disable()  # a collection freeing a large block would consolidate too
+before = libc.mallinfo2().fsmblks
+n = m.integrate(d, intr, pose)
+after = libc.mallinfo2().fsmblks
+print(n, before, after)
+"""
+
+
+def test_a_frame_leaves_freed_small_heap_blocks_alone() -> None:
     """A frame allocates nothing large: glibc's malloc consolidates all freed small blocks
     (fastbins) at the first allocation above 1 kB, ~0.5 ms after an OctoMap insertion, and
     a frame must not be the one to pay it. Measured with ``mallinfo2`` (glibc >= 2.33): the
-    bytes in fastbins before and after a warm frame at 640x480."""
-    import ctypes
-    import gc
+    bytes in fastbins before and after a warm frame at 640x480. In a fresh process: threads
+    left by other tests (Ray, torch, tqdm) share the main heap and consolidate it at random."""
+    import subprocess
+    import sys
+    from pathlib import Path
 
-    libc = ctypes.CDLL(None)
-    if not hasattr(libc, "mallinfo2"):
+    root = Path(__file__).resolve().parents[2]
+    out = subprocess.run(
+        [sys.executable, "-c", _HEAP_PROBE], cwd=root, capture_output=True, text=True, timeout=120, check=True
+    ).stdout.split()
+    if out == ["skip"]:
         pytest.skip("needs glibc's mallinfo2")
-
-    class MallInfo2(ctypes.Structure):
-        _fields_ = [(name, ctypes.c_size_t) for name in (
-            "arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks", "fordblks",
-            "keepcost",
-        )]
-
-    libc.mallinfo2.restype = MallInfo2
-    libc.malloc.restype = ctypes.c_void_p
-    libc.malloc.argtypes = [ctypes.c_size_t]
-    libc.free.argtypes = [ctypes.c_void_p]
-    intr = CameraIntrinsics.from_hfov(640, 480, 79.0)
-    pose = _pose([0.2, 1.2, 0.1])
-    d = render_box_room(intr, pose, (-2, 0, -2), (2, 2.5, 2))
-    m = OccupancyMap()
-    m.integrate(d, intr, pose)
-    m.integrate(d, intr, pose)  # the scratch and the pool are sized: a warm frame follows
-    blocks = [libc.malloc(48) for _ in range(20000)]
-    for b in blocks:
-        libc.free(b)
-    gc.collect()
-    gc.disable()  # a collection freeing a large block would consolidate too
-    try:
-        before = libc.mallinfo2().fsmblks
-        n = m.integrate(d, intr, pose)
-        after = libc.mallinfo2().fsmblks
-    finally:
-        gc.enable()
+    n, before, after = (int(v) for v in out[-3:])
     assert n > 0
     assert before > 500_000  # the freed blocks sit in fastbins
     assert after > before // 2  # not consolidated (the kernels before this gave 512 bytes)
