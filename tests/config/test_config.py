@@ -47,6 +47,11 @@ def test_presets_differ_where_their_protocols_do() -> None:
     assert habitat.agent.world.value_map.r_max == 5.0 == habitat.agent.world.detector.r_max
     assert habitat.metrics.success_mode == "view_points"
     assert habitat.sim.embodiment.turn_deg == 30.0 == habitat.agent.controller.turn_angle_deg
+    # ours: large objects approached at their category footprint's centre; the paper stops at the face
+    ours = preset("ours").agent.state_machine
+    assert ours.approach_hidden_centre and ours.target.category_footprint_prior
+    assert not paper.agent.state_machine.approach_hidden_centre
+    assert not paper.agent.state_machine.target.category_footprint_prior
 
 
 def test_overrides_and_short_options_apply_in_order(tmp_path: Path) -> None:
