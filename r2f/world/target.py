@@ -366,20 +366,7 @@ def square_footprint_centre(
     centre is the middle of the extents moved ``(across - along) / 2`` away from the camera.
     None when nothing is hidden (as deep as wide already) or the view direction is undefined.
     """
-    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    if len(p) == 0:
-        return None
-    frame = ViewFrame.of(p, camera, percentile)
-    if frame is None:
-        return None
-    u, v = frame.along, frame.across
-    along_lo, along_hi = frame.along_extent
-    across_lo, across_hi = frame.across_extent
-    hidden = (across_hi - across_lo) - (along_hi - along_lo)
-    if hidden <= 0.0:
-        return None
-    centre_xz = u * ((along_lo + along_hi) / 2.0 + hidden / 2.0) + v * (across_lo + across_hi) / 2.0
-    return np.array([centre_xz[0], float(np.median(p[:, 1])), centre_xz[1]])
+    return _centre_behind(points, camera, percentile, lambda width: width)
 
 
 def footprint_prior_centre(
@@ -393,20 +380,31 @@ def footprint_prior_centre(
     centre is the middle of the extents moved half of it away from the camera. None when
     nothing is hidden (the visible points are as deep already) or the view direction is undefined.
     """
+    return _centre_behind(points, camera, percentile, prior.depth_behind)
+
+
+def _centre_behind(
+    points: NDArray[np.float64],
+    camera: NDArray[np.float64],
+    percentile: float,
+    depth_of_width: Callable[[float], float],
+) -> NDArray[np.float64] | None:
+    """The centre (3,) of an object ``depth_of_width(visible width)`` deep along the view whose
+    visible points (N, 3) are ``points``: the middle of their robust extents moved half the
+    depth not seen away from ``camera``; None when nothing is hidden or the view is undefined."""
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if len(p) == 0:
         return None
     frame = ViewFrame.of(p, camera, percentile)
     if frame is None:
         return None
+    u, v = frame.along, frame.across
     along_lo, along_hi = frame.along_extent
     across_lo, across_hi = frame.across_extent
-    hidden = prior.depth_behind(across_hi - across_lo) - (along_hi - along_lo)
+    hidden = depth_of_width(across_hi - across_lo) - (along_hi - along_lo)
     if hidden <= 0.0:
         return None
-    centre_xz = frame.along * ((along_lo + along_hi) / 2.0 + hidden / 2.0) + frame.across * (
-        (across_lo + across_hi) / 2.0
-    )
+    centre_xz = u * ((along_lo + along_hi) / 2.0 + hidden / 2.0) + v * (across_lo + across_hi) / 2.0
     return np.array([centre_xz[0], float(np.median(p[:, 1])), centre_xz[1]])
 
 
