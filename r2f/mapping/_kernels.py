@@ -879,11 +879,16 @@ def _frame_scratch(
 
 @_jit_inline
 def _frame_commit(
-    vol, lo, ev, fslots, codes, cslots, coords, n_used, logodds, stamp, stamp_value, shift,
-    l_hit, l_miss, lmin, lmax,
+    neg, outside, vol, lo, ev, fslots, codes, cslots, coords, n_used, logodds, stamp, stamp_value,
+    shift, l_hit, l_miss, lmin, lmax,
 ):
-    """Last part of :func:`integrate_frame`: :func:`commit_frame` with the log-odds rounded to
-    float32, and its outcome."""
+    """Last part of :func:`integrate_frame`: the sensor model's bad outcomes (``neg`` negative
+    pixels, ``outside`` returns beyond the volume; 0 and 0 on resume), else :func:`commit_frame`
+    with the log-odds rounded to float32, and its outcome."""
+    if neg:
+        return FRAME_NEGATIVE_DEPTH, neg, 0
+    if outside:
+        return FRAME_RETURNS_OUTSIDE, outside, 0
     n, n_new = commit_frame(
         vol, lo, ev, fslots, codes, cslots, coords, n_used, logodds, stamp, stamp_value, shift,
         np.float32(l_hit), np.float32(l_miss), np.float32(lmin), np.float32(lmax),
@@ -925,6 +930,7 @@ def integrate_frame(
     )
     if outcome != FRAME_OK:
         return outcome, value, 0
+    neg = outside = 0
     if not resume:
         if method == METHOD_PROJECTIVE:
             neg, outside = frame_projective_into(
@@ -934,13 +940,9 @@ def integrate_frame(
             neg, outside = frame_raycast(
                 depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, zmax, stride, vol, lo, ev, shift
             )
-        if neg:
-            return FRAME_NEGATIVE_DEPTH, neg, 0
-        if outside:
-            return FRAME_RETURNS_OUTSIDE, outside, 0
     return _frame_commit(
-        vol, lo, ev, fslots, codes, cslots, coords, n_used, logodds, stamp, stamp_value, shift,
-        l_hit, l_miss, lmin, lmax,
+        neg, outside, vol, lo, ev, fslots, codes, cslots, coords, n_used, logodds, stamp, stamp_value,
+        shift, l_hit, l_miss, lmin, lmax,
     )
 
 
@@ -959,17 +961,14 @@ def integrate_frame_threads(
     )
     if outcome != FRAME_OK:
         return outcome, value, 0
+    neg = outside = 0
     if not resume:
         neg, outside = frame_projective_threads(
             depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, zmax, stride, vol, lo, ev, shift, n_chunks
         )
-        if neg:
-            return FRAME_NEGATIVE_DEPTH, neg, 0
-        if outside:
-            return FRAME_RETURNS_OUTSIDE, outside, 0
     return _frame_commit(
-        vol, lo, ev, fslots, codes, cslots, coords, n_used, logodds, stamp, stamp_value, shift,
-        l_hit, l_miss, lmin, lmax,
+        neg, outside, vol, lo, ev, fslots, codes, cslots, coords, n_used, logodds, stamp, stamp_value,
+        shift, l_hit, l_miss, lmin, lmax,
     )
 
 
