@@ -654,6 +654,27 @@ def test_bed_seen_only_by_its_face_stops_within_the_success_radius() -> None:
     assert np.linalg.norm((kin.position - centre)[[0, 2]]) > 1.5
 
 
+@pytest.mark.parametrize(("min_shift", "hidden_used"), [(0.0, True), (0.25, True), (1.5, False)])
+def test_hidden_centre_is_approached_only_beyond_the_minimum_shift(
+    min_shift: float, hidden_used: bool
+) -> None:
+    """The bed's face hides 1.0 m behind it (square prior: 2 m wide, seen 0 m deep), so the hidden
+    centre lies 1.0 m behind the visible one: used unless the minimum shift is larger."""
+    world = FakeWorld({0: np.array([0.0, 0.0, 8.0])})
+    world.detection = FakeDetection(
+        score=0.9, fired=True, hit=True, point=np.array([0.0, 0.6, -2.0]), target_points=bed_face_points()
+    )
+    cfg = PolicyConfig(initial_spin=False, approach_hidden_centre=True, hidden_centre_min_shift=min_shift)
+    policy = R2FPolicy(BedPlanner(), cfg)
+    policy.reset(TargetQuery("bed", ("bed",)))
+    run(policy, world, Kinematics(), 1)
+    assert policy.mode is Mode.APPROACH
+    assert policy.target.hidden_centre is not None
+    shift = np.linalg.norm((policy.target.hidden_centre - policy.target_point)[[0, 2]])
+    assert shift == pytest.approx(1.0, abs=0.05)
+    assert (policy._approach_point is not None) == hidden_used
+
+
 class WallPlanner(StraightLinePlanner):
     """A wall at z = -2.05 with a door 6 m away: the far side costs a 12 m detour."""
 
