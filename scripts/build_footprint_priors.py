@@ -20,6 +20,7 @@ import collections
 import json
 import logging
 import sys
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -28,8 +29,9 @@ from tqdm import tqdm
 from r2f.eval.generate import DEFAULT_CATEGORIES
 from r2f.eval.validation import parse_index_ranges
 from r2f.perception.label import category_text
+from r2f.scene.model import Scene
 from r2f.scene.procthor import count_houses, load_scene
-from r2f.world.footprint_prior import FootprintPriors, summarise_footprints
+from r2f.world.footprint_prior import FootprintPrior, FootprintPriors, summarise_footprints
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -42,13 +44,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--min-count", type=int, default=5, help="fewest instances a category needs")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.ERROR)  # the loader warns about every unknown asset
-    indices = (
-        parse_index_ranges(args.ranges, "--houses") if args.ranges else list(range(count_houses(args.houses)))
-    )
+    if not args.houses.is_file():
+        ap.error(f"houses file {args.houses} does not exist")
+    try:
+        indices = (
+            parse_index_ranges(args.ranges, "--houses")
+            if args.ranges
+            else list(range(count_houses(args.houses)))
+        )
+        scenes = (load_scene(f"{args.houses}#{i}") for i in indices)
+        table = _footprints(tqdm(scenes, total=len(indices), desc="houses", unit="house"), args.min_count)
+    except (OSError, ValueError) as e:  # unreadable or corrupt houses, bad index ranges
+        ap.error(str(e))
+    source = f"scripts/build_footprint_priors.py {args.houses.name} --houses {args.ranges or 'all'}"
+    args.out.write_text(json.dumps(FootprintPriors(table, source).to_json(), indent=1) + "\n")
+    print(f"wrote {len(table)} categories to {args.out}", file=sys.stderr)
+    return 0
+
+
+def _footprints(scenes: Iterable[Scene], min_count: int) -> dict[str, FootprintPrior]:
+    """Footprint priors by label text and by ObjectNav category of the objects of ``scenes``."""
     sides: dict[str, list[tuple[float, float]]] = collections.defaultdict(list)
     by_type: dict[str, list[tuple[float, float]]] = collections.defaultdict(list)
-    for i in tqdm(indices, desc="houses", unit="house"):
-        scene = load_scene(f"{args.houses}#{i}")
+    for scene in scenes:
         for o in scene.objects:
             side = (float(o.size[0]), float(o.size[2]))
             sides[category_text(o.category).lower()].append(side)
@@ -57,11 +75,7 @@ def main(argv: list[str] | None = None) -> int:
         pooled = [s for t in types for s in by_type.get(t.lower(), [])]
         if pooled:
             sides[name] = pooled
-    table = {name: summarise_footprints(np.array(s)) for name, s in sides.items() if len(s) >= args.min_count}
-    source = f"scripts/build_footprint_priors.py {args.houses.name} --houses {args.ranges or 'all'}"
-    args.out.write_text(json.dumps(FootprintPriors(table, source).to_json(), indent=1) + "\n")
-    print(f"wrote {len(table)} categories to {args.out}", file=sys.stderr)
-    return 0
+    return {name: summarise_footprints(np.array(s)) for name, s in sides.items() if len(s) >= min_count}
 
 
 if __name__ == "__main__":

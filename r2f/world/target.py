@@ -22,7 +22,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from r2f.world.detector import Detection
-from r2f.world.footprint_prior import FootprintPrior
+from r2f.world.footprint_prior import FootprintPrior, FootprintPriors
 
 __all__ = [
     "TargetConfig",
@@ -113,6 +113,9 @@ class TargetConfig:
             value = getattr(self, name)
             if not value >= 0:
                 raise ValueError(f"TargetConfig.{name} must be >= 0 m, got {value}")
+        if self.footprint_priors is not None:
+            # Read once here, so a missing or corrupt table is one error before any episode.
+            FootprintPriors.load(self.footprint_priors)
 
 
 def connected_blob(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 
@@ -19,6 +20,7 @@ from r2f.policy.vln import VLNConfig
         ("revisit_radius", math.inf),
         ("goal_snap_max", -1.0),
         ("distance_weight", -0.01),
+        ("hidden_centre_min_shift", -0.25),
         ("evidence_margin", -0.05),
         ("max_approach_steps", 0),
         ("replan_every", 0),
@@ -62,3 +64,13 @@ def test_every_preset_passes_validation(preset: str) -> None:
 def test_a_bad_override_is_refused_by_name() -> None:
     with pytest.raises(ValueError, match=r"PolicyConfig\.stop_distance"):
         compose("ours", overrides=["agent.state_machine.stop_distance=-1"])
+
+
+def test_a_missing_or_corrupt_footprint_table_is_one_config_error(tmp_path: Path) -> None:
+    key = "agent.state_machine.target.footprint_priors"
+    with pytest.raises(ValueError, match=r"cannot read footprint prior table .*nope\.json"):
+        compose("ours", overrides=[f"{key}={tmp_path / 'nope.json'}"])
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"categories": {"bed": {"long_median": -2}}}')
+    with pytest.raises(ValueError, match="bad entry 'bed'"):
+        compose("ours", overrides=[f"{key}={bad}"])

@@ -162,13 +162,10 @@ def test_table_round_trip_and_bad_files(tmp_path: Path) -> None:
 
 @pytest.mark.skipif(not (SHARED / "procthor_tiny_train.jsonl.gz").exists(), reason="needs ../shared")
 def test_build_script_summarises_the_houses_objects(tmp_path: Path) -> None:
-    import runpy
-
     from r2f.perception.label import category_text
     from r2f.scene.procthor import load_scene
 
-    script = Path(__file__).resolve().parents[2] / "scripts" / "build_footprint_priors.py"
-    main = runpy.run_path(str(script))["main"]
+    main = _build_script_main()
 
     houses = SHARED / "procthor_tiny_train.jsonl.gz"
     out = tmp_path / "fp.json"
@@ -209,3 +206,30 @@ def test_policy_gives_the_estimate_the_query_categorys_prior() -> None:
     off = R2FPolicy(StraightLinePlanner(), PolicyConfig())
     off.reset(TargetQuery("bed", ("bed",)))
     assert off.footprint_priors is None and off.target.footprint_prior is None
+
+
+def _build_script_main():  # type: ignore[no-untyped-def]
+    import runpy
+
+    script = Path(__file__).resolve().parents[2] / "scripts" / "build_footprint_priors.py"
+    return runpy.run_path(str(script))["main"]
+
+
+def test_build_script_refuses_bad_houses_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import gzip
+
+    main = _build_script_main()
+    out = tmp_path / "fp.json"
+    with pytest.raises(SystemExit) as e:
+        main([str(tmp_path / "missing.jsonl.gz"), "--out", str(out)])
+    assert e.value.code == 2 and "does not exist" in capsys.readouterr().err
+    bad = tmp_path / "bad.jsonl.gz"
+    with gzip.open(bad, "wt") as f:
+        f.write("not json\n")
+    with pytest.raises(SystemExit) as e:
+        main([str(bad), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and "invalid JSON" in err and "Traceback" not in err
+    assert not out.exists()
