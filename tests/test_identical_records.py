@@ -6,12 +6,20 @@ steps, path length, success, SPL and stop reason. They were produced at commit 7
 before the configuration/world-model refactor, and this test reproduces them with today's
 code. A deliberate behaviour change regenerates them (``python -m tests.test_identical_records
 --write``) in its own commit, with the measurement that justifies it.
+
+The records are computed in a child process with the numerical libraries pinned to one code path
+(:data:`PINNED_ENV`) and a fresh text-embedding cache: numpy, OpenBLAS, MKL and oneDNN pick
+their kernels by CPU, and on the same commit an AMD EPYC (AVX2) and the earlier CI machines gave
+different value-map episodes (97 vs 93 steps): a tie between frontier values broken by last-bit
+rounding. Pinned, every x86-64 machine with AVX2 takes the same kernels.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -24,6 +32,15 @@ from r2f.experiment import EpisodeRunnerFactory
 from r2f.housegen.house import write_houses
 
 GOLDEN = Path(__file__).parent / "data" / "golden_records.json"
+PINNED_ENV = {
+    "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR",  # numpy: AVX2 (X86_V3) kernels
+    "OPENBLAS_CORETYPE": "Haswell",
+    "MKL_CBWR": "AVX2",
+    "ATEN_CPU_CAPABILITY": "avx2",
+    "ONEDNN_MAX_CPU_ISA": "AVX2",
+}
+"""Environment of the child process that computes the records: the same kernels on any x86-64
+CPU with AVX2 (variables a library does not know are ignored by it)."""
 FIELDS = ("steps", "path_length", "success", "spl", "stop_reason")
 RUNS = (
     ("objnav", "r2f", "navmesh"),
@@ -62,10 +79,24 @@ def run_records(files: dict[str, Path]) -> dict[str, dict]:
     return out
 
 
+def run_pinned(folder: Path) -> dict[str, dict]:
+    """:func:`run_records` in a child process under :data:`PINNED_ENV`, with its own embedding
+    cache in ``folder``."""
+    out = folder / "records.json"
+    env = {**os.environ, **PINNED_ENV, "R2F_CACHE_DIR": str(folder / "cache")}
+    root = Path(__file__).resolve().parents[1]
+    env["PYTHONPATH"] = os.pathsep.join([str(root), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    subprocess.run(
+        [sys.executable, "-m", "tests.test_identical_records", "--records", str(out), str(folder)],
+        env=env, cwd=root, check=True,
+    )  # fmt: skip
+    return dict(json.loads(out.read_text()))
+
+
 @pytest.mark.slow
 def test_records_equal_the_golden_records(tmp_path: Path) -> None:
     golden = json.loads(GOLDEN.read_text())
-    got = run_records(make_episode_files(tmp_path))
+    got = run_pinned(tmp_path)
     assert sorted(got) == sorted(golden)
     for key, want in golden.items():
         have = got[key]
@@ -78,9 +109,12 @@ def test_records_equal_the_golden_records(tmp_path: Path) -> None:
         assert math.isclose(have["spl"] or 0.0, want["spl"] or 0.0, abs_tol=1e-9), key
 
 
-if __name__ == "__main__" and "--write" in sys.argv:  # regenerate after a deliberate change
+if __name__ == "__main__" and "--records" in sys.argv:  # the child of run_pinned
+    target, work = Path(sys.argv[-2]), Path(sys.argv[-1])
+    target.write_text(json.dumps(run_records(make_episode_files(work)), indent=1, sort_keys=True))
+elif __name__ == "__main__" and "--write" in sys.argv:  # regenerate after a deliberate change
     import tempfile
 
     with tempfile.TemporaryDirectory() as tmp:
-        GOLDEN.write_text(json.dumps(run_records(make_episode_files(Path(tmp))), indent=1, sort_keys=True))
+        GOLDEN.write_text(json.dumps(run_pinned(Path(tmp)), indent=1, sort_keys=True))
     print(f"wrote {GOLDEN}")
