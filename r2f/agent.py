@@ -71,6 +71,12 @@ class AgentConfig:
             raise ValueError(
                 f"agent.encoder.room_context applies to the 'label' encoder only, not {self.encoder.name!r}"
             )
+        if self.state_machine.room_prior.enabled and canonical_name(self.encoder.name) != "label":
+            # Only the label encoder has a room-type channel so far; the tier would never fire.
+            raise ValueError(
+                "agent.state_machine.room_prior needs a room-type channel, which only the 'label' "
+                f"encoder has; not {self.encoder.name!r} (set agent.state_machine.room_prior.enabled=false)"
+            )
 
 
 class Agent:

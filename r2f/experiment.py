@@ -39,8 +39,10 @@ __all__ = ["EpisodeRunner", "EpisodeRunnerFactory", "StepCallback", "build_encod
 
 def build_encoder(config: ExperimentConfig, sim: BuiltinSimulator) -> DenseEncoder:
     """The agent's dense encoder. The ``label`` perception mode reads the simulator's ground-truth
-    category of each semantic id (``sim.category_of``) and, with ``agent.encoder.room_context``, the
-    room type of each structure id (``sim.room_type_of``), wired here and nowhere else."""
+    category of each semantic id (``sim.category_of``) and, with ``agent.encoder.room_context`` or
+    R2F's room prior (``agent.state_machine.room_prior``, which reads the encoder's room-type
+    channel), the room type of each structure id (``sim.room_type_of``), wired here and nowhere
+    else."""
     enc = config.agent.encoder
     name = enc.name
     kwargs: dict[str, Any] = {}
@@ -51,7 +53,10 @@ def build_encoder(config: ExperimentConfig, sim: BuiltinSimulator) -> DenseEncod
         kwargs = {
             "category_of": sim.category_of,
             "room_of": sim.room_type_of,
-            "config": LabelEncoderConfig(room_context=enc.room_context),
+            "config": LabelEncoderConfig(
+                room_context=enc.room_context,
+                room_channel=config.agent.state_machine.room_prior.enabled,
+            ),
         }
     elif enc.room_context:
         raise ValueError(f"agent.encoder.room_context applies to the 'label' encoder only, not {name!r}")
@@ -196,6 +201,7 @@ def run_episode(
     record.update(
         goals=len(goals),
         semantic_goals=sum(1 for g in goals if g.reason == "semantic"),
+        room_prior_goals=sum(1 for g in goals if g.reason == "room-prior"),
         goal_switches=getattr(trace, "goal_switches", 0),
     )
     record["outcome"] = classify_outcome(record, metrics_config.success_radius, outcome_cfg)

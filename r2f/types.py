@@ -62,9 +62,7 @@ class CameraIntrinsics:
 
     def matrix(self) -> NDArray[np.float64]:
         """The 3x3 calibration matrix K."""
-        return np.array(
-            [[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]]
-        )
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
 
 @dataclass
@@ -158,6 +156,10 @@ class FeatureMap:
         features: (h, w, D) float32, unit L2 norm along the last axis.
         image_height: H of the image the map was computed from (pixels).
         image_width: W of the image the map was computed from (pixels).
+        room_ids: optional room-type channel, (h, w) int16: the index into ``room_types`` of the
+            room each cell shows (its floor, walls or ceiling), -1 where it shows no room (an
+            object, the outside, nothing); None when the encoder has no such channel.
+        room_types: the room-type names ``room_ids`` indexes (ProcTHOR ``roomType``).
 
     Pixel (u, v) (column, row) of the H x W image falls into cell
     ``(floor(v * h / H), floor(u * w / W))``: cells tile the image uniformly.
@@ -166,6 +168,14 @@ class FeatureMap:
     features: NDArray[np.float32]
     image_height: int
     image_width: int
+    room_ids: NDArray[np.int16] | None = None
+    room_types: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.room_ids is not None and self.room_ids.shape != self.features.shape[:2]:
+            raise ValueError(
+                f"FeatureMap.room_ids must be (h, w) = {self.features.shape[:2]}, got {self.room_ids.shape}"
+            )
 
     @property
     def grid_shape(self) -> tuple[int, int]:
@@ -184,6 +194,14 @@ class FeatureMap:
         """Features (N, D) at pixel columns ``u`` (N,) and rows ``v`` (N,)."""
         rows, cols = self.cells_of_pixels(u, v)
         return self.features[rows, cols]
+
+    def rooms_at_pixels(self, u: NDArray[np.integer[Any]], v: NDArray[np.integer[Any]]) -> NDArray[np.int16]:
+        """Room-type indices (N,) at pixel columns ``u`` (N,) and rows ``v`` (N,) (-1: no room);
+        requires the room channel (``room_ids``)."""
+        if self.room_ids is None:
+            raise ValueError("this feature map has no room-type channel (room_ids)")
+        rows, cols = self.cells_of_pixels(u, v)
+        return self.room_ids[rows, cols]
 
     def cell_center_pixel(self, row: int, col: int) -> tuple[float, float]:
         """Pixel (u, v) at the centre of cell (row, col)."""

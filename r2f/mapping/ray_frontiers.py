@@ -381,6 +381,9 @@ class SemanticRayFrontiers:
         self._dir_sums = np.zeros((0, 3), dtype=np.float64)  # (K, 3)
         self._best = np.zeros(0, dtype=np.float64)  # (K,) best ray score (``max`` pooling)
         self._origin_sums = np.zeros((0, 3), dtype=np.float64)  # (K, 3) weighted camera positions
+        # Room-type channel (feature maps with ``room_ids``): ray weight per row and room type.
+        self.room_types: tuple[str, ...] = ()
+        self._room_weights = np.zeros((0, 0), dtype=np.float64)  # (K, R)
         self._n_dead = 0
 
     # ------------------------------------------------------------------ regions
@@ -490,6 +493,7 @@ class SemanticRayFrontiers:
         self._weights[a] += self._weights[b]
         self._dir_sums[a] += self._dir_sums[b]
         self._origin_sums[a] += self._origin_sums[b]
+        self._room_weights[a] += self._room_weights[b]
         self._best[a] = np.maximum(self._best[a], self._best[b])
         # Bins the target lacks: hand the row over.
         moved = src_rows[~have]
@@ -529,6 +533,7 @@ class SemanticRayFrontiers:
                 self._weights[dst] += self._weights[row]
                 self._dir_sums[dst] += self._dir_sums[row]
                 self._origin_sums[dst] += self._origin_sums[row]
+                self._room_weights[dst] += self._room_weights[row]
                 self._best[dst] = max(self._best[dst], self._best[row])
             else:
                 self._row_of[sn, b] = row
@@ -543,6 +548,7 @@ class SemanticRayFrontiers:
         self._dir_sums[:k] = self._dir_sums[live]
         self._best[:k] = self._best[live]
         self._origin_sums[:k] = self._origin_sums[live]
+        self._room_weights[:k] = self._room_weights[live]
         self._row_slot[:k] = self._row_slot[live]
         self._row_bin[:k] = self._row_bin[live]
         self._weights[k : self._n_rows] = 0.0
@@ -570,6 +576,7 @@ class SemanticRayFrontiers:
         self._dir_sums = grow(self._dir_sums, (new_cap, 3), 0.0)
         self._best = grow(self._best, (new_cap,), -np.inf)
         self._origin_sums = grow(self._origin_sums, (new_cap, 3), 0.0)
+        self._room_weights = grow(self._room_weights, (new_cap, len(self.room_types)), 0.0)
         self._row_slot = grow(self._row_slot, (new_cap,), -1)
         self._row_bin = grow(self._row_bin, (new_cap,), 0)
 
@@ -668,6 +675,7 @@ class SemanticRayFrontiers:
             self._dir_sums[fresh] = 0.0
             self._best[fresh] = -np.inf
             self._origin_sums[fresh] = 0.0
+            self._room_weights[fresh] = 0.0
         self._sums[rows] += feat_sums
         self._weights[rows] += row_weights
         self._dir_sums[rows] += dir_sums
@@ -677,9 +685,44 @@ class SemanticRayFrontiers:
             if self._query is None:
                 raise RuntimeError("max pooling scores rays as they arrive: call set_query first")
             np.maximum.at(self._best, rows[inv], self._ray_scores(feats))
+        if feature_map.room_ids is not None:
+            self._add_room_weights(feature_map, u[sel], v[sel], rows[inv], w)
         return AccumulateStats(n_oor, n_er, n, int(sel.size), n_new, (time.perf_counter() - t0) * 1e3)
 
+    def _add_room_weights(
+        self,
+        feature_map: FeatureMap,
+        u: NDArray[np.int64],
+        v: NDArray[np.int64],
+        ray_rows: NDArray[np.int64],
+        weights: NDArray[np.float64],
+    ) -> None:
+        """Add each associated ray's weight (N,) to its row's count of the room type its pixel
+        (``u``, ``v``, each (N,)) shows, where it shows one."""
+        if not self.room_types:
+            self.room_types = tuple(feature_map.room_types)
+            self._room_weights = np.zeros((self._sums.shape[0], len(self.room_types)), dtype=np.float64)
+        elif tuple(feature_map.room_types) != self.room_types:
+            raise ValueError(f"room types changed from {self.room_types} to {tuple(feature_map.room_types)}")
+        rooms = feature_map.rooms_at_pixels(u, v).astype(np.int64)
+        has = rooms >= 0
+        np.add.at(self._room_weights, (ray_rows[has], rooms[has]), weights[has])
+
     # ------------------------------------------------------------------ queries
+
+    def region_room_weights(self) -> NDArray[np.float64]:
+        """(M, R) ray weight of each current region (``region_ids`` order) that landed in each of
+        :attr:`room_types` (all bins together); (M, 0) before a feature map with a room channel."""
+        m, n_types = self._ids.size, len(self.room_types)
+        out = np.zeros((m, n_types))
+        if n_types == 0:
+            return out
+        for i, rid in enumerate(self._ids.tolist()):
+            s = self._slot_of.get(int(rid))
+            if s is not None:
+                rows = self._row_of[s][self._row_of[s] >= 0]
+                out[i] = self._room_weights[rows].sum(axis=0)
+        return out
 
     def has_evidence(self, region_id: int) -> bool:
         """Whether region ``region_id`` has a bin with weight above ``min_evidence_weight``."""

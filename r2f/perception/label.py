@@ -84,8 +84,28 @@ class LabelEncoderConfig:
     """Embed structure ids (floor, ceiling, wall copies) as "<room type> <structure>" ("bathroom
     floor") from the ``room_of`` lookup; objects keep their category text. Off: every id embeds its
     category alone (the thresholds in ``LABEL_MINILM_THRESHOLDS`` were measured that way)."""
+    room_channel: bool = False
+    """Also return a room-type channel (:attr:`r2f.types.FeatureMap.room_ids`): each patch's most
+    frequent room among its structure pixels, from the ``room_of`` lookup (the scene's room
+    annotations, as for ``room_context``), -1 where the patch shows no structure of a known room.
+    The features are unchanged. A room classifier's output with perfect accuracy: an upper bound
+    of what a real one gives (read by R2F's room-prior tier, :mod:`r2f.world.room_prior`)."""
+    room_types: tuple[str, ...] = ("Bathroom", "Bedroom", "Kitchen", "LivingRoom")
+    """Room types of the channel (ProcTHOR ``roomType``; the generator writes the same four);
+    a room of another type counts as no room (logged once per type)."""
+    room_sample_stride: int = 8
+    """The room channel reads every this-many-th pixel along rows and columns (4 per 16 px patch
+    at 8): a patch's room is a majority vote, and the full image would cost ~1 ms per frame."""
     text: TextModelConfig = field(default_factory=TextModelConfig)
     """Text model settings."""
+
+    def __post_init__(self) -> None:
+        if self.room_sample_stride < 1:
+            raise ValueError(
+                f"LabelEncoderConfig.room_sample_stride must be >= 1, got {self.room_sample_stride}"
+            )
+        if self.room_channel and len(set(self.room_types)) != len(self.room_types):
+            raise ValueError(f"LabelEncoderConfig.room_types must be distinct, got {self.room_types}")
 
 
 @nb.njit(cache=True, nogil=True)
@@ -202,6 +222,8 @@ class LabelEncoder(DenseEncoder):
         self._cells: dict[tuple[int, int], tuple[int, int, NDArray[np.int64], NDArray[np.int64]]] = {}
         self._rng = np.random.default_rng(self.config.seed)
         self._background_row = self._row_for_text(self.config.background_text)
+        self._room_index_of: dict[int, int] = {}  # instance id -> index into room_types, -1 none
+        self._unknown_room_types: set[str] = set()
 
     image_features_are_text = True  # patch features are means of category-text embeddings
 
@@ -232,6 +254,7 @@ class LabelEncoder(DenseEncoder):
         if room_of is not None:
             self._room_of = room_of
         self._id_rows.clear()
+        self._room_index_of.clear()
         self._lut = np.full(1, -1, dtype=np.int64)
         self._rng = np.random.default_rng(self.config.seed if seed is None else seed)
 
@@ -363,13 +386,51 @@ class LabelEncoder(DenseEncoder):
             raise ValueError("the label encoder needs obs.semantic (a rendered instance-id image)")
         if self._category_of is None:
             raise RuntimeError("LabelEncoder has no category_of: pass it at construction or to reset()")
-        if self.config.room_context and self._room_of is None:
+        cfg = self.config
+        if (cfg.room_context or cfg.room_channel) and self._room_of is None:
             raise RuntimeError(
-                "LabelEncoder: room_context is on but there is no room_of lookup: pass it at "
-                "construction or to reset()"
+                "LabelEncoder: room_context or room_channel is on but there is no room_of lookup: "
+                "pass it at construction or to reset()"
             )
         feats = self.encode_semantic(obs.semantic)
-        return FeatureMap(feats, int(obs.semantic.shape[0]), int(obs.semantic.shape[1]))
+        hi, wi = int(obs.semantic.shape[0]), int(obs.semantic.shape[1])
+        if not cfg.room_channel:
+            return FeatureMap(feats, hi, wi)
+        return FeatureMap(feats, hi, wi, room_ids=self.room_cells(obs.semantic), room_types=cfg.room_types)
+
+    def _room_index(self, inst: int) -> int:
+        """Index into ``config.room_types`` of the room of structure id ``inst`` (-1: none)."""
+        index = self._room_index_of.get(inst)
+        if index is None:
+            room = self._room_type_of(inst) if inst >= 0 else None
+            index = -1
+            if room is not None:
+                if room in self.config.room_types:
+                    index = self.config.room_types.index(room)
+                elif room not in self._unknown_room_types:
+                    self._unknown_room_types.add(room)
+                    log.info("label encoder: room type %r is not in room_types; counted as no room", room)
+            self._room_index_of[inst] = index
+        return index
+
+    def room_cells(self, semantic: NDArray[np.integer]) -> NDArray[np.int16]:
+        """Room-type channel (h, w) int16 of an (H, W) instance-id image: each patch's most frequent
+        room (index into ``config.room_types``; ties to the lower index) among the sampled pixels
+        that show a room's structure, -1 where none does."""
+        hi, wi = semantic.shape
+        gh, gw, cell_rows, cell_cols = self._cell_index(hi, wi)
+        s = self.config.room_sample_stride
+        r0, c0 = min(s // 2, hi - 1), min(s // 2, wi - 1)
+        sub = np.asarray(semantic[r0::s, c0::s])
+        ids, inv = np.unique(sub, return_inverse=True)
+        rooms = np.array([self._room_index(int(i)) for i in ids], dtype=np.int64)[inv.reshape(-1)]
+        cells = (cell_rows[r0::s, None] * gw + cell_cols[None, c0::s]).reshape(-1)
+        n_types = len(self.config.room_types)
+        has = rooms >= 0
+        counts = np.bincount(cells[has] * n_types + rooms[has], minlength=gh * gw * n_types)
+        counts = counts.reshape(gh * gw, n_types)
+        out = np.where(counts.any(axis=1), counts.argmax(axis=1), -1)
+        return out.astype(np.int16).reshape(gh, gw)
 
     def _encode_texts(self, texts: list[str]) -> NDArray[np.float32]:
         # One text per forward pass through the on-disk cache: a text's embedding is the same

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from r2f.world.frontier_validity import FrontierValidityConfig
+from r2f.world.room_prior import RoomPriorConfig
 from r2f.world.target import TargetConfig
 
 
@@ -127,6 +128,9 @@ class PolicyConfig:
     is kept: non-negative on all three splits, fewer side effects."""
     target: TargetConfig = field(default_factory=TargetConfig)
     """How the approach target is estimated from the detector's target points."""
+    room_prior: RoomPriorConfig = field(default_factory=RoomPriorConfig)
+    """R2F: the room-prior tier between semantic evidence and the nearest frontier
+    (:mod:`r2f.world.room_prior`)."""
     final_leg: FinalLegConfig = field(default_factory=FinalLegConfig)
     """The last leg before STOP, toward the object's centre in the own map."""
     max_approach_steps: int = 60

@@ -3,15 +3,23 @@
 Goal selection ranks frontier regions by S_m = max_b f_mb . t_q and drives to
 the best one that has semantic evidence; without evidence anywhere it falls
 back to the nearest frontier (Yamauchi); with no frontier left it terminates.
+Beyond the paper, an optional middle tier (``PolicyConfig.room_prior``) takes
+the nearest frontier that looks into a room where the target usually is.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
+from r2f.language.query import TargetQuery
+from r2f.planning.backends import PlannerBackend
+from r2f.planning.config import ControllerConfig
 from r2f.policy.base import Candidate, ExplorationGoal, FrontierNavigationPolicy
+from r2f.policy.config import PolicyConfig
 from r2f.types import Observation
 from r2f.world import WorldModel
+from r2f.world.room_prior import RoomPriors
 
 
 def nearest_goal(candidates: list[Candidate], reason: str = "nearest") -> ExplorationGoal | None:
@@ -31,6 +39,50 @@ class R2FPolicy(FrontierNavigationPolicy):
     """
 
     name = "r2f"
+
+    def __init__(
+        self,
+        planner: PlannerBackend,
+        config: PolicyConfig | None = None,
+        controller_config: ControllerConfig | None = None,
+    ) -> None:
+        cfg = config or PolicyConfig()
+        self.room_priors: RoomPriors | None = cfg.room_prior.load_table() if cfg.room_prior.enabled else None
+        self._room_probabilities: tuple[tuple[str, ...], NDArray[np.float64] | None] | None = None
+        super().__init__(planner, cfg, controller_config)
+
+    def reset(self, query: TargetQuery | None = None) -> None:
+        super().reset(query)
+        self._room_probabilities = None
+
+    def room_probabilities(self, room_types: tuple[str, ...]) -> NDArray[np.float64] | None:
+        """(R,) P(target | room type) over ``room_types`` for this episode's query; None when the
+        tier is off, the perception has no room channel yet, or the table does not know the target."""
+        if self.room_priors is None or not room_types or self.query is None:
+            return None
+        if self._room_probabilities is None or self._room_probabilities[0] != room_types:
+            self._room_probabilities = (room_types, self.room_priors.vector(self.query.forms, room_types))
+        return self._room_probabilities[1]
+
+    def room_prior_goal(self, world: WorldModel, candidates: list[Candidate]) -> ExplorationGoal | None:
+        """The nearest candidate whose rays saw a room that holds the target with at least
+        ``room_prior.min_probability`` (:meth:`RoomPriors.region_prior`), or None."""
+        if self.room_priors is None or not candidates:
+            return None
+        cfg = self.config.room_prior
+        probs = self.room_probabilities(world.ray_frontiers.room_types)
+        if probs is None:
+            return None
+        index = {int(rid): i for i, rid in enumerate(world.region_ids().tolist())}
+        prior = RoomPriors.region_prior(world.ray_frontiers.region_room_weights(), probs, cfg.min_rays)
+        for cand in candidates:  # nearest first
+            p = float(prior[index[cand.region_id]]) if cand.region_id in index else 0.0
+            if p >= cfg.min_probability and p > 0.0:
+                return ExplorationGoal(
+                    target=cand.target, region_id=cand.region_id, centroid=cand.centroid,
+                    score=p, reason="room-prior",
+                )  # fmt: skip
+        return None
 
     def region_bonus(self, world: WorldModel, region_ids: list[int]) -> np.ndarray:
         """Extra score per region added to S_m (zero here; R2F-VLN adds landmark evidence)."""
@@ -57,7 +109,7 @@ class R2FPolicy(FrontierNavigationPolicy):
             if best is None or total > best[0]:
                 best = (total, cand)
         if best is None:
-            return nearest_goal(candidates)
+            return self.room_prior_goal(world, candidates) or nearest_goal(candidates)
         total, cand = best
         return ExplorationGoal(
             target=cand.target,

@@ -511,3 +511,66 @@ def test_handover_moves_a_vanished_bin_to_the_region_farther_along_its_rays(hand
     np.testing.assert_allclose(m2, means)
     np.testing.assert_allclose(w2, wts)
     assert srf.scores(np.eye(dim)[0]).as_dict()[2][0] == pytest.approx(1.0)
+
+
+# ----------------------------------------------------------------------------- room-type channel
+
+ROOMS = ("Bathroom", "Bedroom", "Kitchen")
+
+
+def _with_rooms(rng: np.random.Generator, fm: FeatureMap) -> FeatureMap:
+    rooms = rng.integers(-1, len(ROOMS), size=fm.features.shape[:2]).astype(np.int16)
+    return FeatureMap(fm.features, fm.image_height, fm.image_width, room_ids=rooms, room_types=ROOMS)
+
+
+@pytest.mark.parametrize("weighting", ["uniform", "cost"])
+def test_room_weights_equal_the_per_ray_sums_and_survive_folds(weighting: str) -> None:
+    rng = np.random.default_rng(21)
+    obs_list, fm_list, ids, cents = _random_scene(rng, 8)
+    fm_list = [_with_rooms(rng, fm) for fm in fm_list]
+    cfg = RayFrontierConfig(max_rays=80, ray_weight=weighting, tau_perp=1.5)  # type: ignore[arg-type]
+    srf = SemanticRayFrontiers(cfg, rng=3)
+    sampler = SemanticRayFrontiers(cfg, rng=3)
+    assert srf.region_room_weights().shape == (0, 0)
+    ref = {int(i): np.zeros(len(ROOMS)) for i in ids}
+    for obs, fm in zip(obs_list, fm_list, strict=True):
+        u, v, _, _ = sampler.sample_rays(obs)
+        srf.accumulate(obs, fm, ids, cents)
+        for uu, vv in zip(u, v, strict=True):  # per-ray reference
+            d = world_directions(np.array([float(uu)]), np.array([float(vv)]), obs.intrinsics, obs.pose)
+            m, cost = _brute_associate(obs.pose[:3, 3], d, cents, cfg.tau_perp, cfg.tau_r)
+            room = int(fm.room_ids[(vv * 6) // 48, (uu * 8) // 64])  # type: ignore[index]
+            if m[0] < 0 or room < 0:
+                continue
+            w = 1.0 if weighting == "uniform" else max(1.0 - cost[0] / 2.0, cfg.min_ray_weight)
+            ref[int(ids[m[0]])][room] += w
+    assert srf.room_types == ROOMS
+    got = srf.region_room_weights()
+    np.testing.assert_allclose(got, np.stack([ref[int(i)] for i in ids]), rtol=1e-12)
+    assert np.count_nonzero(got.sum(axis=1)) >= 3
+    # A merge adds the vanished region's counts into the survivor's; a dropped region's are gone.
+    have = [int(i) for i, row in zip(ids, got, strict=True) if row.sum() > 0]
+    src, dst = have[0], have[1]
+    keep_ids = np.array([i for i in ids if int(i) != src])
+    keep_cents = np.stack([c for i, c in zip(ids, cents, strict=True) if int(i) != src])
+    srf.sync(keep_ids, keep_cents, merged_into={src: dst})
+    after = dict(zip(keep_ids.tolist(), srf.region_room_weights(), strict=True))
+    np.testing.assert_allclose(after[dst], ref[dst] + ref[src], rtol=1e-12)
+    # A feature map with other room types is refused rather than mixed in.
+    other = FeatureMap(
+        fm_list[0].features,
+        48,
+        64,
+        room_ids=fm_list[0].room_ids,
+        room_types=("Kitchen", "Bathroom", "Bedroom"),
+    )
+    with pytest.raises(ValueError, match="room types changed"):
+        srf.accumulate(obs_list[0], other, keep_ids, keep_cents)
+
+
+def test_feature_map_room_channel_shape_is_checked() -> None:
+    f = np.ones((6, 8, 4), dtype=np.float32) / 2.0
+    with pytest.raises(ValueError, match="room_ids must be"):
+        FeatureMap(f, 48, 64, room_ids=np.zeros((8, 6), dtype=np.int16), room_types=ROOMS)
+    with pytest.raises(ValueError, match="no room-type channel"):
+        FeatureMap(f, 48, 64).rooms_at_pixels(np.array([0]), np.array([0]))

@@ -1,0 +1,143 @@
+"""Room-type priors: the table, the region prior, the build script, the label encoder's channel."""
+
+from __future__ import annotations
+
+import json
+import runpy
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from r2f.language.query import TargetQuery
+from r2f.perception.label import LabelEncoder, LabelEncoderConfig
+from r2f.perception.text import MiniLMTextModel
+from r2f.policy.config import PolicyConfig
+from r2f.policy.r2f_policy import R2FPolicy
+from r2f.scene.procthor import load_scene
+from r2f.world.room_prior import RoomPriorConfig, RoomPriors, default_room_priors
+from tests.policy.test_state_machine import StraightLinePlanner
+from tests.sim.houses import obj, two_rooms
+
+ROOMS = {"Bathroom": 10, "Bedroom": 20, "Kitchen": 5}
+
+
+def _priors() -> RoomPriors:
+    table = {"toilet": {"Bathroom": 0.99}, "chair": {"Bedroom": 0.4, "Kitchen": 0.6}}
+    return RoomPriors(ROOMS, table, "test")
+
+
+def test_region_prior_equals_the_per_region_reference() -> None:
+    rng = np.random.default_rng(4)
+    weights = rng.choice([0.0, 3.0, 25.0, 80.0], size=(30, 3))
+    probs = np.array([0.99, 0.4, 0.6])
+    got = RoomPriors.region_prior(weights, probs, min_rays=20.0)
+    for m in range(30):  # the best probability among the room types seen with >= 20 rays
+        seen = [probs[r] for r in range(3) if weights[m, r] >= 20.0]
+        assert got[m] == (max(seen) if seen else 0.0)
+    assert RoomPriors.region_prior(np.zeros((0, 3)), probs, 20.0).shape == (0,)
+    # min_rays 0 still needs a ray: a room type no ray landed in was not seen.
+    assert RoomPriors.region_prior(np.array([[0.0, 1.0, 0.0]]), probs, 0.0).tolist() == [0.4]
+
+
+def test_vector_follows_the_query_forms_and_the_room_order() -> None:
+    p = _priors()
+    np.testing.assert_array_equal(p.vector(["Toilet"], ("Kitchen", "Bathroom")), [0.0, 0.99])
+    # The first form the table knows wins; unknown everywhere -> None.
+    np.testing.assert_array_equal(p.vector(["stool", "chair"], ("Bedroom", "Kitchen")), [0.4, 0.6])
+    assert p.vector(["zebra"], ("Bedroom",)) is None
+    again = RoomPriors.from_json(json.loads(json.dumps(p.to_json())))
+    assert again.rooms == ROOMS and again.get("chair") == p.get("chair") and again.source == "test"
+
+
+def test_bad_tables_name_the_problem(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="no room count"):
+        RoomPriors(ROOMS, {"bed": {"Garage": 0.5}})
+    with pytest.raises(ValueError, match="not a probability"):
+        RoomPriors(ROOMS, {"bed": {"Bedroom": 1.5}})
+    with pytest.raises(ValueError, match="'rooms' and 'categories'"):
+        RoomPriors.from_json({"categories": {}}, "t.json")
+    with pytest.raises(ValueError, match=r"t\.json"):
+        RoomPriors.from_json({"rooms": ROOMS, "categories": {"bed": 3}}, "t.json")
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    with pytest.raises(ValueError, match="cannot read room prior table"):
+        RoomPriors.load(bad)
+    # The configuration refuses a bad table before any episode, and out-of-range thresholds.
+    with pytest.raises(ValueError, match="cannot read room prior table"):
+        RoomPriorConfig(enabled=True, table=str(bad))
+    for kwargs in ({"min_probability": 1.5}, {"min_probability": float("nan")}, {"min_rays": -1.0}):
+        with pytest.raises(ValueError, match="RoomPriorConfig"):
+            RoomPriorConfig(**kwargs)  # type: ignore[arg-type]
+
+
+def test_shipped_table_holds_the_rooms_objectnav_targets_live_in() -> None:
+    p = default_room_priors()
+    assert "tuning" in p.source or "0:70,100:120" in p.source
+    assert set(p.rooms) == {"Bathroom", "Bedroom", "Kitchen", "LivingRoom"}
+    assert p.get("toilet")["Bathroom"] > 0.9 and p.get("bed")["Bedroom"] > 0.9  # type: ignore[index]
+    assert p.get("sofa")["LivingRoom"] > 0.9 and p.get("tv")["LivingRoom"] > 0.9  # type: ignore[index]
+
+
+def test_build_script_counts_the_share_of_rooms_holding_each_category(tmp_path: Path) -> None:
+    build = runpy.run_path(str(Path(__file__).resolve().parents[2] / "scripts" / "build_room_priors.py"))
+    with_bed = two_rooms()
+    with_bed["objects"] = [obj("bed", "Bed_16", 2.0, 0.3, 1.0)]
+    scenes = [load_scene(with_bed), load_scene(two_rooms())]  # two bedrooms, two kitchens
+    p = build["room_priors"](scenes, 1, "constructed")
+    assert p.rooms == {"Bedroom": 2, "Kitchen": 2}
+    assert p.get("bed") == {"Bedroom": 0.5}
+    assert build["room_priors"](scenes, 3).rooms == {}  # fewer rooms than --min-rooms: dropped
+
+
+def test_policy_reads_the_probabilities_of_its_query() -> None:
+    cfg = PolicyConfig(room_prior=RoomPriorConfig(enabled=True))
+    policy = R2FPolicy(StraightLinePlanner(), cfg)
+    policy.reset(TargetQuery("toilet", ("toilet",)))
+    probs = policy.room_probabilities(("Bathroom", "Bedroom"))
+    assert probs is not None and probs[0] > 0.9 and probs[1] < 0.1
+    assert policy.room_probabilities(()) is None  # no room channel yet
+    policy.reset(TargetQuery("a zebra", ("zebra",)))
+    assert policy.room_probabilities(("Bathroom",)) is None
+    off = R2FPolicy(StraightLinePlanner(), PolicyConfig())
+    off.reset(TargetQuery("toilet", ("toilet",)))
+    assert off.room_priors is None and off.room_probabilities(("Bathroom",)) is None
+
+
+# ----------------------------------------------------------------------------- label encoder channel
+
+
+def test_label_room_channel_is_the_patch_majority_of_sampled_structure_pixels() -> None:
+    scene = load_scene(two_rooms())
+    bedroom_floor = next(r.floor_semantic_id for r in scene.rooms if r.room_type == "Bedroom")
+    kitchen_walls = [w.semantic_id for w in scene.walls if w.room_id == "room|B" and not w.is_exterior]
+    cfg = LabelEncoderConfig(room_channel=True, room_sample_stride=4)
+    enc = LabelEncoder(scene.category_of, cfg, MiniLMTextModel.shared(), room_of=scene.room_type_of)
+    rng = np.random.default_rng(0)
+    ids = np.array([-1, bedroom_floor, kitchen_walls[0], 10**6])  # nothing, bedroom, kitchen, unknown
+    sem = ids[rng.integers(0, 4, size=(48, 64))]
+    got = enc.room_cells(sem)
+    assert got.shape == (3, 4) and got.dtype == np.int16
+    room_of_id = {-1: -1, bedroom_floor: 1, kitchen_walls[0]: 2, 10**6: -1}  # cfg.room_types order
+    for r in range(3):  # reference: per patch, count the sampled pixels (rows/cols 2, 6, 10, 14)
+        for c in range(4):
+            counts = np.zeros(4, dtype=int)
+            for v in range(r * 16 + 2, r * 16 + 16, 4):
+                for u in range(c * 16 + 2, c * 16 + 16, 4):
+                    k = room_of_id[int(sem[v, u])]
+                    if k >= 0:
+                        counts[k] += 1
+            assert got[r, c] == (int(np.argmax(counts)) if counts.any() else -1)
+    # The channel travels with the features, which it leaves unchanged.
+    from r2f.types import CameraIntrinsics, Observation
+
+    depth = np.ones((48, 64), np.float32)
+    obs = Observation(
+        np.zeros((48, 64, 3), np.uint8), depth, np.eye(4), CameraIntrinsics.from_hfov(64, 48, 90.0),
+        np.zeros(3), 0.0, semantic=sem,
+    )  # fmt: skip
+    fm = enc.encode_image(obs)
+    plain = LabelEncoder(scene.category_of, text_model=MiniLMTextModel.shared()).encode_image(obs)
+    np.testing.assert_array_equal(fm.room_ids, got)
+    assert fm.room_types == cfg.room_types and plain.room_ids is None
+    np.testing.assert_array_equal(fm.features, plain.features)
