@@ -71,12 +71,6 @@ class AgentConfig:
             raise ValueError(
                 f"agent.encoder.room_context applies to the 'label' encoder only, not {self.encoder.name!r}"
             )
-        if self.state_machine.room_prior.enabled and canonical_name(self.encoder.name) != "label":
-            # Only the label encoder has a room-type channel so far; the tier would never fire.
-            raise ValueError(
-                "agent.state_machine.room_prior needs a room-type channel, which only the 'label' "
-                f"encoder has; not {self.encoder.name!r} (set agent.state_machine.room_prior.enabled=false)"
-            )
 
 
 class Agent:
@@ -87,7 +81,13 @@ class Agent:
         self.encoder = encoder
         self.sim = sim
         self.spec = policy_spec(config.policy)
-        self.world = WorldModel(config.world, encoder, use_value_map=self.spec.needs_value_map)
+        # R2F's room prior reads a room-type channel: the label encoder's own, else zero-shot.
+        self.world = WorldModel(
+            config.world,
+            encoder,
+            use_value_map=self.spec.needs_value_map,
+            room_channel=config.state_machine.room_prior.enabled,
+        )
         if config.planning == "navmesh":
             self.planner: PlannerBackend = NavmeshPlanner(sim, config.planning_clearance)
         else:

@@ -25,6 +25,7 @@ from r2f.mapping.occupancy import OccupancyMap, VoxelClass
 from r2f.mapping.ray_frontiers import RayFrontierConfig, RegionScores, SemanticRayFrontiers
 from r2f.mapping.regions import FrontierRegions
 from r2f.perception.base import DenseEncoder
+from r2f.perception.room_classifier import RoomClassifierConfig, ZeroShotRoomClassifier
 from r2f.types import FeatureMap, Observation
 from r2f.world.detector import Detection, DetectorConfig, GoalDetector
 from r2f.world.value_map import ValueMap, ValueMapConfig
@@ -53,6 +54,10 @@ class WorldConfig:
     goal threshold ``tau_g`` (the one the detector uses): a glimpse of the target itself beyond
     the depth range, not something merely like it. Needs ``ray_frontiers.pooling="max"`` and no
     canonical phrases (raw similarities); sets the ray frontiers' ``min_score``."""
+    room_classifier: RoomClassifierConfig = field(default_factory=RoomClassifierConfig)
+    """The zero-shot room-type channel for encoders without their own (read only when the world
+    model is asked for a room channel, i.e. with R2F's room prior; the ``label`` encoder has its
+    own channel from the scene's annotations)."""
     canonical_phrases: tuple[str, ...] = ()
     """Region scores as relevancy against these phrases (:meth:`SemanticRayFrontiers.scores`);
     empty = the paper's plain cosine similarity. Measured with the label encoder on 60 ProcTHOR
@@ -85,10 +90,20 @@ class StepTimings:
 class WorldModel:
     """Perception + mapping state of one episode (see module docstring)."""
 
-    def __init__(self, config: WorldConfig, encoder: DenseEncoder, *, use_value_map: bool = False) -> None:
+    def __init__(
+        self,
+        config: WorldConfig,
+        encoder: DenseEncoder,
+        *,
+        use_value_map: bool = False,
+        room_channel: bool = False,
+    ) -> None:
         self.config = config
         self.encoder = encoder
         self.use_value_map = use_value_map
+        self.room_channel = room_channel
+        """Feature maps carry a room-type channel: the encoder's own, else a zero-shot one."""
+        self._room_classifier: ZeroShotRoomClassifier | None = None
         self.timings = StepTimings()
         self.query = ""
         self.query_forms: list[str] = []
@@ -144,6 +159,12 @@ class WorldModel:
         t = self.timings
         t0 = time.perf_counter()
         self.features = self.encoder.encode_image(obs)
+        if self.room_channel and self.features.room_ids is None:
+            if self._room_classifier is None:
+                self._room_classifier = ZeroShotRoomClassifier(
+                    self.encoder.encode_text, self.config.room_classifier
+                )
+            self.features = self._room_classifier.add_channel(self.features)
         t1 = time.perf_counter()
         self.occupancy.integrate(obs.depth, obs.intrinsics, obs.pose)
         t2 = time.perf_counter()

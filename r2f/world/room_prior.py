@@ -40,8 +40,10 @@ class RoomPriorConfig:
     Goal choice with the tier on (:class:`r2f.policy.r2f_policy.R2FPolicy`): a region with
     semantic evidence first (a glimpse, with the ``ours`` preset); else the nearest frontier
     region that looks into a room where the target usually is (:meth:`RoomPriors.region_prior`
-    at least ``min_probability``); else the nearest frontier. Needs a perception with a room-type
-    channel: the ``label`` encoder's (from the scene's room annotations, like ``room_context``)."""
+    at least ``min_probability``); else the nearest frontier. Reads the feature maps' room-type
+    channel: the ``label`` encoder's own (from the scene's room annotations, like
+    ``room_context``), else the world model's zero-shot one (:mod:`r2f.perception.room_classifier`,
+    room prompts against the patch features; not measured with real weights here)."""
 
     enabled: bool = False
     """Use the tier (off: the paper's two tiers)."""

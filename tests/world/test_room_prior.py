@@ -141,3 +141,90 @@ def test_label_room_channel_is_the_patch_majority_of_sampled_structure_pixels() 
     np.testing.assert_array_equal(fm.room_ids, got)
     assert fm.room_types == cfg.room_types and plain.room_ids is None
     np.testing.assert_array_equal(fm.features, plain.features)
+
+
+# ----------------------------------------------------------------------------- zero-shot channel
+
+
+def test_zero_shot_classifier_takes_the_best_prompt_by_a_margin() -> None:
+    from r2f.perception.room_classifier import RoomClassifierConfig, ZeroShotRoomClassifier
+
+    rng = np.random.default_rng(1)
+    table = rng.normal(size=(3, 16)).astype(np.float32)
+    table /= np.linalg.norm(table, axis=1, keepdims=True)
+    asked: list[list[str]] = []
+
+    def encode_text(texts: list[str]) -> np.ndarray:
+        asked.append(texts)
+        return table[: len(texts)]
+
+    cfg = RoomClassifierConfig(room_types=("Bathroom", "Bedroom", "LivingRoom"), margin=0.05)
+    clf = ZeroShotRoomClassifier(encode_text, cfg)
+    assert asked == [["a photo of a bathroom", "a photo of a bedroom", "a photo of a living room"]]
+    feats = rng.normal(size=(5, 7, 16)).astype(np.float32)
+    feats /= np.linalg.norm(feats, axis=2, keepdims=True)
+    got = clf.classify(feats)
+    for r in range(5):  # reference: best prompt when it leads the runner-up by more than the margin
+        for c in range(7):
+            sims = sorted(((float(feats[r, c] @ table[k]), k) for k in range(3)), reverse=True)
+            assert got[r, c] == (sims[0][1] if sims[0][0] - sims[1][0] > 0.05 else -1)
+    assert (got == -1).any() and (got >= 0).any()
+    with pytest.raises(ValueError, match="D = 8"):
+        clf.classify(np.zeros((2, 2, 8), np.float32))
+    with pytest.raises(ValueError, match="prompt"):
+        RoomClassifierConfig(prompt="a photo")
+
+
+def test_zero_shot_rooms_of_room_context_label_features_in_minilm_space() -> None:
+    """Real text model: patches embedded as "bathroom floor" / "kitchen wall" (room context) are
+    told apart by the prompts "a photo of a bathroom" / "... kitchen", the way dense VLM features
+    of a room's structure carry the room."""
+    from r2f.perception.room_classifier import ZeroShotRoomClassifier
+
+    model = MiniLMTextModel.shared()
+    clf = ZeroShotRoomClassifier(model.embed_cached)
+    texts = ["bathroom floor", "kitchen wall", "bedroom floor", "living room wall"]
+    feats = model.embed_cached(texts).reshape(1, 4, -1)
+    rooms = [clf.room_types[i] for i in clf.classify(feats)[0]]
+    assert rooms == ["Bathroom", "Kitchen", "Bedroom", "LivingRoom"]
+
+
+def test_world_model_adds_a_zero_shot_channel_only_where_the_encoder_has_none() -> None:
+    from r2f.geometry import camera_pose
+    from r2f.types import CameraIntrinsics, Observation
+    from r2f.world.model import WorldConfig, WorldModel
+
+    scene = load_scene(two_rooms())
+    bedroom_floor = next(r.floor_semantic_id for r in scene.rooms if r.room_type == "Bedroom")
+    kitchen_floor = next(r.floor_semantic_id for r in scene.rooms if r.room_type == "Kitchen")
+    sem = np.full((48, 64), bedroom_floor, dtype=np.int32)
+    sem[:, 32:] = kitchen_floor
+    depth = np.full((48, 64), 2.0, np.float32)
+    pose = camera_pose(np.array([2.0, 0.0, 2.0]), 0.0, 1.25)
+    obs = Observation(
+        np.zeros((48, 64, 3), np.uint8), depth, pose, CameraIntrinsics.from_hfov(64, 48, 90.0),
+        np.array([2.0, 0.0, 2.0]), 0.0, semantic=sem,
+    )  # fmt: skip
+    model = MiniLMTextModel.shared()
+    context = LabelEncoder(
+        scene.category_of, LabelEncoderConfig(room_context=True), model, room_of=scene.room_type_of
+    )
+    world = WorldModel(WorldConfig(), context, room_channel=True)
+    world.reset("bed", obs)
+    world.update(obs)
+    assert world.features is not None and world.features.room_ids is not None
+    names = [world.features.room_types[i] for i in world.features.room_ids[1]]
+    assert names == ["Bedroom"] * 2 + ["Kitchen"] * 2  # "bedroom floor" / "kitchen floor" patches
+    # Without the request the features carry no channel; a native channel is kept as it is.
+    plain = WorldModel(WorldConfig(), context)
+    plain.reset("bed", obs)
+    plain.update(obs)
+    assert plain.features is not None and plain.features.room_ids is None
+    native = LabelEncoder(
+        scene.category_of, LabelEncoderConfig(room_channel=True), model, room_of=scene.room_type_of
+    )
+    own = WorldModel(WorldConfig(), native, room_channel=True)
+    own.reset("bed", obs)
+    own.update(obs)
+    assert own.features is not None and own._room_classifier is None
+    np.testing.assert_array_equal(own.features.room_ids, native.room_cells(sem))
