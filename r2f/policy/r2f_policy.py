@@ -64,9 +64,16 @@ class R2FPolicy(FrontierNavigationPolicy):
             self._room_probabilities = (room_types, self.room_priors.vector(self.query.forms, room_types))
         return self._room_probabilities[1]
 
+    def room_prior_threshold(self) -> float:
+        """The probability a region's room must reach: ``min_probability``, and ``min_lift`` times
+        the target's base rate over all rooms."""
+        cfg = self.config.room_prior
+        base = self.room_priors.base_rate(self.query.forms) if self.room_priors and self.query else None
+        return max(cfg.min_probability, cfg.min_lift * base) if base is not None else cfg.min_probability
+
     def room_prior_goal(self, world: WorldModel, candidates: list[Candidate]) -> ExplorationGoal | None:
         """The nearest candidate whose rays saw a room that holds the target with at least
-        ``room_prior.min_probability`` (:meth:`RoomPriors.region_prior`), or None."""
+        :meth:`room_prior_threshold` (:meth:`RoomPriors.region_prior`), or None."""
         if self.room_priors is None or not candidates:
             return None
         cfg = self.config.room_prior
@@ -75,9 +82,10 @@ class R2FPolicy(FrontierNavigationPolicy):
             return None
         index = {int(rid): i for i, rid in enumerate(world.region_ids().tolist())}
         prior = RoomPriors.region_prior(world.ray_frontiers.region_room_weights(), probs, cfg.min_rays)
+        need = self.room_prior_threshold()
         for cand in candidates:  # nearest first
             p = float(prior[index[cand.region_id]]) if cand.region_id in index else 0.0
-            if p >= cfg.min_probability and p > 0.0:
+            if p >= need and p > 0.0:
                 return ExplorationGoal(
                     target=cand.target, region_id=cand.region_id, centroid=cand.centroid,
                     score=p, reason="room-prior",

@@ -50,6 +50,11 @@ class RoomPriorConfig:
     min_probability: float = 0.5
     """A region qualifies when a room type its rays saw holds the target category with at least
     this probability (the target is more likely there than not)."""
+    min_lift: float = 1.0
+    """A region qualifies only when its room makes the target at least this many times as likely as
+    a room drawn at random (:meth:`RoomPriors.base_rate`): the tier is for categories whose room
+    says where they are (a toilet, a bed), not for those found in most rooms alike (a plant, a
+    chair). 1 = no such condition."""
     min_rays: float = 20.0
     """A room type counts for a region once this many of the region's rays (weights) landed in it,
     accumulated over the episode: a sliver of floor through a door gap is not a room seen."""
@@ -59,6 +64,8 @@ class RoomPriorConfig:
     def __post_init__(self) -> None:
         if not 0.0 <= self.min_probability <= 1.0:
             raise ValueError(f"RoomPriorConfig.min_probability must be in [0, 1], got {self.min_probability}")
+        if not 0.0 <= self.min_lift < math.inf:
+            raise ValueError(f"RoomPriorConfig.min_lift must be a finite number >= 0, got {self.min_lift}")
         if not 0.0 <= self.min_rays < math.inf:
             raise ValueError(f"RoomPriorConfig.min_rays must be a finite number >= 0, got {self.min_rays}")
         if self.enabled and self.table is not None:
@@ -109,6 +116,17 @@ class RoomPriors:
             probs = self.get(t)
             if probs is not None:
                 return np.array([probs.get(r, 0.0) for r in room_types], dtype=np.float64)
+        return None
+
+    def base_rate(self, texts: Iterable[str]) -> float | None:
+        """P(a room drawn at random from the counted rooms holds the first of ``texts`` the table
+        knows); None when it knows none of them."""
+        total = sum(self.rooms.values())
+        for t in texts:
+            probs = self.get(t)
+            if probs is not None:
+                held = sum(self.rooms[r] * p for r, p in probs.items())
+                return held / total if total else 0.0
         return None
 
     @staticmethod

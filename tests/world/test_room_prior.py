@@ -50,6 +50,23 @@ def test_vector_follows_the_query_forms_and_the_room_order() -> None:
     assert again.rooms == ROOMS and again.get("chair") == p.get("chair") and again.source == "test"
 
 
+def test_base_rate_and_the_lift_threshold() -> None:
+    p = _priors()  # rooms: 10 bathrooms, 20 bedrooms, 5 kitchens
+    assert p.base_rate(["toilet"]) == pytest.approx(0.99 * 10 / 35)
+    assert p.base_rate(["chair"]) == pytest.approx((0.4 * 20 + 0.6 * 5) / 35)
+    assert p.base_rate(["zebra"]) is None
+    policy = R2FPolicy(
+        StraightLinePlanner(), PolicyConfig(room_prior=RoomPriorConfig(enabled=True, min_lift=2.0))
+    )
+    policy.room_priors = p
+    policy.reset(TargetQuery("chair", ("chair",)))  # 2 x 0.314: above any chair room's 0.6
+    assert policy.room_prior_threshold() == pytest.approx(2.0 * 11 / 35)
+    policy.reset(TargetQuery("toilet", ("toilet",)))  # 2 x 0.283 < 0.99: the bathroom qualifies
+    assert policy.room_prior_threshold() == pytest.approx(2.0 * 0.99 * 10 / 35)
+    policy.reset(TargetQuery("zebra", ("zebra",)))
+    assert policy.room_prior_threshold() == 0.5  # min_probability alone
+
+
 def test_bad_tables_name_the_problem(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="no room count"):
         RoomPriors(ROOMS, {"bed": {"Garage": 0.5}})
@@ -66,7 +83,13 @@ def test_bad_tables_name_the_problem(tmp_path: Path) -> None:
     # The configuration refuses a bad table before any episode, and out-of-range thresholds.
     with pytest.raises(ValueError, match="cannot read room prior table"):
         RoomPriorConfig(enabled=True, table=str(bad))
-    for kwargs in ({"min_probability": 1.5}, {"min_probability": float("nan")}, {"min_rays": -1.0}):
+    bad_values = (
+        {"min_probability": 1.5},
+        {"min_probability": float("nan")},
+        {"min_rays": -1.0},
+        {"min_lift": -1.0},
+    )
+    for kwargs in bad_values:
         with pytest.raises(ValueError, match="RoomPriorConfig"):
             RoomPriorConfig(**kwargs)  # type: ignore[arg-type]
 
