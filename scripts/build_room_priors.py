@@ -18,52 +18,27 @@ from __future__ import annotations
 
 import argparse
 import collections
-import json
-import logging
-import sys
 from collections.abc import Iterable
-from pathlib import Path
-
-from tqdm import tqdm
+from typing import Any
 
 from r2f.eval.generate import DEFAULT_CATEGORIES
-from r2f.eval.validation import parse_index_ranges
 from r2f.perception.label import category_text
+from r2f.scene.house_tables import house_table_main
 from r2f.scene.model import Scene
-from r2f.scene.procthor import count_houses, load_scene
 from r2f.world.room_prior import RoomPriors
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("houses", type=Path, help="houses file (.jsonl.gz)")
-    ap.add_argument(
-        "--houses", dest="ranges", default=None, help="house indices, e.g. 0:70,100:120 (default: all)"
-    )
-    ap.add_argument("--out", type=Path, required=True, help="output JSON table")
+    return house_table_main(argv, __doc__.splitlines()[0], _build, _arguments, "scripts/build_room_priors.py")
+
+
+def _arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--min-rooms", type=int, default=5, help="fewest rooms a room type needs")
-    args = ap.parse_args(argv)
-    logging.basicConfig(level=logging.ERROR)  # the loader warns about every unknown asset
-    if not args.houses.is_file():
-        ap.error(f"houses file {args.houses} does not exist")
-    try:
-        indices = (
-            parse_index_ranges(args.ranges, "--houses")
-            if args.ranges
-            else list(range(count_houses(args.houses)))
-        )
-        scenes = (load_scene(f"{args.houses}#{i}") for i in indices)
-        source = f"scripts/build_room_priors.py {args.houses.name} --houses {args.ranges or 'all'}"
-        priors = room_priors(
-            tqdm(scenes, total=len(indices), desc="houses", unit="house"), args.min_rooms, source
-        )
-    except (OSError, ValueError) as e:  # unreadable or corrupt houses, bad index ranges
-        ap.error(str(e))
-    args.out.write_text(json.dumps(priors.to_json(), indent=1) + "\n")
-    print(
-        f"wrote {len(priors)} categories over {len(priors.rooms)} room types to {args.out}", file=sys.stderr
-    )
-    return 0
+
+
+def _build(scenes: Iterable[Scene], args: argparse.Namespace, source: str) -> tuple[dict[str, Any], str]:
+    priors = room_priors(scenes, args.min_rooms, source)
+    return priors.to_json(), f"{len(priors)} categories over {len(priors.rooms)} room types"
 
 
 def room_priors(scenes: Iterable[Scene], min_rooms: int, source: str = "") -> RoomPriors:

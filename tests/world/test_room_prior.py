@@ -251,3 +251,14 @@ def test_world_model_adds_a_zero_shot_channel_only_where_the_encoder_has_none() 
     own.update(obs)
     assert own.features is not None and own._room_classifier is None
     np.testing.assert_array_equal(own.features.room_ids, native.room_cells(sem))
+
+
+def test_build_script_refuses_a_missing_houses_file_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    main = runpy.run_path(str(Path(__file__).resolve().parents[2] / "scripts" / "build_room_priors.py"))[
+        "main"
+    ]
+    with pytest.raises(SystemExit) as e:
+        main([str(tmp_path / "missing.jsonl.gz"), "--out", str(tmp_path / "rp.json")])
+    assert e.value.code == 2 and "does not exist" in capsys.readouterr().err
