@@ -221,3 +221,21 @@ def test_radio_l_is_selectable() -> None:
     assert any(str(f.path).endswith("radio-v2.5-l_half.pth.tar") for f in radio_weight_files(cfg))
     with pytest.raises(ValueError, match="unknown RADIO version"):
         radio_weight_files(NARadioConfig(version="radio_v9"))
+
+
+def test_naradio_feature_maps_gain_the_zero_shot_room_channel_in_the_world_model() -> None:
+    """R2F's room prior with NA-RADIO (random weights, the real classes): the world model adds the
+    room-type channel from the encoder's own text tower, and the ray frontiers count it."""
+    from r2f.perception.room_classifier import ZeroShotRoomClassifier
+    from r2f.world.model import WorldConfig, WorldModel
+
+    enc = _radio()
+    obs = make_obs(96, 128)
+    world = WorldModel(WorldConfig(), enc, room_channel=True)
+    world.reset("toilet", obs)
+    world.update(obs)
+    fm = world.features
+    assert fm is not None and fm.room_ids is not None and fm.room_ids.shape == (6, 8)
+    reference = ZeroShotRoomClassifier(enc.encode_text).classify(enc.encode_image(obs).features)
+    np.testing.assert_array_equal(fm.room_ids, reference)
+    assert world.ray_frontiers.region_room_weights().shape[0] == len(world.region_ids())
