@@ -81,16 +81,32 @@ class R2FPolicy(FrontierNavigationPolicy):
         if probs is None:
             return None
         index = {int(rid): i for i, rid in enumerate(world.region_ids().tolist())}
-        prior = RoomPriors.region_prior(world.ray_frontiers.region_room_weights(), probs, cfg.min_rays)
-        need = self.room_prior_threshold()
-        for cand in candidates:  # nearest first
-            p = float(prior[index[cand.region_id]]) if cand.region_id in index else 0.0
-            if p >= need and p > 0.0:
-                return ExplorationGoal(
-                    target=cand.target, region_id=cand.region_id, centroid=cand.centroid,
-                    score=p, reason="room-prior",
-                )  # fmt: skip
-        return None
+        weights = world.ray_frontiers.region_room_weights()
+        prior = RoomPriors.region_prior(weights, probs, cfg.min_rays)
+        rows = [index.get(c.region_id, -1) for c in candidates]
+        p = np.array([prior[i] if i >= 0 else 0.0 for i in rows])
+        if cfg.rule == "expected-cost":
+            enough = max(cfg.min_rays, np.finfo(np.float64).tiny)
+            saw_room: NDArray[np.bool_] = np.any(weights >= enough, axis=1)
+            base = self.room_priors.base_rate(self.query.forms) if self.query is not None else None
+            unseen = np.array([i < 0 or not saw_room[i] for i in rows])
+            p = np.where(unseen, base or 0.0, p)
+            lengths = np.array([c.path_length for c in candidates])
+            with np.errstate(divide="ignore"):
+                cost = np.where(p > 0.0, lengths / np.maximum(p, 1e-300), np.inf)
+            if not np.isfinite(cost).any():
+                return None
+            k = int(np.argmin(cost))  # first minimum: ties go to the nearer (candidates nearest first)
+        else:
+            ok = np.flatnonzero((p >= self.room_prior_threshold()) & (p > 0.0))
+            if ok.size == 0:
+                return None
+            k = int(ok[0])  # nearest first
+        cand = candidates[k]
+        return ExplorationGoal(
+            target=cand.target, region_id=cand.region_id, centroid=cand.centroid,
+            score=float(p[k]), reason="room-prior",
+        )  # fmt: skip
 
     def region_bonus(self, world: WorldModel, region_ids: list[int]) -> np.ndarray:
         """Extra score per region added to S_m (zero here; R2F-VLN adds landmark evidence)."""

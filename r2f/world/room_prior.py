@@ -22,7 +22,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -47,14 +47,21 @@ class RoomPriorConfig:
 
     enabled: bool = False
     """Use the tier (off: the paper's two tiers)."""
+    rule: Literal["likely-room", "expected-cost"] = "likely-room"
+    """``likely-room``: the nearest region whose room qualifies (``min_probability``,
+    ``min_lift``). ``expected-cost``: the region with the least path length divided by its
+    probability of holding the target (its best seen room's, else the target's base rate when its
+    rays saw no room; a region that saw only rooms without the target is never chosen by the tier),
+    the expected walk when each region is searched in turn; ``min_probability`` and ``min_lift``
+    are not used by it."""
     min_probability: float = 0.5
-    """A region qualifies when a room type its rays saw holds the target category with at least
-    this probability (the target is more likely there than not)."""
+    """``likely-room``: a region qualifies when a room type its rays saw holds the target category
+    with at least this probability (the target is more likely there than not)."""
     min_lift: float = 1.0
-    """A region qualifies only when its room makes the target at least this many times as likely as
-    a room drawn at random (:meth:`RoomPriors.base_rate`): the tier is for categories whose room
-    says where they are (a toilet, a bed), not for those found in most rooms alike (a plant, a
-    chair). 1 = no such condition."""
+    """``likely-room``: a region qualifies only when its room makes the target at least this many
+    times as likely as a room drawn at random (:meth:`RoomPriors.base_rate`): the tier is for
+    categories whose room says where they are (a toilet, a bed), not for those found in most rooms
+    alike (a plant, a chair). 1 = no such condition."""
     min_rays: float = 20.0
     """A room type counts for a region once this many of the region's rays (weights) landed in it,
     accumulated over the episode: a sliver of floor through a door gap is not a room seen."""
@@ -62,6 +69,8 @@ class RoomPriorConfig:
     """JSON table (``scripts/build_room_priors.py``); None = the shipped one."""
 
     def __post_init__(self) -> None:
+        if self.rule not in ("likely-room", "expected-cost"):
+            raise ValueError(f"RoomPriorConfig.rule must be likely-room or expected-cost, got {self.rule!r}")
         if not 0.0 <= self.min_probability <= 1.0:
             raise ValueError(f"RoomPriorConfig.min_probability must be in [0, 1], got {self.min_probability}")
         if not 0.0 <= self.min_lift < math.inf:
