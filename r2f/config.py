@@ -151,6 +151,10 @@ def _ours() -> ExperimentConfig:
     # detour to it is short; success counts from the centre (benchmarks/RESULTS.md, session 8).
     a.state_machine.approach_hidden_centre = True
     a.state_machine.target = dataclasses.replace(a.state_machine.target, category_footprint_prior=True)
+    # Without a glimpse, R2F takes the nearest frontier whose rays landed in a room that usually
+    # holds the target (r2f/data/room_priors.json, counted on the tuning houses), before the
+    # nearest frontier (benchmarks/RESULTS.md, session 9).
+    a.state_machine.room_prior = dataclasses.replace(a.state_machine.room_prior, enabled=True)
     return cfg
 
 

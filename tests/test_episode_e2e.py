@@ -97,14 +97,16 @@ def test_room_context_takes_r2f_to_the_bed_on_a_shorter_path_than_nearest_fronti
 def test_room_prior_takes_r2f_to_the_bed_on_a_shorter_path_than_nearest_frontier(
     four_room_bed_episode: Path,
 ) -> None:
-    """Issue 11: with the room-prior tier (preset ``ours`` plus ``room_prior.enabled``), R2F heads
+    """Issue 11: with the room-prior tier (preset ``ours``: ``room_prior.enabled``), R2F heads
     for the frontier whose rays land in a bedroom (P(bed | bedroom) 0.97 in the shipped table)
     while nearest-frontier explores the closer rooms first; without the tier R2F explores like
     nearest-frontier (no glimpse of the bed)."""
     nf = _run_one(four_room_bed_episode, "nearest-frontier", "ours", [], "0-2")
     tier = ["agent.state_machine.room_prior.enabled=true"]
     on = _run_one(four_room_bed_episode, "r2f", "ours", tier, "0-2")
-    off = _run_one(four_room_bed_episode, "r2f", "ours", [], "0-2")
+    off = _run_one(
+        four_room_bed_episode, "r2f", "ours", ["agent.state_machine.room_prior.enabled=false"], "0-2"
+    )
     assert on["object_category"] == "bed" and on["success"] and nf["success"]
     assert on["room_prior_goals"] >= 1 and off["room_prior_goals"] == 0
     assert on["path_length"] < nf["path_length"] - 1.0, (on["path_length"], nf["path_length"])

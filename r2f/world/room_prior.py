@@ -46,7 +46,10 @@ class RoomPriorConfig:
     room prompts against the patch features; not measured with real weights here)."""
 
     enabled: bool = False
-    """Use the tier (off: the paper's two tiers)."""
+    """Use the tier. Off here (the paper's two tiers); on in the ``ours`` preset: against the
+    previous defaults SPL +1.6 points [+0.5, +2.8] on the tuning split, +1.0 [-0.6, +2.5] on the
+    validation part, +0.2 [-2.6, +3.0] on the VLN tuning split, SR -0.7 on each (3 losses, 1 win;
+    benchmarks/RESULTS.md, session 9)."""
     rule: Literal["likely-room", "expected-cost"] = "likely-room"
     """``likely-room``: the nearest region whose room qualifies (``min_probability``,
     ``min_lift``). ``expected-cost``: the region with the least path length divided by its

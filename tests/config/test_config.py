@@ -52,6 +52,9 @@ def test_presets_differ_where_their_protocols_do() -> None:
     assert ours.approach_hidden_centre and ours.target.category_footprint_prior
     assert not paper.agent.state_machine.approach_hidden_centre
     assert not paper.agent.state_machine.target.category_footprint_prior
+    # ours: R2F's room-prior tier between a glimpse and the nearest frontier; the paper has two tiers
+    assert ours.room_prior.enabled and ours.room_prior.rule == "likely-room"
+    assert not paper.agent.state_machine.room_prior.enabled
 
 
 def test_overrides_and_short_options_apply_in_order(tmp_path: Path) -> None:
