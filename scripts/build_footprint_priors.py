@@ -23,8 +23,8 @@ from typing import Any
 import numpy as np
 
 from r2f.eval.generate import DEFAULT_CATEGORIES
+from r2f.eval.house_tables import house_table_main
 from r2f.perception.label import category_text
-from r2f.scene.house_tables import house_table_main
 from r2f.scene.model import Scene
 from r2f.world.footprint_prior import FootprintPrior, FootprintPriors, summarise_footprints
 

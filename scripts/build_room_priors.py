@@ -22,8 +22,8 @@ from collections.abc import Iterable
 from typing import Any
 
 from r2f.eval.generate import DEFAULT_CATEGORIES
+from r2f.eval.house_tables import house_table_main
 from r2f.perception.label import category_text
-from r2f.scene.house_tables import house_table_main
 from r2f.scene.model import Scene
 from r2f.world.room_prior import RoomPriors
 
