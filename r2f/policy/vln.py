@@ -73,6 +73,12 @@ class VLNConfig:
     """Landmark threshold; None takes the encoder's calibrated value (paper: 0.11 in SigLIP space)."""
     tau_syn: float | None = None
     """Synonym threshold; None takes the encoder's calibrated value (paper: 0.60 in SigLIP space)."""
+    room_prior: bool = False
+    """Use R2F's room-prior tier (``PolicyConfig.room_prior``, on in the ``ours`` preset) in R2F-VLN
+    too. Off: on the VLN tuning split it changed SPL +0.2 points [-2.6, +3.0] and SR -0.7 [-5.6,
+    +4.2] (benchmarks/RESULTS.md, session 9): every VLN target has a same-category distractor,
+    usually in a room of the same type, and the instruction's landmarks, not the room type, say
+    which instance is meant."""
     verify: bool = True
     """False: parse the instruction (target phrase drives scoring and detection) but never verify
     landmarks; this is what ``--policy r2f`` runs on VLN episodes (the paper's ablation)."""
@@ -239,6 +245,8 @@ class R2FVLNPolicy(R2FPolicy):
         self.verifications: list[VerificationResult] = []
         self.landmark_map = LandmarkMap(vln.landmark_map)
         super().__init__(planner, config, ctrl)
+        if not vln.room_prior:
+            self.room_priors = None  # the tier never fires (see VLNConfig.room_prior)
 
     def reset(self, query: TargetQuery | None = None) -> None:
         super().reset(query)

@@ -294,3 +294,16 @@ def test_room_prior_rules_choose_between_near_unknown_and_far_likely_regions(
     policy.act(Kinematics().obs(), world)
     goal = policy.trace.goals[0]
     assert goal.reason == "room-prior" and goal.region_id == chosen
+
+
+@pytest.mark.parametrize("vln_room_prior", [False, True])
+def test_r2f_vln_uses_the_tier_only_when_asked(vln_room_prior: bool) -> None:
+    from r2f.policy.vln import R2FVLNPolicy, VLNConfig
+
+    encoder = LabelEncoder(category_of={0: "Bed"}, text_model=MiniLMTextModel.shared())
+    cfg = PolicyConfig(room_prior=RoomPriorConfig(enabled=True))
+    policy = R2FVLNPolicy(
+        StraightLinePlanner(), encoder, cfg, vln_config=VLNConfig(room_prior=vln_room_prior)
+    )
+    policy.reset(TargetQuery("toilet", ("toilet",)))
+    assert (policy.room_probabilities(("Bathroom",)) is not None) is vln_room_prior
