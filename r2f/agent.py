@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass, field
@@ -61,6 +62,13 @@ class AgentConfig:
     """``navmesh`` planning keeps this extra clearance (m) beyond the body radius where the scene
     allows: 15 deg turns and 0.25 m steps cannot follow a passage only as wide as the body."""
 
+    @property
+    def room_prior_in_use(self) -> bool:
+        """Whether R2F's room-prior tier runs: enabled, and with map planning only when
+        ``room_prior.with_map_planning`` (measured to cost SR with the own-map planner)."""
+        rp = self.state_machine.room_prior
+        return rp.enabled and (self.planning != "map" or rp.with_map_planning)
+
     def __post_init__(self) -> None:
         policy_spec(self.policy)  # a clear error for an unknown name
         if self.planning not in PLANNING_MODES:
@@ -81,6 +89,16 @@ class Agent:
         self.encoder = encoder
         self.sim = sim
         self.spec = policy_spec(config.policy)
+        room_prior = config.state_machine.room_prior
+        if room_prior.enabled and not config.room_prior_in_use:
+            log.info("room prior off with map planning (agent.state_machine.room_prior.with_map_planning)")
+            config = dataclasses.replace(
+                config,
+                state_machine=dataclasses.replace(
+                    config.state_machine, room_prior=dataclasses.replace(room_prior, enabled=False)
+                ),
+            )
+            self.config = config
         # R2F's room prior reads a room-type channel: the label encoder's own, else zero-shot.
         self.world = WorldModel(
             config.world,

@@ -55,7 +55,7 @@ def build_encoder(config: ExperimentConfig, sim: BuiltinSimulator) -> DenseEncod
             "room_of": sim.room_type_of,
             "config": LabelEncoderConfig(
                 room_context=enc.room_context,
-                room_channel=config.agent.state_machine.room_prior.enabled,
+                room_channel=config.agent.room_prior_in_use,
             ),
         }
     elif enc.room_context:

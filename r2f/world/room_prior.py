@@ -68,6 +68,11 @@ class RoomPriorConfig:
     min_rays: float = 20.0
     """A room type counts for a region once this many of the region's rays (weights) landed in it,
     accumulated over the episode: a sliver of floor through a door gap is not a room seen."""
+    with_map_planning: bool = False
+    """Use the tier with ``--planning map`` (the own map) too. Off: on the tuning split with map
+    planning it cost SR -1.9 points [-4.9, +1.1] (5 wins, 10 losses, 9 more runs out of steps
+    with the target seen) for SPL +0.9 [-0.7, +2.6] (benchmarks/RESULTS.md, session 9); with the
+    navmesh it is a gain. The agent turns the tier off under map planning unless this is set."""
     table: str | None = None
     """JSON table (``scripts/build_room_priors.py``); None = the shipped one."""
 

@@ -307,3 +307,13 @@ def test_r2f_vln_uses_the_tier_only_when_asked(vln_room_prior: bool) -> None:
     )
     policy.reset(TargetQuery("toilet", ("toilet",)))
     assert (policy.room_probabilities(("Bathroom",)) is not None) is vln_room_prior
+
+
+def test_the_tier_runs_with_map_planning_only_when_asked() -> None:
+    from r2f.config import compose
+
+    assert compose("ours").agent.room_prior_in_use
+    assert not compose("ours", overrides=["agent.planning=map"]).agent.room_prior_in_use
+    both = ["agent.planning=map", "agent.state_machine.room_prior.with_map_planning=true"]
+    assert compose("ours", overrides=both).agent.room_prior_in_use
+    assert not compose("paper").agent.room_prior_in_use
