@@ -15,16 +15,16 @@ the shorter, in metres.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from r2f.world.json_tables import packaged_table, read_table
 
 __all__ = [
     "FootprintPrior",
@@ -132,18 +132,12 @@ class FootprintPriors:
     @classmethod
     def load(cls, path: str | Path) -> FootprintPriors:
         """Read a table written by :meth:`to_json` (``scripts/build_footprint_priors.py``)."""
-        p = Path(path)
-        try:
-            data = json.loads(p.read_text())
-        except (OSError, json.JSONDecodeError) as e:
-            raise ValueError(f"cannot read footprint prior table {p}: {e}") from e
-        return cls.from_json(data, str(p))
+        return cls.from_json(read_table(path, "footprint prior table"), str(Path(path)))
 
 
 def default_footprint_priors() -> FootprintPriors:
     """The table shipped with the package (measured on the tuning houses, see module docstring)."""
-    text = resources.files("r2f").joinpath("data", DEFAULT_TABLE).read_text()
-    return FootprintPriors.from_json(json.loads(text), f"r2f/data/{DEFAULT_TABLE}")
+    return FootprintPriors.from_json(*packaged_table(DEFAULT_TABLE))
 
 
 def summarise_footprints(sides: NDArray[np.float64], low_percentile: float = 10.0) -> FootprintPrior:

@@ -16,16 +16,16 @@ houses only (``scripts/build_room_priors.py``); the houses nobody tunes on were 
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
+
+from r2f.world.json_tables import packaged_table, read_table
 
 __all__ = ["RoomPriorConfig", "RoomPriors", "default_room_priors"]
 
@@ -190,15 +190,9 @@ class RoomPriors:
     @classmethod
     def load(cls, path: str | Path) -> RoomPriors:
         """Read a table written by :meth:`to_json` (``scripts/build_room_priors.py``)."""
-        p = Path(path)
-        try:
-            data = json.loads(p.read_text())
-        except (OSError, json.JSONDecodeError) as e:
-            raise ValueError(f"cannot read room prior table {p}: {e}") from e
-        return cls.from_json(data, str(p))
+        return cls.from_json(read_table(path, "room prior table"), str(Path(path)))
 
 
 def default_room_priors() -> RoomPriors:
     """The table shipped with the package (counted on the tuning houses, see module docstring)."""
-    text = resources.files("r2f").joinpath("data", DEFAULT_TABLE).read_text()
-    return RoomPriors.from_json(json.loads(text), f"r2f/data/{DEFAULT_TABLE}")
+    return RoomPriors.from_json(*packaged_table(DEFAULT_TABLE))
