@@ -32,6 +32,10 @@ from r2f.experiment import EpisodeRunnerFactory
 from r2f.housegen.house import write_houses
 
 GOLDEN = Path(__file__).parent / "data" / "golden_records.json"
+OTHER_MACHINES = Path(__file__).parent / "data" / "golden_records_other_machines.json"
+"""Records that the same code gave on other machines (each with where and when it was seen): a
+record equal to one of them also passes. Kept to the one known case; a refactor that changes any
+other record, or this one to a third value, still fails."""
 PINNED_ENV = {
     "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR",  # numpy: AVX2 (X86_V3) kernels
     "OPENBLAS_CORETYPE": "Haswell",
@@ -93,20 +97,25 @@ def run_pinned(folder: Path) -> dict[str, dict]:
     return dict(json.loads(out.read_text()))
 
 
+def same_record(have: dict, want: dict) -> bool:
+    """Equal steps, success and stop reason; path length and SPL to 1e-9."""
+    return (
+        (have["steps"], have["success"], have["stop_reason"])
+        == (want["steps"], want["success"], want["stop_reason"])
+        and math.isclose(have["path_length"], want["path_length"], abs_tol=1e-9)
+        and math.isclose(have["spl"] or 0.0, want["spl"] or 0.0, abs_tol=1e-9)
+    )
+
+
 @pytest.mark.slow
 def test_records_equal_the_golden_records(tmp_path: Path) -> None:
     golden = json.loads(GOLDEN.read_text())
+    other_machines = json.loads(OTHER_MACHINES.read_text())["records"]
     got = run_pinned(tmp_path)
     assert sorted(got) == sorted(golden)
     for key, want in golden.items():
-        have = got[key]
-        assert (have["steps"], have["success"], have["stop_reason"]) == (
-            want["steps"],
-            want["success"],
-            want["stop_reason"],
-        ), key
-        assert math.isclose(have["path_length"], want["path_length"], abs_tol=1e-9), key
-        assert math.isclose(have["spl"] or 0.0, want["spl"] or 0.0, abs_tol=1e-9), key
+        seen_elsewhere = other_machines.get(key, [])
+        assert any(same_record(got[key], w) for w in [want, *seen_elsewhere]), (key, got[key], want)
 
 
 if __name__ == "__main__" and "--records" in sys.argv:  # the child of run_pinned
