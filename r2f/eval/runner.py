@@ -693,9 +693,18 @@ def _run_locked(
                 if k in done:  # never write an episode twice
                     return
                 rec["episode_sha256"] = fingerprints[k]
-                _append(f, rec)
-                done[k] = rec
-                n_success += bool(rec.get("success")) and not rec.get("error")
+                # A stop signal between the append and the bookkeeping would leave a record on
+                # disk that the summary does not count: defer it to the end of this block.
+                deferring = StopRequest.defer
+                StopRequest.defer = True
+                try:
+                    _append(f, rec)
+                    done[k] = rec
+                    n_success += bool(rec.get("success")) and not rec.get("error")
+                finally:
+                    StopRequest.defer = deferring
+                if not deferring:
+                    StopRequest.raise_if_requested()
                 bar.update(1)
                 bar.set_postfix(SR=f"{n_success / len(done):.2f}")
 

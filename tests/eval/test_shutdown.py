@@ -96,3 +96,35 @@ def test_kill_9_of_the_main_process_leaves_no_worker(tmp_path: Path) -> None:
     assert rerun.wait(timeout=60) == 0, rerun.communicate()
     again = [json.loads(s)["episode_id"] for s in (tmp_path / "episodes.jsonl").read_text().splitlines()]
     assert sorted(again, key=int) == [str(i) for i in range(n)]  # each once, the old ones kept
+
+
+def test_a_signal_during_a_records_append_is_counted_in_the_summary(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """SIGINT arriving right after a record reached the disk (the race CI once hit: summary 1,
+    records 2): the evaluation stops after that record's bookkeeping, so the summary counts it."""
+    import numpy as np
+
+    from r2f.eval import runner
+    from r2f.types import Episode
+
+    real_append = runner._append
+
+    def append_then_signal(f: object, rec: dict) -> None:
+        real_append(f, rec)
+        if rec["episode_id"] == "e1":
+            os.kill(os.getpid(), signal.SIGINT)  # the Python handler runs at the next bytecode
+
+    monkeypatch.setattr(runner, "_append", append_then_signal)
+    eps = [Episode(f"e{i}", "s", np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]), "bed", []) for i in range(4)]
+
+    def run(ep: Episode) -> dict:
+        return {"episode_id": ep.episode_id, "scene_id": ep.scene_id, "object_category": "bed",
+                "success": True, "spl": 1.0}  # fmt: skip
+
+    with pytest.raises(runner.EvaluationInterrupted):
+        runner.run_evaluation(eps, run, tmp_path, progress=False, show_table=False)
+    records = [json.loads(s) for s in (tmp_path / "episodes.jsonl").read_text().splitlines()]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert [r["episode_id"] for r in records] == ["e0", "e1"]
+    assert summary["episodes"] == 2 and summary["interrupted"] == "SIGINT"
