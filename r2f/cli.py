@@ -82,8 +82,7 @@ log = logging.getLogger("r2f")
 PresetOption = Annotated[
     str | None,
     typer.Option(
-        "--preset",
-        help="Configuration preset: ours (default: the paper plus measured changes), paper, "
+        "--preset", help="Configuration preset: ours (default: the paper plus measured changes), paper, "
         "authors_code or habitat.",
     ),
 ]

@@ -62,7 +62,9 @@ class CameraIntrinsics:
 
     def matrix(self) -> NDArray[np.float64]:
         """The 3x3 calibration matrix K."""
-        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+        return np.array(
+            [[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]]
+        )
 
 
 @dataclass

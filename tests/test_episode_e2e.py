@@ -77,9 +77,9 @@ def test_room_context_takes_r2f_to_the_bed_on_a_shorter_path_than_nearest_fronti
     four_room_bed_episode: Path,
 ) -> None:
     """Issue 11: rays into the bedroom carry "bedroom floor/wall", which scores above plain structure
-        for "bed", so R2F (preset ``ours``) heads for the bedroom while nearest-frontier explores the
-        closer rooms first; without room context R2F has no such evidence and wanders. (Relevancy
-    scoring, :data:`RELEVANCY`; the default ``ours`` takes evidence only from glimpses of the target.)"""
+    for "bed", so R2F (preset ``ours``) heads for the bedroom while nearest-frontier explores the
+    closer rooms first; without room context R2F has no such evidence and wanders. (Relevancy
+scoring, :data:`RELEVANCY`; the default ``ours`` takes evidence only from glimpses of the target.)"""
     nf = _run_one(four_room_bed_episode, "nearest-frontier", "paper", [], "0-2")
     rooms_on = [*RELEVANCY, "agent.encoder.room_context=true"]
     rooms_off = [*RELEVANCY, "agent.encoder.room_context=false"]

@@ -594,10 +594,8 @@ class EpisodeMetrics:
         d_planar = planar_distance_to_goals(final, self._centres)
         geo: float | None = None
         if self.sim is not None:
-            geo = (
-                0.0
-                if d_planar <= cfg.success_radius
-                else geodesic_distance_to_points(self._nav(), final, self._points())
+            geo = 0.0 if d_planar <= cfg.success_radius else geodesic_distance_to_points(
+                self._nav(), final, self._points()
             )
         vp_success: bool | None = None
         if len(self._view_points):

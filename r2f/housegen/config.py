@@ -267,15 +267,8 @@ def _living_room() -> tuple[FurnitureRule, ...]:
         FurnitureRule("Chair", "around", 1.0, (2, 4), anchor="DiningTable", dining_group=True),
         FurnitureRule("ShelvingUnit", "wall", 0.35),
         FurnitureRule("GarbageCan", "corner", 0.2),
-        FurnitureRule(
-            "Television",
-            "on_wall",
-            1.0,
-            skip_if_present=True,
-            opposite_of="Sofa",
-            mount_height=(1.2, 1.5),
-            required=True,
-        ),
+        FurnitureRule("Television", "on_wall", 1.0, skip_if_present=True, opposite_of="Sofa",
+                      mount_height=(1.2, 1.5), required=True),
         FurnitureRule("Painting", "on_wall", 0.9, (1, 3)),
     )
 
@@ -313,12 +306,7 @@ def _kitchen() -> tuple[FurnitureRule, ...]:
     return (
         FurnitureRule("Fridge", "corner", required=True, fallback=("wall",)),
         FurnitureRule(
-            "CounterTop",
-            "wall",
-            1.0,
-            (1, 2),
-            asset_prefixes=("Countertop_I_",),
-            required=True,
+            "CounterTop", "wall", 1.0, (1, 2), asset_prefixes=("Countertop_I_",), required=True,
             fallback=("corner",),
         ),
         FurnitureRule("DiningTable", "middle", 0.75, dining_group=True, min_room_area=11.0),

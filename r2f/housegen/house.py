@@ -148,7 +148,9 @@ def _furnish(
 def _start_pose(
     plan: FloorPlan, furnishers: list[RoomFurnisher], rng: np.random.Generator, cfg: FurnitureConfig
 ) -> tuple[float, float, int]:
-    order = sorted(range(len(plan.rooms)), key=lambda i: (plan.rooms[i].room_type != cfg.start_room_type, i))
+    order = sorted(
+        range(len(plan.rooms)), key=lambda i: (plan.rooms[i].room_type != cfg.start_room_type, i)
+    )
     for i in order:
         f = furnishers[i]
         xs, zs = f.start_cells()
@@ -174,10 +176,7 @@ def _start_pose(
 
 
 def _assemble(
-    plan: FloorPlan,
-    furnishers: list[RoomFurnisher],
-    rng: np.random.Generator,
-    cfg: HouseGenConfig,
+    plan: FloorPlan, furnishers: list[RoomFurnisher], rng: np.random.Generator, cfg: HouseGenConfig,
     data: GeneratorData,
 ) -> dict[str, Any]:
     nd = cfg.coordinate_decimals
@@ -320,14 +319,8 @@ def _assemble(
             "id": "DirectionalLight",
             "position": {"x": 0.84, "y": 0.1855, "z": -1.09},
             "rotation": {"x": 66, "y": 75, "z": 0},
-            "shadow": {
-                "type": "Soft",
-                "strength": 1,
-                "normalBias": 0,
-                "bias": 0,
-                "nearPlane": 0.2,
-                "resolution": "FromQualitySettings",
-            },
+            "shadow": {"type": "Soft", "strength": 1, "normalBias": 0, "bias": 0, "nearPlane": 0.2,
+                       "resolution": "FromQualitySettings"},
             "type": "directional",
             "intensity": 0.35,
             "indirectMultiplier": 1.0,
@@ -343,14 +336,8 @@ def _assemble(
                 "intensity": 0.75,
                 "range": 15,
                 "rgb": {"r": 1.0, "g": 0.855, "b": 0.722},
-                "shadow": {
-                    "type": "Soft",
-                    "strength": 1,
-                    "normalBias": 0,
-                    "bias": 0.05,
-                    "nearPlane": 0.2,
-                    "resolution": "FromQualitySettings",
-                },
+                "shadow": {"type": "Soft", "strength": 1, "normalBias": 0, "bias": 0.05, "nearPlane": 0.2,
+                           "resolution": "FromQualitySettings"},
                 "layer": layers[r.index],
                 "cullingMaskOff": sorted({x for x in layers if x != layers[r.index]}),
             }

@@ -625,7 +625,9 @@ class InstructionParser:
         cfg = self.config
 
         compound_firsts = {t.i: n for t in doc if (n := self._compound_verb_subject(t)) is not None}
-        cands = [t for t in doc if self._is_head(t) or self._is_nominal_root(t) or t.i in compound_firsts]
+        cands = [
+            t for t in doc if self._is_head(t) or self._is_nominal_root(t) or t.i in compound_firsts
+        ]
         first_ids = {n.i for n in compound_firsts.values()}
         modifier_ids = {m.i for h in cands for m in self._modifiers(h)} | first_ids
         heads = [t for t in cands if t.i not in modifier_ids]

@@ -36,12 +36,7 @@ from r2f.language.wordnet import load_wordnet
 logger = logging.getLogger(__name__)
 
 PHYSICAL_LEXNAMES: tuple[str, ...] = (
-    "noun.artifact",
-    "noun.object",
-    "noun.plant",
-    "noun.animal",
-    "noun.food",
-    "noun.substance",
+    "noun.artifact", "noun.object", "noun.plant", "noun.animal", "noun.food", "noun.substance"
 )
 """WordNet lexicographer files of physical things (an option of :class:`VariantConfig`)."""
 

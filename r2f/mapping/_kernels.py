@@ -92,47 +92,15 @@ def _hits(
     """:func:`_hits_into` with a work buffer of its own."""
     work = np.empty(hit_work_bytes(depth.shape[1], stride), dtype=np.uint8)
     return _hits_into(
-        depth,
-        fx,
-        fy,
-        cx,
-        cy,
-        rot,
-        t,
-        inv_voxel,
-        max_range,
-        z_inside,
-        stride,
-        vol,
-        lo,
-        ev,
-        shift,
-        v_first,
-        v_stop,
-        work,
+        depth, fx, fy, cx, cy, rot, t, inv_voxel, max_range, z_inside, stride, vol, lo, ev, shift,
+        v_first, v_stop, work,
     )
 
 
 @_jit
 def _hits_into(
-    depth,
-    fx,
-    fy,
-    cx,
-    cy,
-    rot,
-    t,
-    inv_voxel,
-    max_range,
-    z_inside,
-    stride,
-    vol,
-    lo,
-    ev,
-    shift,
-    v_first,
-    v_stop,
-    work,
+    depth, fx, fy, cx, cy, rot, t, inv_voxel, max_range, z_inside, stride, vol, lo, ev, shift,
+    v_first, v_stop, work,
 ):
     """Mark the voxels holding the surface points of every ``stride``-th pixel with 1 in
     the frame volume ``vol`` (voxel ``lo + (i, j, k)`` at ``vol[i, j, k]``), and their
@@ -335,24 +303,8 @@ def _projective_free(
     """:func:`_projective_free_into` with a work buffer of its own."""
     work = np.empty(24 * vol.shape[2], dtype=np.uint8)
     _projective_free_into(
-        depth,
-        fx,
-        fy,
-        cx,
-        cy,
-        rot,
-        t,
-        voxel,
-        r_max,
-        max_range,
-        z_far,
-        vol,
-        lo,
-        ev,
-        shift,
-        i_first,
-        i_stop,
-        work,
+        depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_far, vol, lo, ev, shift,
+        i_first, i_stop, work,
     )
 
 
@@ -532,11 +484,8 @@ def evidence_blocks(vol, lo, shift):
     b0z = lo[2] >> shift
     nx, ny, nz = vol.shape
     out = np.zeros(
-        (
-            ((lo[0] + nx - 1) >> shift) - b0x + 1,
-            ((lo[1] + ny - 1) >> shift) - b0y + 1,
-            ((lo[2] + nz - 1) >> shift) - b0z + 1,
-        ),
+        (((lo[0] + nx - 1) >> shift) - b0x + 1, ((lo[1] + ny - 1) >> shift) - b0y + 1,
+         ((lo[2] + nz - 1) >> shift) - b0z + 1),
         dtype=np.uint8,
     )
     for i in range(nx):
@@ -577,47 +526,15 @@ def frame_projective_into(
     Returns (negative pixels, hits outside the volume); when either is non-zero the
     volume is incomplete and must be discarded."""
     neg, outside, dmax = _hits_into(
-        depth,
-        fx,
-        fy,
-        cx,
-        cy,
-        rot,
-        t,
-        1.0 / voxel,
-        max_range,
-        z_inside,
-        hit_stride,
-        vol,
-        lo,
-        ev,
-        shift,
-        0,
-        depth.shape[0],
-        work,
+        depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, max_range, z_inside, hit_stride, vol, lo, ev, shift,
+        0, depth.shape[0], work,
     )
     if neg == 0 and outside == 0:
         # dmax covers every pixel only with stride 1; otherwise no far clip.
         z_far = max(dmax, r_max) if hit_stride == 1 else np.inf
         _projective_free_into(
-            depth,
-            fx,
-            fy,
-            cx,
-            cy,
-            rot,
-            t,
-            voxel,
-            r_max,
-            max_range,
-            z_far,
-            vol,
-            lo,
-            ev,
-            shift,
-            0,
-            vol.shape[0],
-            work,
+            depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_far, vol, lo, ev, shift,
+            0, vol.shape[0], work,
         )
     return neg, outside
 
@@ -637,23 +554,8 @@ def frame_projective_threads(
         v_first = (c * n_rows // n_chunks) * hit_stride
         v_stop = min(((c + 1) * n_rows // n_chunks) * hit_stride, h)
         neg_c, out_c, dmax_c = _hits(
-            depth,
-            fx,
-            fy,
-            cx,
-            cy,
-            rot,
-            t,
-            1.0 / voxel,
-            max_range,
-            z_inside,
-            hit_stride,
-            vol,
-            lo,
-            ev,
-            shift,
-            v_first,
-            v_stop,
+            depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, max_range, z_inside, hit_stride, vol, lo, ev, shift,
+            v_first, v_stop,
         )
         res[c, 0] = neg_c
         res[c, 1] = out_c
@@ -665,23 +567,8 @@ def frame_projective_threads(
         nx = vol.shape[0]
         for c in nb.prange(n_chunks):
             _projective_free(
-                depth,
-                fx,
-                fy,
-                cx,
-                cy,
-                rot,
-                t,
-                voxel,
-                r_max,
-                max_range,
-                z_far,
-                vol,
-                lo,
-                ev,
-                shift,
-                c * nx // n_chunks,
-                (c + 1) * nx // n_chunks,
+                depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, z_far, vol, lo, ev, shift,
+                c * nx // n_chunks, (c + 1) * nx // n_chunks,
             )
     return neg, outside
 
@@ -695,23 +582,8 @@ def frame_raycast(
 
     Returns (negative pixels, hits outside the volume) as :func:`frame_projective`."""
     neg, outside, _ = _hits(
-        depth,
-        fx,
-        fy,
-        cx,
-        cy,
-        rot,
-        t,
-        1.0 / voxel,
-        max_range,
-        z_inside,
-        stride,
-        vol,
-        lo,
-        ev,
-        shift,
-        0,
-        depth.shape[0],
+        depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, max_range, z_inside, stride, vol, lo, ev, shift,
+        0, depth.shape[0],
     )
     if neg == 0 and outside == 0:
         _raycast_free(depth, fx, fy, cx, cy, rot, t, 1.0 / voxel, r_max, max_range, stride, vol, lo)
@@ -918,22 +790,8 @@ def apply_frame_blocks(vol, lo, fslots, logodds, stamp, stamp_value, shift, l_hi
 
 @_jit
 def commit_frame(
-    vol,
-    lo,
-    ev,
-    fslots,
-    codes,
-    cslots,
-    coords,
-    n_used,
-    logodds,
-    stamp,
-    stamp_value,
-    shift,
-    l_hit,
-    l_miss,
-    lmin,
-    lmax,
+    vol, lo, ev, fslots, codes, cslots, coords, n_used, logodds, stamp, stamp_value, shift,
+    l_hit, l_miss, lmin, lmax,
 ):
     """Apply a frame volume to the map in one call: the slots of its blocks with evidence
     (:func:`frame_slots`, into ``fslots``: int64, ev.shape), new blocks from slot ``n_used``
@@ -1021,24 +879,8 @@ def _frame_scratch(
 
 @_jit_inline
 def _frame_commit(
-    neg,
-    outside,
-    vol,
-    lo,
-    ev,
-    fslots,
-    codes,
-    cslots,
-    coords,
-    n_used,
-    logodds,
-    stamp,
-    stamp_value,
-    shift,
-    l_hit,
-    l_miss,
-    lmin,
-    lmax,
+    neg, outside, vol, lo, ev, fslots, codes, cslots, coords, n_used, logodds, stamp, stamp_value,
+    shift, l_hit, l_miss, lmin, lmax,
 ):
     """Last part of :func:`integrate_frame`: the sensor model's bad outcomes (``neg`` negative
     pixels, ``outside`` returns beyond the volume; 0 and 0 on resume), else :func:`commit_frame`
@@ -1048,22 +890,8 @@ def _frame_commit(
     if outside:
         return FRAME_RETURNS_OUTSIDE, outside, 0
     n, n_new = commit_frame(
-        vol,
-        lo,
-        ev,
-        fslots,
-        codes,
-        cslots,
-        coords,
-        n_used,
-        logodds,
-        stamp,
-        stamp_value,
-        shift,
-        np.float32(l_hit),
-        np.float32(l_miss),
-        np.float32(lmin),
-        np.float32(lmax),
+        vol, lo, ev, fslots, codes, cslots, coords, n_used, logodds, stamp, stamp_value, shift,
+        np.float32(l_hit), np.float32(l_miss), np.float32(lmin), np.float32(lmax),
     )
     if n == -2:
         return FRAME_POOL_FULL, 0, n_new
@@ -1072,36 +900,9 @@ def _frame_commit(
 
 @_jit
 def integrate_frame(
-    depth,
-    pose,
-    zmax,
-    scratch,
-    resume,
-    codes,
-    cslots,
-    coords,
-    n_used,
-    logodds,
-    stamp,
-    stamp_value,
-    corner_rays,
-    fx,
-    fy,
-    cx,
-    cy,
-    voxel,
-    r_max,
-    max_range,
-    stride,
-    method,
-    shift,
-    ortho_tol,
-    last_row_tol,
-    max_voxels,
-    l_hit,
-    l_miss,
-    lmin,
-    lmax,
+    depth, pose, zmax, scratch, resume, codes, cslots, coords, n_used, logodds, stamp, stamp_value,
+    corner_rays, fx, fy, cx, cy, voxel, r_max, max_range, stride, method, shift,
+    ortho_tol, last_row_tol, max_voxels, l_hit, l_miss, lmin, lmax,
 ):
     """One frame of :meth:`OccupancyMap.integrate` in one call, allocating nothing above a few
     hundred bytes: the pose checks (:func:`pose_defects`, ``ortho_tol`` on ``R^T R - I``,
@@ -1124,18 +925,8 @@ def integrate_frame(
     Returns (outcome ``FRAME_*``, its value, new blocks); the map is changed only when the
     outcome is ``FRAME_OK``."""
     outcome, value, rot, t, lo, vol, ev, fslots, work = _frame_scratch(
-        pose,
-        corner_rays,
-        zmax,
-        voxel,
-        shift,
-        depth.shape[1],
-        stride,
-        ortho_tol,
-        last_row_tol,
-        max_voxels,
-        scratch,
-        resume,
+        pose, corner_rays, zmax, voxel, shift, depth.shape[1], stride, ortho_tol, last_row_tol, max_voxels,
+        scratch, resume,
     )
     if outcome != FRAME_OK:
         return outcome, value, 0
@@ -1150,76 +941,23 @@ def integrate_frame(
                 depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, zmax, stride, vol, lo, ev, shift
             )
     return _frame_commit(
-        neg,
-        outside,
-        vol,
-        lo,
-        ev,
-        fslots,
-        codes,
-        cslots,
-        coords,
-        n_used,
-        logodds,
-        stamp,
-        stamp_value,
-        shift,
-        l_hit,
-        l_miss,
-        lmin,
-        lmax,
+        neg, outside, vol, lo, ev, fslots, codes, cslots, coords, n_used, logodds, stamp, stamp_value,
+        shift, l_hit, l_miss, lmin, lmax,
     )
 
 
 @_jit
 def integrate_frame_threads(
-    depth,
-    pose,
-    zmax,
-    scratch,
-    resume,
-    codes,
-    cslots,
-    coords,
-    n_used,
-    logodds,
-    stamp,
-    stamp_value,
-    corner_rays,
-    fx,
-    fy,
-    cx,
-    cy,
-    voxel,
-    r_max,
-    max_range,
-    stride,
-    n_chunks,
-    shift,
-    ortho_tol,
-    last_row_tol,
-    max_voxels,
-    l_hit,
-    l_miss,
-    lmin,
-    lmax,
+    depth, pose, zmax, scratch, resume, codes, cslots, coords, n_used, logodds, stamp, stamp_value,
+    corner_rays, fx, fy, cx, cy, voxel, r_max, max_range, stride, n_chunks, shift,
+    ortho_tol, last_row_tol, max_voxels, l_hit, l_miss, lmin, lmax,
 ):
     """:func:`integrate_frame` with :func:`frame_projective_threads` over ``n_chunks`` (in its
     own kernel: linking the threaded one into :func:`integrate_frame` would start numba's
     threading layer in every process that integrates; its threads allocate their work)."""
     outcome, value, rot, t, lo, vol, ev, fslots, _work = _frame_scratch(
-        pose,
-        corner_rays,
-        zmax,
-        voxel,
-        shift,
-        depth.shape[1],
-        stride,
-        ortho_tol,
-        last_row_tol,
-        max_voxels,
-        scratch,
-        resume,
+        pose, corner_rays, zmax, voxel, shift, depth.shape[1], stride, ortho_tol, last_row_tol, max_voxels,
+        scratch, resume,
     )
     if outcome != FRAME_OK:
         return outcome, value, 0
@@ -1229,24 +967,8 @@ def integrate_frame_threads(
             depth, fx, fy, cx, cy, rot, t, voxel, r_max, max_range, zmax, stride, vol, lo, ev, shift, n_chunks
         )
     return _frame_commit(
-        neg,
-        outside,
-        vol,
-        lo,
-        ev,
-        fslots,
-        codes,
-        cslots,
-        coords,
-        n_used,
-        logodds,
-        stamp,
-        stamp_value,
-        shift,
-        l_hit,
-        l_miss,
-        lmin,
-        lmax,
+        neg, outside, vol, lo, ev, fslots, codes, cslots, coords, n_used, logodds, stamp, stamp_value,
+        shift, l_hit, l_miss, lmin, lmax,
     )
 
 

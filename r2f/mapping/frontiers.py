@@ -59,17 +59,8 @@ def _extract(
     bc = omap.block_coords()[slots]
     nbr = omap.block_slots((bc[:, None, :] + _FACE[None, 1:]).reshape(-1, 3)).reshape(-1, 6)
     row, loc = K.frontier_mask(
-        slots,
-        nbr,
-        omap._logodds,
-        omap._coords,
-        omap._shift,
-        iy_lo,
-        iy_hi,
-        np.float32(oc.tau_free),
-        np.float32(oc.tau_occ),
-        int(cfg.k_unknown),
-        int(cfg.k_free),
+        slots, nbr, omap._logodds, omap._coords, omap._shift, iy_lo, iy_hi,
+        np.float32(oc.tau_free), np.float32(oc.tau_occ), int(cfg.k_unknown), int(cfg.k_free),
     )
     b = omap.block_size
     lx, rem = np.divmod(loc, b * b)
@@ -125,7 +116,9 @@ class FrontierExtractor:
         With ``downsample_cell`` set, one voxel per cell is returned.
         """
         cfg = self.config
-        full = self._map_id != id(omap) or self._epoch != omap.epoch or self._floor_y != floor_y
+        full = (
+            self._map_id != id(omap) or self._epoch != omap.epoch or self._floor_y != floor_y
+        )
         if full:
             slots = np.arange(omap.n_blocks, dtype=np.int64)
         else:

@@ -322,11 +322,8 @@ class OccupancyMap:
         # object (frozen) and config state: after other work (OctoMap's insertion in the
         # benchmark, a render in a step) each Python operation here runs cold, ~5-10 us.
         if not (
-            intrinsics is self._intrinsics
-            and c.__dict__ == self._config_state
-            and d.dtype == _FLOAT32
-            and d.shape == self._image_shape
-            and p.shape == (4, 4)
+            intrinsics is self._intrinsics and c.__dict__ == self._config_state and d.dtype == _FLOAT32
+            and d.shape == self._image_shape and p.shape == (4, 4)
         ):
             d, p = self._prepare_frame(depth, intrinsics, pose)
         kernel, frame_args = self._frame_kernel, self._frame_args
@@ -339,19 +336,8 @@ class OccupancyMap:
         deeper = False
         while True:
             outcome, value, n_new = kernel(
-                d,
-                p,
-                zmax,
-                scratch,
-                resume,
-                self._codes,
-                self._cslots,
-                self._coords,
-                self._n,
-                self._logodds,
-                self._stamp,
-                stamp_value,
-                *frame_args,
+                d, p, zmax, scratch, resume, self._codes, self._cslots, self._coords, self._n,
+                self._logodds, self._stamp, stamp_value, *frame_args,
             )
             if outcome == K.FRAME_OK:
                 break
@@ -395,24 +381,10 @@ class OccupancyMap:
             stride, method = int(c.ray_stride), K.METHOD_RAYCAST
         self._frame_kernel = kernel
         self._frame_args = (
-            self._corner_rays_of(intr),
-            float(intr.fx),
-            float(intr.fy),
-            float(intr.cx),
-            float(intr.cy),
-            float(c.voxel_size),
-            float(free_range),
-            float(max_range),
-            stride,
-            method,
-            self._shift,
-            _POSE_ORTHONORMAL_TOL,
-            _POSE_LAST_ROW_TOL,
-            self._MAX_FRAME_VOXELS,
-            float(c.log_odds_hit),
-            float(c.log_odds_miss),
-            float(c.log_odds_min),
-            float(c.log_odds_max),
+            self._corner_rays_of(intr), float(intr.fx), float(intr.fy), float(intr.cx), float(intr.cy),
+            float(c.voxel_size), float(free_range), float(max_range), stride, method, self._shift,
+            _POSE_ORTHONORMAL_TOL, _POSE_LAST_ROW_TOL, self._MAX_FRAME_VOXELS,
+            float(c.log_odds_hit), float(c.log_odds_miss), float(c.log_odds_min), float(c.log_odds_max),
         )
         self._free_range = free_range
         # The threaded kernel's chunk count follows numba.set_num_threads, so it is read for
@@ -564,18 +536,8 @@ class OccupancyMap:
         nz = int(cmax[2] - cmin[2])
         c = self.config
         grid = K.navigability(
-            n,
-            self._coords,
-            self._logodds,
-            self._shift,
-            iy_lo,
-            iy_hi,
-            np.float32(c.tau_free),
-            np.float32(c.tau_occ),
-            int(cmin[0]),
-            int(cmin[2]),
-            nx,
-            nz,
+            n, self._coords, self._logodds, self._shift, iy_lo, iy_hi,
+            np.float32(c.tau_free), np.float32(c.tau_occ), int(cmin[0]), int(cmin[2]), nx, nz,
         )
         origin = np.array([cmin[0], cmin[2]], dtype=np.float64) * self.voxel_size
         return NavigabilityGrid(grid, origin, self.voxel_size, float(floor_y))

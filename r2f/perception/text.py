@@ -155,10 +155,8 @@ class MiniLMTextModel:
         self._load_lock = threading.Lock()
         self.model_calls = 0
         """Forward passes run so far (a warm embedding cache keeps this at 0)."""
-        cache_dir = (
-            default_cache_dir()
-            if self.config.cache_dir is None
-            else (Path(self.config.cache_dir) if self.config.cache_dir else None)
+        cache_dir = default_cache_dir() if self.config.cache_dir is None else (
+            Path(self.config.cache_dir) if self.config.cache_dir else None
         )
         self.cache = (
             EmbeddingCache(cache_dir, _model_key(path, self.config.max_length), self.dim)

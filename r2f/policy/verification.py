@@ -331,6 +331,7 @@ class PointEvidence:
         near = d <= radius
         return float(self.scores[box][near].max()) if near.any() else -math.inf
 
+
     def best_point_near(self, anchors: NDArray[np.float64], radius: float) -> NDArray[np.float64] | None:
         """(3,) the best-scoring point within planar ``radius`` of any of the (M, 3) ``anchors``
         (the point :meth:`best_near` scores), or None."""

@@ -533,7 +533,8 @@ class R2FVLNPolicy(R2FPolicy):
             # A retry: the detector may fire near it again.
             r = self.config.rejected_radius
             self.rejected = [
-                q for q in self.rejected if np.linalg.norm((inst.points - q)[:, [0, 2]], axis=1).min() > r
+                q for q in self.rejected
+                if np.linalg.norm((inst.points - q)[:, [0, 2]], axis=1).min() > r
             ]
             inst.rejected = False
         inst.visits += 1

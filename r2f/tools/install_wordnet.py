@@ -115,7 +115,9 @@ def _read_synsets(path: Path) -> dict[int, tuple[int, str, list[tuple[str, int]]
             fields = line.split("|", 1)[0].split()
             offset, lex_filenum, ss_type = int(fields[0]), int(fields[1]), fields[2]
             w_cnt = int(fields[3], 16)
-            words = [(_strip_marker(fields[4 + 2 * i]), int(fields[5 + 2 * i], 16)) for i in range(w_cnt)]
+            words = [
+                (_strip_marker(fields[4 + 2 * i]), int(fields[5 + 2 * i], 16)) for i in range(w_cnt)
+            ]
             k = 4 + 2 * w_cnt
             p_cnt = int(fields[k])
             head = None
@@ -168,7 +170,8 @@ def index_sense_text(source_dir: Path) -> str:
             for word, lex_id in words:
                 lemma = word.lower()
                 key = (
-                    f"{lemma}%{_SS_TYPE_NUMBER[ss_type]}:{lex_filenum:02d}:{lex_id:02d}:{head_word}:{head_id}"
+                    f"{lemma}%{_SS_TYPE_NUMBER[ss_type]}:{lex_filenum:02d}:{lex_id:02d}:"
+                    f"{head_word}:{head_id}"
                 )
                 num = sense_number.get((lemma, index_pos, offset), 0)
                 lines.append(f"{key} {offset:08d} {num} {tag_cnt.get(key, 0)}\n")
@@ -233,18 +236,10 @@ def install_wordnet(config: WordNetSetupConfig | None = None, force: bool = Fals
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry: install WordNet for nltk and check it loads."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
-    parser.add_argument(
-        "--source",
-        type=Path,
-        default=WordNetSetupConfig.source_dir,
-        help="directory with Debian's flat WordNet 3.0 files",
-    )
-    parser.add_argument(
-        "--target",
-        type=Path,
-        default=None,
-        help="nltk data root (default: $NLTK_DATA, else <sys.prefix>/nltk_data)",
-    )
+    parser.add_argument("--source", type=Path, default=WordNetSetupConfig.source_dir,
+                        help="directory with Debian's flat WordNet 3.0 files")
+    parser.add_argument("--target", type=Path, default=None,
+                        help="nltk data root (default: $NLTK_DATA, else <sys.prefix>/nltk_data)")
     parser.add_argument("--force", action="store_true", help="rewrite files even if present")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")

@@ -387,26 +387,15 @@ def _draw_png(rec: EpisodeRecorder, out_png: Path, scene: TopdownMap | None) -> 
             yaw = rec.yaws[-1]
             d = np.array([-math.sin(yaw), -math.cos(yaw)]) * 0.5
             ax.annotate(
-                "",
-                xy=traj[-1] + d,
-                xytext=traj[-1],
-                zorder=8,
+                "", xy=traj[-1] + d, xytext=traj[-1], zorder=8,
                 arrowprops={"arrowstyle": "-|>", "color": "k", "lw": 2.0},
             )
             ax.plot(*traj[-1], "o", ms=7, color="k", zorder=8)
         for p, lab in zip(rec.goal_points, rec.goal_labels, strict=False):
             ax.plot(*p, "X", ms=13, color=_mpl(_GOAL_OBJ_RGB), mec="w", mew=1.2, zorder=9)
             if lab:
-                ax.annotate(
-                    lab,
-                    p,
-                    xytext=(6, 6),
-                    textcoords="offset points",
-                    fontsize=9,
-                    color=_mpl(_GOAL_OBJ_RGB),
-                    weight="bold",
-                    zorder=9,
-                )
+                ax.annotate(lab, p, xytext=(6, 6), textcoords="offset points", fontsize=9,
+                            color=_mpl(_GOAL_OBJ_RGB), weight="bold", zorder=9)
         if goal is not None:
             ax.plot(*goal, "*", ms=18, color=_mpl(_SEL_RGB), mec="k", zorder=10)
         dets = [d for d in rec.detections if len(d)]
@@ -425,51 +414,22 @@ def _draw_png(rec: EpisodeRecorder, out_png: Path, scene: TopdownMap | None) -> 
     m = rec.map_at(last_step)
     if m is not None:
         e = m.extent_xz
-        ax.imshow(
-            np.transpose(_colourise(m.image), (1, 0, 2)),
-            extent=(e[0], e[1], e[3], e[2]),
-            interpolation="nearest",
-            zorder=1,
-        )
+        ax.imshow(np.transpose(_colourise(m.image), (1, 0, 2)), extent=(e[0], e[1], e[3], e[2]),
+                  interpolation="nearest", zorder=1)
     if fr is not None and len(fr.centroids):
         if len(fr.points):
             ps = fr.scores[fr.point_region]
-            col = np.where(
-                np.isfinite(ps)[:, None],
-                cmap(norm(np.nan_to_num(ps, nan=lo))),
-                np.array([[0.55, 0.55, 0.55, 1.0]]),
-            )
+            col = np.where(np.isfinite(ps)[:, None], cmap(norm(np.nan_to_num(ps, nan=lo))),
+                           np.array([[0.55, 0.55, 0.55, 1.0]]))
             ax.scatter(fr.points[:, 0], fr.points[:, 1], s=6, c=col, marker="s", lw=0, zorder=3)
         ok = np.isfinite(fr.scores)
-        ax.scatter(
-            fr.centroids[ok, 0],
-            fr.centroids[ok, 1],
-            s=70,
-            c=fr.scores[ok],
-            cmap=cmap,
-            norm=norm,
-            edgecolors="k",
-            linewidths=1.0,
-            zorder=4,
-        )
-        ax.scatter(
-            fr.centroids[~ok, 0],
-            fr.centroids[~ok, 1],
-            s=50,
-            c="0.55",
-            edgecolors="k",
-            linewidths=1.0,
-            zorder=4,
-        )
+        ax.scatter(fr.centroids[ok, 0], fr.centroids[ok, 1], s=70, c=fr.scores[ok], cmap=cmap, norm=norm,
+                   edgecolors="k", linewidths=1.0, zorder=4)
+        ax.scatter(fr.centroids[~ok, 0], fr.centroids[~ok, 1], s=50, c="0.55", edgecolors="k",
+                   linewidths=1.0, zorder=4)
         if 0 <= fr.selected < len(fr.centroids):
-            ax.scatter(
-                *fr.centroids[fr.selected],
-                s=260,
-                facecolors="none",
-                edgecolors=_mpl(_SEL_RGB),
-                linewidths=2.5,
-                zorder=4,
-            )
+            ax.scatter(*fr.centroids[fr.selected], s=260, facecolors="none",
+                       edgecolors=_mpl(_SEL_RGB), linewidths=2.5, zorder=4)
     draw_common(ax)
     ax.set_title("agent's map and frontier regions", fontsize=10)
     sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
@@ -480,12 +440,8 @@ def _draw_png(rec: EpisodeRecorder, out_png: Path, scene: TopdownMap | None) -> 
         ax2 = axes[0, 1]
         e = scene.extent_xz
         ax2.set_facecolor("0.85")
-        ax2.imshow(
-            np.transpose(_colourise(scene.image), (1, 0, 2)),
-            extent=(e[0], e[1], e[3], e[2]),
-            interpolation="nearest",
-            zorder=1,
-        )
+        ax2.imshow(np.transpose(_colourise(scene.image), (1, 0, 2)), extent=(e[0], e[1], e[3], e[2]),
+                   interpolation="nearest", zorder=1)
         draw_common(ax2)
         ax2.set_title("scene (ground truth)", fontsize=10)
 
@@ -651,9 +607,8 @@ def _render_frame(
     return img
 
 
-def _add_banner(
-    frames: list[NDArray[np.uint8]], texts: list[str], cmap_lut: NDArray[np.uint8], norm: tuple[float, float]
-) -> list[NDArray[np.uint8]]:
+def _add_banner(frames: list[NDArray[np.uint8]], texts: list[str], cmap_lut: NDArray[np.uint8],
+                norm: tuple[float, float]) -> list[NDArray[np.uint8]]:
     """Frames with a title line on top and a two-row legend (with a score ramp) below."""
     from PIL import Image, ImageDraw, ImageFont
 
@@ -665,12 +620,8 @@ def _add_banner(
     h, w = frames[0].shape[:2]
     top, bottom = 22, 40
     legend = [
-        ("path", _PATH_RGB),
-        ("start", _START_RGB),
-        ("agent", (255, 210, 0)),
-        ("goal object", _GOAL_OBJ_RGB),
-        ("selected goal", _SEL_RGB),
-        ("detection", _DET_RGB),
+        ("path", _PATH_RGB), ("start", _START_RGB), ("agent", (255, 210, 0)), ("goal object", _GOAL_OBJ_RGB),
+        ("selected goal", _SEL_RGB), ("detection", _DET_RGB),
     ]
     strip = Image.new("RGB", (w, bottom), (255, 255, 255))
     draw = ImageDraw.Draw(strip)
@@ -713,19 +664,8 @@ def _gif_palette(cmap_lut: NDArray[np.uint8]) -> tuple[NDArray[np.uint8], NDArra
     antialiased text) cover everything drawn, so nearest-palette mapping is
     exact for flat colours and needs no per-frame quantisation.
     """
-    fixed = [
-        *_PALETTE.tolist(),
-        _OTHER.tolist(),
-        list(_PATH_RGB),
-        list(_START_RGB),
-        list(_GOAL_OBJ_RGB),
-        list(_SEL_RGB),
-        list(_DET_RGB),
-        [255, 210, 0],
-        [140, 140, 140],
-        [255, 255, 255],
-        [0, 0, 0],
-    ]
+    fixed = [*_PALETTE.tolist(), _OTHER.tolist(), list(_PATH_RGB), list(_START_RGB), list(_GOAL_OBJ_RGB),
+             list(_SEL_RGB), list(_DET_RGB), [255, 210, 0], [140, 140, 140], [255, 255, 255], [0, 0, 0]]
     greys = [[v, v, v] for v in np.linspace(0, 255, 24).astype(int)]
     cm = cmap_lut[np.linspace(0, 255, 64).astype(int)].tolist()
     pal = np.unique(np.array(fixed + greys + cm, dtype=np.int64), axis=0)
@@ -771,15 +711,8 @@ def _draw_gif(rec: EpisodeRecorder, out_gif: Path, scene: TopdownMap | None) -> 
         images.append(im)
     durations = [cfg.frame_ms] * len(images)
     durations[-1] = cfg.final_hold_ms
-    images[0].save(
-        out_gif,
-        save_all=True,
-        append_images=images[1:],
-        duration=durations,
-        loop=0,
-        optimize=False,
-        disposal=1,
-    )
+    images[0].save(out_gif, save_all=True, append_images=images[1:], duration=durations, loop=0,
+                   optimize=False, disposal=1)
 
 
 def save_replay(
@@ -807,9 +740,5 @@ def save_replay(
         g = Path(out_gif)
         g.parent.mkdir(parents=True, exist_ok=True)
         _draw_gif(recorder, g, scene_topdown)
-    log.info(
-        "replay written in %.2f s (png %.2f s, gif %.2f s)",
-        time.perf_counter() - t0,
-        t1 - t0,
-        time.perf_counter() - t1,
-    )
+    log.info("replay written in %.2f s (png %.2f s, gif %.2f s)", time.perf_counter() - t0, t1 - t0,
+             time.perf_counter() - t1)

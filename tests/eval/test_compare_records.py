@@ -16,16 +16,8 @@ def _write(path: Path, records: list[dict]) -> Path:
     return path
 
 
-REC = {
-    "scene_id": "s#0",
-    "episode_id": "0-0",
-    "steps": 98,
-    "path_length": 10.25,
-    "success": False,
-    "spl": 0.0,
-    "stop_reason": "target reached",
-    "episode_s": 16.3,
-}
+REC = {"scene_id": "s#0", "episode_id": "0-0", "steps": 98, "path_length": 10.25, "success": False,
+       "spl": 0.0, "stop_reason": "target reached", "episode_s": 16.3}
 
 
 def test_identical_outcomes_with_different_timings_agree(tmp_path: Path) -> None:

@@ -16,26 +16,10 @@ def test_phase_steps_counts_every_mode() -> None:
 
 def test_summary_reports_mean_phase_steps() -> None:
     records = [
-        {
-            "success": True,
-            "spl": 0.5,
-            "steps": 10,
-            "episode_s": 1.0,
-            "object_category": "bed",
-            "steps_exploring": 4,
-            "steps_approaching": 2,
-            "steps_verifying": 4,
-        },
-        {
-            "success": False,
-            "spl": 0.0,
-            "steps": 20,
-            "episode_s": 2.0,
-            "object_category": "bed",
-            "steps_exploring": 20,
-            "steps_approaching": 0,
-            "steps_verifying": 0,
-        },
+        {"success": True, "spl": 0.5, "steps": 10, "episode_s": 1.0, "object_category": "bed",
+         "steps_exploring": 4, "steps_approaching": 2, "steps_verifying": 4},
+        {"success": False, "spl": 0.0, "steps": 20, "episode_s": 2.0, "object_category": "bed",
+         "steps_exploring": 20, "steps_approaching": 0, "steps_verifying": 0},
     ]
     s = summarize(records, task="vln")
     assert s["mean_steps_exploring"] == 12.0

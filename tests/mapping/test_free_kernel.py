@@ -45,16 +45,10 @@ def _scene(seed: int, h: int, w: int, r_max: float):
     rng = np.random.default_rng(seed)
     pose = _pose(
         [rng.uniform(-0.4, 0.4), rng.uniform(0.9, 1.4), rng.uniform(-0.4, 0.4)],
-        yaw=rng.uniform(-math.pi, math.pi),
-        pitch=rng.uniform(-0.3, 0.3),
-        roll=rng.uniform(-0.1, 0.1),
+        yaw=rng.uniform(-math.pi, math.pi), pitch=rng.uniform(-0.3, 0.3), roll=rng.uniform(-0.1, 0.1),
     )
     depth = render_box_room(
-        intr,
-        pose,
-        (-1.7, 0.0, -2.9),
-        (2.3, 2.5, 1.6),
-        r_max=r_max,
+        intr, pose, (-1.7, 0.0, -2.9), (2.3, 2.5, 1.6), r_max=r_max,
         obstacles=[((0.2, 0.0, -0.9), (0.6, 0.8, -0.5)), ((-1.0, 0.0, 0.4), (-0.5, 1.6, 0.9))],
     )
     flat = depth.reshape(-1)
@@ -84,22 +78,8 @@ def test_projective_free_pass_equals_the_per_voxel_test(seed, hit_stride, max_ra
     vol = np.zeros(shape, dtype=np.uint8)
     ev = np.zeros(K.evidence_shape(lo, hi, shift), dtype=np.uint8)
     neg, outside = K.frame_projective(
-        depth,
-        intr.fx,
-        intr.fy,
-        intr.cx,
-        intr.cy,
-        rot,
-        t,
-        cfg.voxel_size,
-        free_range,
-        mr,
-        free_range,
-        hit_stride,
-        vol,
-        lo,
-        ev,
-        shift,
+        depth, intr.fx, intr.fy, intr.cx, intr.cy, rot, t, cfg.voxel_size, free_range, mr, free_range,
+        hit_stride, vol, lo, ev, shift,
     )
     assert (neg, outside) == (0, 0)
     free = reference_free(depth, intr, rot, t, cfg.voxel_size, free_range, mr, lo, shape)

@@ -54,11 +54,8 @@ def as_set(idx: np.ndarray) -> set:
 def test_frontiers_match_literal_neighbour_count_on_random_maps():
     for seed in range(4):
         m = random_map(seed)
-        for cfg in (
-            FrontierConfig(),
-            MappingConfig.authors_code().frontier,
-            FrontierConfig(k_unknown=1, k_free=0, band_min=-0.25, band_max=0.95),
-        ):
+        for cfg in (FrontierConfig(), MappingConfig.authors_code().frontier,
+                    FrontierConfig(k_unknown=1, k_free=0, band_min=-0.25, band_max=0.95)):
             got = frontier_voxels(m, floor_y=0.05, config=cfg)
             assert len(got) == len(as_set(got))
             assert as_set(got) == literal_frontiers(m, 0.05, cfg)
@@ -81,11 +78,8 @@ def test_incremental_update_equals_full_recomputation():
     fe = FrontierExtractor()
     for k in range(8):
         pose = camera_pose([0.3 * math.sin(k), 0.0, 0.35 * k - 1.2], 0.8 * k, 1.25)
-        m.integrate(
-            render_box_room(intr, pose, (-3, 0, -4), (3, 2.5, 4), obstacles=[((1, 0, 0), (1.5, 1, 0.5))]),
-            intr,
-            pose,
-        )
+        m.integrate(render_box_room(intr, pose, (-3, 0, -4), (3, 2.5, 4),
+                                    obstacles=[((1, 0, 0), (1.5, 1, 0.5))]), intr, pose)
         pts = fe.update(m, 0.0)
         full = frontier_voxels(m, 0.0)
         assert as_set(fe.indices()) == as_set(full)

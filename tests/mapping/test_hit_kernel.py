@@ -73,23 +73,8 @@ def test_hit_pass_matches_the_pixel_by_pixel_reference(stride, max_range, rows):
     ev = np.zeros(K.evidence_shape(lo, hi, shift), dtype=np.uint8)
     v_first, v_stop = rows if rows else (0, h)
     neg, outside, dmax = K._hits(
-        depth,
-        intr.fx,
-        intr.fy,
-        intr.cx,
-        intr.cy,
-        rot,
-        t,
-        1.0 / cfg.voxel_size,
-        max_range,
-        0.0,
-        stride,
-        vol,
-        lo,
-        ev,
-        shift,
-        v_first,
-        v_stop,
+        depth, intr.fx, intr.fy, intr.cx, intr.cy, rot, t, 1.0 / cfg.voxel_size, max_range, 0.0,
+        stride, vol, lo, ev, shift, v_first, v_stop,
     )
     hits, blocks, r_neg, r_out, r_dmax = reference_hits(
         depth, intr, rot, t, cfg.voxel_size, max_range, lo, shape, shift, stride, v_first, v_stop
@@ -132,23 +117,8 @@ def test_hit_pass_on_a_frustum_volume_matches_the_reference(max_range):
         vol = np.zeros(shape, dtype=np.uint8)
         ev = np.zeros(K.evidence_shape(lo, hi, shift), dtype=np.uint8)
         res = K._hits(
-            d,
-            intr.fx,
-            intr.fy,
-            intr.cx,
-            intr.cy,
-            rot,
-            t,
-            1.0 / cfg.voxel_size,
-            max_range,
-            z_inside,
-            1,
-            vol,
-            lo,
-            ev,
-            shift,
-            0,
-            h,
+            d, intr.fx, intr.fy, intr.cx, intr.cy, rot, t, 1.0 / cfg.voxel_size, max_range, z_inside,
+            1, vol, lo, ev, shift, 0, h,
         )
         return vol, ev, res
 

@@ -128,14 +128,8 @@ def small_scene(n_frames: int = 2):
     frames = []
     for k in range(n_frames):
         pose = _pose([0.013 + 0.17 * k, 1.1037, -0.021 * k], yaw=0.31 + 0.4 * k, pitch=0.12, roll=0.03)
-        d = render_box_room(
-            intr,
-            pose,
-            (-1.23, 0.0, -1.57),
-            (1.31, 2.4, 1.12),
-            r_max=1.5,
-            obstacles=[((0.2, 0.0, -0.9), (0.6, 0.7, -0.5))],
-        )
+        d = render_box_room(intr, pose, (-1.23, 0.0, -1.57), (1.31, 2.4, 1.12), r_max=1.5,
+                            obstacles=[((0.2, 0.0, -0.9), (0.6, 0.7, -0.5))])
         d[3, 4] = np.nan
         frames.append((d, pose))
     return intr, frames
@@ -350,9 +344,8 @@ def test_navigability_2d_marks_obstacles_free_and_unknown():
         m.integrate(render_box_room(intr, pose, (-2, 0, -2), (2, 2.5, 2), obstacles=[box]), intr, pose)
     nav = m.navigability_2d(0.0)
     assert nav.resolution == S
-    cells = nav.world_to_cell(
-        np.array([[1.0, 0, -0.4], [0.0, 0, 0.5], [-1.5, 0, 1.0], [1.95, 0, 0.0], [9.0, 0, 9.0]])
-    )
+    cells = nav.world_to_cell(np.array([[1.0, 0, -0.4], [0.0, 0, 0.5], [-1.5, 0, 1.0], [1.95, 0, 0.0],
+                                        [9.0, 0, 9.0]]))
     inside = (cells >= 0).all(1) & (cells < nav.grid.shape).all(1)
     vals = [nav.grid[c[0], c[1]] if ok else VoxelClass.UNKNOWN for c, ok in zip(cells, inside, strict=True)]
     assert vals[0] == VoxelClass.OCCUPIED  # the box
@@ -377,9 +370,8 @@ def test_set_log_odds_and_classify():
     m = OccupancyMap()
     idx = np.array([[0, 0, 0], [100, -3, 7], [-50, 2, -9]])
     m.set_log_odds(idx, [-1.0, 2.0, 0.0])
-    np.testing.assert_array_equal(
-        m.classify_index(idx), [VoxelClass.FREE, VoxelClass.OCCUPIED, VoxelClass.UNKNOWN]
-    )
+    np.testing.assert_array_equal(m.classify_index(idx), [VoxelClass.FREE, VoxelClass.OCCUPIED,
+                                                         VoxelClass.UNKNOWN])
     assert m.observed_voxel_count() == 2
     with pytest.raises(ValueError):
         m.set_log_odds(idx, [1.0])
@@ -401,14 +393,8 @@ def test_threaded_integration_builds_the_serial_map(hit_stride):
     try:
         for k in range(6):
             pose = _pose([0.05 + 0.2 * k, 1.1, -0.1 * k], yaw=0.4 * k, pitch=0.1, roll=0.02)
-            d = render_box_room(
-                intr,
-                pose,
-                (-1.9, 0.0, -2.3),
-                (2.1, 2.4, 1.7),
-                r_max=1.5 if k % 2 else 10.0,
-                obstacles=[((0.2, 0.0, -0.9), (0.6, 0.7, -0.5))],
-            )
+            d = render_box_room(intr, pose, (-1.9, 0.0, -2.3), (2.1, 2.4, 1.7), r_max=1.5 if k % 2 else 10.0,
+                                obstacles=[((0.2, 0.0, -0.9), (0.6, 0.7, -0.5))])
             counts = [maps[p].integrate(d, intr, pose) for p in (False, True)]
             assert counts[0] == counts[1] > 0
     finally:

@@ -208,10 +208,8 @@ def test_lookup_table_paths_match_the_bincount_path_and_a_brute_force_mean(
     assert enc._lut[3 + 1] == -1
     np.testing.assert_array_equal(enc.encode_semantic(sem), first)
     # Brute force: mean of the pixels' embeddings per 16 x 16 patch, renormalised.
-    table = {
-        int(i): enc.encode_text([category_text(cats[int(i)])])[0] if int(i) in cats else None
-        for i in np.unique(sem)
-    }
+    table = {int(i): enc.encode_text([category_text(cats[int(i)])])[0] if int(i) in cats else None
+             for i in np.unique(sem)}
     bg = enc.encode_text([enc.config.background_text])[0]
     ref = np.zeros((15, 20, enc.dim), dtype=np.float64)
     for r in range(15):

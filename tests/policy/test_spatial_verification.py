@@ -176,7 +176,7 @@ def _world(encoder: LabelEncoder, fm: FeatureMap, query: str) -> SimpleNamespace
 
 @pytest.mark.parametrize("exclude", [False, True])
 def test_target_lookalike_patches_are_no_landmark_evidence(encoder: LabelEncoder, exclude: bool) -> None:
-    """ "the tv next to a tv stand": the television itself scores "tv stand" above the spatial
+    """"the tv next to a tv stand": the television itself scores "tv stand" above the spatial
     threshold; with ``exclude_target_lookalikes`` only the stand's patch is landmark evidence."""
     vln = VLNConfig(exclude_target_lookalikes=exclude)
     policy = R2FVLNPolicy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
@@ -252,7 +252,7 @@ def test_neighbours_are_kept_without_clear_radius(encoder: LabelEncoder) -> None
 
 @pytest.mark.parametrize("nearest", [False, True])
 def test_instance_nearest_its_landmark_goes_first(encoder: LabelEncoder, nearest: bool) -> None:
-    """ "the chair next to the laptop": every chair of a dining set is within the radius of the
+    """"the chair next to the laptop": every chair of a dining set is within the radius of the
     laptop on the table; with ``prefer_nearest_to_landmarks`` the one nearest it ranks first and
     is preferred to a confirmed neighbour farther from it."""
     vln = VLNConfig(prefer_nearest_to_landmarks=nearest)
@@ -333,7 +333,7 @@ def _verify_until_done(policy: R2FVLNPolicy, obs: Observation, world: FakeWorld)
 def test_weak_support_is_set_aside_until_nothing_is_left_to_explore(
     encoder: LabelEncoder, strong: bool
 ) -> None:
-    """ "the bed near the lamp": a patch that scores the lamp between the spatial threshold and
+    """"the bed near the lamp": a patch that scores the lamp between the spatial threshold and
     tau_l (a look-alike) next to a bed. Without ``strong_landmark_to_stop`` the map confirms the
     bed at once; with it, the agent sweeps and looks around, sets the bed aside as tentative,
     explores on, and settles for it only when no frontier is left."""

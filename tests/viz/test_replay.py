@@ -55,17 +55,9 @@ def make_episode(n_steps: int, grid_n: int = 80, res: float = 0.1) -> tuple[Epis
         scores = rng.uniform(0.0, 0.3, 6)
         scores[0] = np.nan
         rec.record(
-            k,
-            (p[0], 0.0, p[1]),
-            yaw,
-            classes=classes,
-            origin_xz=origin,
-            resolution=res,
-            frontier_centroids=cents,
-            frontier_scores=scores,
-            frontier_members=members,
-            selected_region=int(np.nanargmax(scores)),
-            goal=cents[int(np.nanargmax(scores))],
+            k, (p[0], 0.0, p[1]), yaw, classes=classes, origin_xz=origin, resolution=res,
+            frontier_centroids=cents, frontier_scores=scores, frontier_members=members,
+            selected_region=int(np.nanargmax(scores)), goal=cents[int(np.nanargmax(scores))],
             detections=goal_obj[None] if k > n_steps - 5 else None,
         )
     rec.finish(success=True, spl=0.5)

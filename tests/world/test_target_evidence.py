@@ -18,18 +18,10 @@ def _det(score: float, point: list[float] | None) -> Detection:
     measured = point is not None
     p = np.array(point, dtype=np.float64) if measured else None
     return Detection(
-        score=score,
-        consecutive=3,
-        fired=True,
-        goal_point=p,
-        pixel=(0.0, 0.0),
-        patch=(0, 0),
-        direction=FORWARD,
-        distance=float(np.linalg.norm(p - CAM)) if p is not None else 3.5,
-        depth_valid=measured,
-        camera_position=CAM,
-        target_points=p[None] if p is not None else np.zeros((0, 3)),
-        tau_g=TAU,
+        score=score, consecutive=3, fired=True, goal_point=p, pixel=(0.0, 0.0), patch=(0, 0),
+        direction=FORWARD, distance=float(np.linalg.norm(p - CAM)) if p is not None else 3.5,
+        depth_valid=measured, camera_position=CAM,
+        target_points=p[None] if p is not None else np.zeros((0, 3)), tau_g=TAU,
     )
 
 
