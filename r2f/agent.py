@@ -64,10 +64,12 @@ class AgentConfig:
 
     @property
     def room_prior_in_use(self) -> bool:
-        """Whether R2F's room-prior tier runs: enabled, and with map planning only when
+        """Whether R2F's room-prior tier runs: enabled, for a policy that uses it (R2F; R2F-VLN
+        only with ``vln.room_prior``), and with map planning only when
         ``room_prior.with_map_planning`` (measured to cost SR with the own-map planner)."""
         rp = self.state_machine.room_prior
-        return rp.enabled and (self.planning != "map" or rp.with_map_planning)
+        planning_ok = self.planning != "map" or rp.with_map_planning
+        return rp.enabled and planning_ok and policy_spec(self.policy).uses_room_prior(self.vln)
 
     def __post_init__(self) -> None:
         policy_spec(self.policy)  # a clear error for an unknown name
@@ -91,7 +93,9 @@ class Agent:
         self.spec = policy_spec(config.policy)
         room_prior = config.state_machine.room_prior
         if room_prior.enabled and not config.room_prior_in_use:
-            log.info("room prior off with map planning (agent.state_machine.room_prior.with_map_planning)")
+            # One switch for the whole agent: no table, no room channel, no tier.
+            if config.planning == "map" and self.spec.uses_room_prior(config.vln):
+                log.info("room prior off with map planning (set room_prior.with_map_planning to keep it)")
             config = dataclasses.replace(
                 config,
                 state_machine=dataclasses.replace(

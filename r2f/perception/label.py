@@ -59,6 +59,10 @@ CategoryLookup = Callable[[int], str | None] | Mapping[int, str]
 RoomLookup = Callable[[int], str | None] | Mapping[int, str]
 """Structure id -> room type (``None`` or missing = no room: objects, unknown ids)."""
 
+PROCTHOR_ROOM_TYPES = ("Bathroom", "Bedroom", "Kitchen", "LivingRoom")
+"""ProcTHOR's ``roomType`` names (the generator writes the same four): the room-type vocabulary of
+the label encoder's channel and of the zero-shot one (:mod:`r2f.perception.room_classifier`)."""
+
 
 @dataclass(frozen=True)
 class LabelEncoderConfig:
@@ -90,7 +94,7 @@ class LabelEncoderConfig:
     annotations, as for ``room_context``), -1 where the patch shows no structure of a known room.
     The features are unchanged. A room classifier's output with perfect accuracy: an upper bound
     of what a real one gives (read by R2F's room-prior tier, :mod:`r2f.world.room_prior`)."""
-    room_types: tuple[str, ...] = ("Bathroom", "Bedroom", "Kitchen", "LivingRoom")
+    room_types: tuple[str, ...] = PROCTHOR_ROOM_TYPES
     """Room types of the channel (ProcTHOR ``roomType``; the generator writes the same four);
     a room of another type counts as no room (logged once per type)."""
     room_sample_stride: int = 8

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from r2f.perception.label import category_text
+from r2f.perception.label import PROCTHOR_ROOM_TYPES, category_text
 from r2f.types import FeatureMap
 
 __all__ = ["RoomClassifierConfig", "ZeroShotRoomClassifier"]
@@ -30,7 +30,7 @@ __all__ = ["RoomClassifierConfig", "ZeroShotRoomClassifier"]
 class RoomClassifierConfig:
     """Settings of :class:`ZeroShotRoomClassifier`."""
 
-    room_types: tuple[str, ...] = ("Bathroom", "Bedroom", "Kitchen", "LivingRoom")
+    room_types: tuple[str, ...] = PROCTHOR_ROOM_TYPES
     """Room types of the channel (ProcTHOR ``roomType``; the label encoder's default too)."""
     prompt: str = "a photo of a {room}"
     """Text embedded per room type; ``{room}`` becomes its words ("living room")."""

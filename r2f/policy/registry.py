@@ -41,6 +41,9 @@ class PolicySpec:
         needs_value_map: the world model keeps a VLFM-style 2D value map for it.
         reads_instructions: on instruction episodes the query is parsed (target phrase +
             landmarks) before the policy sees it; baselines search for the text as given.
+        uses_room_prior: whether the policy runs R2F's room-prior tier (when
+            ``PolicyConfig.room_prior`` is enabled), given its VLN settings; the room-type channel
+            is computed only for such policies.
         summary: one line for help texts.
     """
 
@@ -48,6 +51,7 @@ class PolicySpec:
     build: Callable[[PolicyParts], FrontierNavigationPolicy]
     needs_value_map: bool = False
     reads_instructions: bool = False
+    uses_room_prior: Callable[[VLNConfig], bool] = lambda vln: False
     summary: str = ""
 
 
@@ -111,10 +115,22 @@ def _random(p: PolicyParts) -> FrontierNavigationPolicy:
     return RandomFrontierPolicy(p.planner, p.state_machine, p.controller, seed=p.seed)
 
 
-register(PolicySpec("r2f", _r2f, reads_instructions=True, summary="Semantic Ray Frontiers (the paper)"))
 register(
     PolicySpec(
-        "r2f-vln", _r2f_vln, reads_instructions=True, summary="R2F + instruction parse + landmark checks"
+        "r2f",
+        _r2f,
+        reads_instructions=True,
+        uses_room_prior=lambda vln: True,
+        summary="Semantic Ray Frontiers (the paper)",
+    )
+)
+register(
+    PolicySpec(
+        "r2f-vln",
+        _r2f_vln,
+        reads_instructions=True,
+        uses_room_prior=lambda vln: vln.room_prior,
+        summary="R2F + instruction parse + landmark checks",
     )
 )
 register(PolicySpec("nearest-frontier", _nearest, summary="closest frontier first (Yamauchi)"))

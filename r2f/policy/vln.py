@@ -244,9 +244,10 @@ class R2FVLNPolicy(R2FPolicy):
         self.landmark_embeddings: list[NDArray[np.float32]] = []
         self.verifications: list[VerificationResult] = []
         self.landmark_map = LandmarkMap(vln.landmark_map)
-        super().__init__(planner, config, ctrl)
-        if not vln.room_prior:
-            self.room_priors = None  # the tier never fires (see VLNConfig.room_prior)
+        cfg = config or PolicyConfig()
+        if not vln.room_prior and cfg.room_prior.enabled:  # see VLNConfig.room_prior
+            cfg = dataclasses.replace(cfg, room_prior=dataclasses.replace(cfg.room_prior, enabled=False))
+        super().__init__(planner, cfg, ctrl)
 
     def reset(self, query: TargetQuery | None = None) -> None:
         super().reset(query)

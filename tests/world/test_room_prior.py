@@ -317,3 +317,10 @@ def test_the_tier_runs_with_map_planning_only_when_asked() -> None:
     both = ["agent.planning=map", "agent.state_machine.room_prior.with_map_planning=true"]
     assert compose("ours", overrides=both).agent.room_prior_in_use
     assert not compose("paper").agent.room_prior_in_use
+    # Only policies that run the tier get it (and the room channel): not the baselines, not R2F-VLN
+    # unless asked.
+    for policy in ("nearest-frontier", "value-map", "random", "r2f-vln"):
+        assert not compose("ours", overrides=[f"agent.policy={policy}"]).agent.room_prior_in_use, policy
+    assert compose(
+        "ours", overrides=["agent.policy=r2f-vln", "agent.vln.room_prior=true"]
+    ).agent.room_prior_in_use
