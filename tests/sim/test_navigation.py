@@ -42,6 +42,35 @@ def test_geodesic_equals_brute_force_dijkstra() -> None:
         assert abs(g - brute[targets[:, 0], targets[:, 1]].min()) < 1e-9
 
 
+def test_grid_distances_to_nearest_source_equal_brute_force() -> None:
+    scene = _small_scene()
+    grid = NavGrid(scene, NavConfig(resolution=0.1, agent_radius=0.18, geodesic_mode="grid"))
+    nav = grid.navigable
+    cells = np.argwhere(nav)
+    rng = np.random.default_rng(1)
+    sources = cells[rng.choice(len(cells), size=3, replace=False)]
+    queries = cells[rng.choice(len(cells), size=40, replace=False)]
+    cost = np.where(nav, 1.0, np.inf)
+    brute = np.min([brute_dijkstra(cost, tuple(int(v) for v in s)) for s in sources], axis=0)  # type: ignore[arg-type]
+    got = grid.grid_distances_to(grid.cell_to_world(sources), grid.cell_to_world(queries))
+    np.testing.assert_allclose(got, brute[queries[:, 0], queries[:, 1]] * 0.1, atol=1e-9)
+    # A query inside the chair takes its nearest navigable cell's distance.
+    chair = scene.objects[0].center
+    near = grid.snap_to_navigable(chair)
+    one = grid.grid_distances_to(grid.cell_to_world(sources), np.stack([chair, near]))
+    assert one[0] == pytest.approx(one[1]) and np.isfinite(one[0])
+    assert grid.grid_distances_to(np.zeros((0, 3)), grid.cell_to_world(queries[:2])).tolist() == [np.inf] * 2
+
+
+def test_grid_distances_to_unreachable_sources_are_inf() -> None:
+    h = two_rooms()
+    h["doors"][0]["openness"] = 0
+    closed = NavGrid(load_scene(h))
+    a, b = np.array([2.0, 0.0, 3.5]), np.array([6.0, 0.0, 3.5])
+    d = closed.grid_distances_to(b[None], np.stack([a, b]))
+    assert math.isinf(d[0]) and d[1] == 0.0
+
+
 def test_smoothed_geodesic_is_close_to_euclidean_in_the_open() -> None:
     scene = load_scene(box_room(8.0, 8.0))
     smooth = NavGrid(scene, NavConfig(geodesic_mode="smoothed"))
