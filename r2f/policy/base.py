@@ -673,6 +673,10 @@ class FrontierNavigationPolicy(abc.ABC):
             self.reject_candidate(self.target_point)
             return self._select_goal(obs, world)
         if self._approach_steps_spent() > self.config.max_approach_steps:
+            if dist <= self.config.accept_distance and self.target_measured:
+                # Giving up on a target the agent already stands beside only loses it (a path
+                # round a table past the chair it leads to ran the cap out 0.8 m from it).
+                return self._stop_at_target(obs, world, "target reached (approach cap, close to it)")
             self.reject_candidate(self.target_point)
             return self._select_goal(obs, world)
         if self.stall.update(obs.agent_position):

@@ -136,7 +136,8 @@ class PolicyConfig:
     max_approach_steps: int = 60
     """Give up an approach (reject the candidate, resume exploring) after this many steps
     (counted from the first depth measurement of the target with
-    ``approach_cap_from_measurement``)."""
+    ``approach_cap_from_measurement``); at a measured target within ``accept_distance`` the
+    approach STOPs instead, as on a stall beside it."""
     approach_cap_counts_progress: bool = True
     """Steps that shortened the planned path to the target do not count against
     ``max_approach_steps``: the cap counts the approach's steps less the forward steps' worth

@@ -602,6 +602,41 @@ def test_approach_cap_counts_only_steps_that_gained_no_path(counts_progress: boo
         assert len(actions) == 31 and len(policy.rejected) == 1
 
 
+class CircuitPlanner(DetourPlanner):
+    """The way to a chair 3.5 m ahead passes 1 m in front of it, then circles round a table:
+    (0, 0) -> (0, -2.5) -> (4, -2.5) -> (4, -4.5) -> (0, -4.5)."""
+
+    route = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -2.5], [4.0, 0.0, -2.5], [4.0, 0.0, -4.5], [0.0, 0.0, -4.5]])
+
+
+@pytest.mark.parametrize("accept_distance", [1.5, 0.9])
+def test_approach_cap_beside_a_measured_target_stops_instead_of_rejecting(accept_distance: float) -> None:
+    """The cap runs out while the agent turns onto the circuit, 1 m from the measured target: within
+    ``accept_distance`` that is a STOP there (a rejection would lose the target); beyond it, the
+    candidate is rejected as before."""
+    target = np.array([0.0, 0.5, -3.5])
+    world = FakeWorld({0: np.array([0.0, 0.0, 8.0])})
+    cfg = PolicyConfig(
+        initial_spin=False,
+        max_approach_steps=12,
+        approach_cap_counts_progress=False,
+        approach_cap_from_measurement=False,
+        accept_distance=accept_distance,
+    )
+    policy = R2FPolicy(CircuitPlanner(), cfg)
+    policy.reset(TargetQuery("chair", ("chair",)))
+    world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=target, target_points=target[None])
+    kin = Kinematics()
+    actions = run(policy, world, kin, 60, until_rejected=True)
+    gap = float(np.linalg.norm((kin.position - target)[[0, 2]]))
+    assert len(actions) == cfg.max_approach_steps + 1 and 0.9 < gap <= 1.5
+    if accept_distance >= gap:
+        assert actions[-1] is Action.STOP and not policy.rejected
+        assert policy.trace.stop_reason == "target reached (approach cap, close to it)"
+    else:
+        assert actions[-1] is not Action.STOP and len(policy.rejected) == 1
+
+
 class BedPlanner(StraightLinePlanner):
     """Open floor around a bed footprint x in [-1, 1], z in [-4.4, -2.0] (inflated by the body
     radius 0.2): a point inside projects to the nearest point of the inflated box's boundary."""
