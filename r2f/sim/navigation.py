@@ -2,8 +2,9 @@
 
 A cell of the floor-plane grid is navigable when its centre lies on a room
 floor and its *clearance* — the exact planar distance from the centre to the
-nearest blocking geometry (wall pieces at body height, floor obstacles' box
-footprints, the edge of the floor) — is at least ``agent_radius + margin``.
+nearest blocking geometry (wall pieces at body height, the footprints of object
+boxes at body height that stand on the floor or hang on a wall, :func:`blocks_body`;
+the edge of the floor) — is at least ``agent_radius + margin``.
 With the default margin of one cell, every point within a navigable cell and
 every point of a motion sampled at half-cell spacing keeps the agent's full
 radius from walls and furniture (see :class:`r2f.sim.config.NavConfig`).
@@ -75,6 +76,15 @@ def segment_distance(points: F64, segments: F64) -> F64:
     return np.asarray(np.linalg.norm(p - q, axis=-1))
 
 
+def blocks_body(obj: SceneObject, floor_y: float, config: NavConfig) -> bool:
+    """Whether ``obj``'s box blocks the agent's body: it reaches into the body's height band
+    (``step_height``, ``agent_height``) over the floor at ``floor_y``, and it stands on the floor
+    or hangs on its own (a television mounted 0.9 m up a wall, below the camera: the body cannot
+    pass under it). Items on furniture lie inside their parent's footprint and are skipped."""
+    reaches = obj.y_range[1] - floor_y > config.step_height and obj.y_range[0] - floor_y < config.agent_height
+    return reaches and (obj.is_floor_obstacle or obj.parent_id is None)
+
+
 def scene_obstacles(scene: Scene, config: NavConfig) -> Obstacles:
     """The walls and objects of ``scene`` that block a body of ``config.agent_height``."""
     segs: list[list[float]] = []
@@ -102,14 +112,7 @@ def scene_obstacles(scene: Scene, config: NavConfig) -> Obstacles:
             p0, p1 = w.start + u0 * d, w.start + u1 * d
             segs.append([p0[0], p0[1], p1[0], p1[1]])
             half.append(0.5 * w.thickness)
-    floor = scene.floor_y
-    boxes = [
-        o
-        for o in scene.objects
-        if o.is_floor_obstacle
-        and o.y_range[1] - floor > config.step_height
-        and o.y_range[0] - floor < config.agent_height
-    ]
+    boxes = [o for o in scene.objects if blocks_body(o, scene.floor_y, config)]
     return Obstacles(
         segments=np.asarray(segs, dtype=np.float64).reshape(-1, 4),
         half_thickness=np.asarray(half, dtype=np.float64),

@@ -116,6 +116,26 @@ def test_geodesic_through_a_door_and_unreachable() -> None:
     assert closed.n_components == 2
 
 
+@pytest.mark.parametrize(("bottom", "blocks"), [(0.85, True), (1.6, False)])
+def test_wall_mounted_tv_blocks_the_body_below_its_top(bottom: float, blocks: bool) -> None:
+    """A television on a wall is no floor obstacle, but mounted lower than the body's top
+    (``agent_height``; 0.85 m is even below the paper's 0.88 m camera) the body cannot stand
+    under it; mounted above, the floor under it stays navigable."""
+    probe = load_scene(box_room(4.0, 4.0, objects=[obj("tv", "Television_1", 2.0, 1.0, 0.5)]))
+    tv = probe.objects[0]
+    depth = float(np.ptp(tv.footprint()[:, 1]))
+    y = bottom + tv.size[1] / 2
+    scene = load_scene(box_room(4.0, 4.0, objects=[obj("tv", "Television_1", 2.0, y, 0.01 + depth / 2)]))
+    tv = scene.objects[0]
+    assert not tv.is_floor_obstacle and tv.parent_id is None and tv.y_range[0] == pytest.approx(bottom)
+    grid = NavGrid(scene)
+    bare = NavGrid(load_scene(box_room(4.0, 4.0)))
+    front = np.array([2.0, 0.0, 0.01 + depth + 0.1])  # 0.1 m in front of the screen
+    beside = np.array([0.5, 0.0, front[2]])  # same distance from the wall, away from the screen
+    assert bare.is_navigable(front) and grid.is_navigable(beside)
+    assert grid.is_navigable(front) is not blocks
+
+
 def test_snap_and_is_navigable() -> None:
     scene = _small_scene()
     grid = NavGrid(scene)
@@ -157,7 +177,9 @@ def _exact_clearance(scene: Scene, cfg: NavConfig, pts: np.ndarray) -> np.ndarra
                 samples.append(w.start + u[:, None] * d + side * w.thickness * n)
     inside = np.zeros(len(pts), dtype=bool)
     for o in scene.objects:
-        if not o.is_floor_obstacle:
+        fl = scene.floor_y
+        in_band = o.y_range[0] - fl < cfg.agent_height and o.y_range[1] - fl > cfg.step_height
+        if not in_band or not (o.is_floor_obstacle or o.parent_id is None):
             continue
         fp = o.footprint()
         for k in range(4):
