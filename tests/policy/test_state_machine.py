@@ -606,7 +606,9 @@ class CircuitPlanner(DetourPlanner):
     """The way to a chair 3.5 m ahead passes 1 m in front of it, then circles round a table:
     (0, 0) -> (0, -2.5) -> (4, -2.5) -> (4, -4.5) -> (0, -4.5)."""
 
-    route = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -2.5], [4.0, 0.0, -2.5], [4.0, 0.0, -4.5], [0.0, 0.0, -4.5]])
+    route = np.array(
+        [[0.0, 0.0, 0.0], [0.0, 0.0, -2.5], [4.0, 0.0, -2.5], [4.0, 0.0, -4.5], [0.0, 0.0, -4.5]]
+    )
 
 
 @pytest.mark.parametrize("accept_distance", [1.5, 0.9])
