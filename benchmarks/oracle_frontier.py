@@ -66,9 +66,7 @@ class OracleFrontierPolicy(FrontierNavigationPolicy):
                     "oracle-frontier needs its ground truth; run it through OracleEpisodeRunner"
                 )
             nav, points = self.ground_truth()
-            cells = np.argwhere(np.ones(nav.shape, dtype=bool))
-            field = nav.grid_distances_to(points, nav.cell_to_world(cells)).reshape(nav.shape)
-            self._onward = (nav, field)
+            self._onward = (nav, nav.grid_distance_field_to(points))
         return self._onward
 
     def choose_goal(
@@ -77,10 +75,7 @@ class OracleFrontierPolicy(FrontierNavigationPolicy):
         if not candidates:
             return None
         nav, field = self._onward_field()
-        cells = nav.world_to_cell(np.stack([c.target for c in candidates]))
-        nz, nx = nav.shape
-        cells = np.stack([np.clip(cells[:, 0], 0, nz - 1), np.clip(cells[:, 1], 0, nx - 1)], axis=1)
-        onward = field[cells[:, 0], cells[:, 1]]
+        onward = nav.grid_values_at(field, np.stack([c.target for c in candidates]))
         if not np.isfinite(onward).any():
             return nearest_goal(candidates, reason="oracle-nearest")
         cost = np.array([c.path_length for c in candidates]) + onward

@@ -654,6 +654,11 @@ class FrontierNavigationPolicy(abc.ABC):
             return self.at_target(obs, world, leg.reason + ", after the last leg")
         return action
 
+    def _close_enough_to_stop(self, dist: float) -> bool:
+        """Whether an approach that cannot get nearer (stalled, unplannable, path ended, capped)
+        STOPs here: the target is measured and ``dist`` (m) is within ``accept_distance``."""
+        return dist <= self.config.accept_distance and self.target_measured
+
     def _approach(self, obs: Observation, world: WorldModel) -> Action:
         assert self.target_point is not None
         self.approach_steps += 1
@@ -673,7 +678,7 @@ class FrontierNavigationPolicy(abc.ABC):
             self.reject_candidate(self.target_point)
             return self._select_goal(obs, world)
         if self._approach_steps_spent() > self.config.max_approach_steps:
-            if dist <= self.config.accept_distance and self.target_measured:
+            if self._close_enough_to_stop(dist):
                 # Giving up on a target the agent already stands beside only loses it (a path
                 # round a table past the chair it leads to ran the cap out 0.8 m from it).
                 return self._stop_at_target(obs, world, "target reached (approach cap, close to it)")
@@ -682,14 +687,14 @@ class FrontierNavigationPolicy(abc.ABC):
         if self.stall.update(obs.agent_position):
             self.stall.reset()
             self.path = None
-            if dist <= self.config.accept_distance and self.target_measured:
+            if self._close_enough_to_stop(dist):
                 return self._stop_at_target(obs, world, "target reached (stalled close to it)")
             self.queue.extend(self.controller_config.recovery_actions)
             return self.queue.popleft()
         if replan:
             self.path = self.planner.plan(obs.agent_position, goal, precise=self.precise_approach)
             if self.path is None:
-                if dist <= self.config.accept_distance and self.target_measured:
+                if self._close_enough_to_stop(dist):
                     return self._stop_at_target(obs, world, "target reached (unreachable surface)")
                 self.reject_candidate(self.target_point)
                 return self._select_goal(obs, world)
@@ -706,7 +711,7 @@ class FrontierNavigationPolicy(abc.ABC):
                 self.controller.set_path(path)
                 action = self.controller.act(obs.agent_position, obs.agent_yaw)
         if self.controller.arrived:
-            if dist <= self.config.accept_distance and self.target_measured:
+            if self._close_enough_to_stop(dist):
                 # The planner's path ends at the reachable point closest to the target.
                 return self._stop_at_target(obs, world, "target reached (path end)")
             # The path ends short of the target: face it and look again.

@@ -394,27 +394,35 @@ class NavGrid:
         out.ravel()[self._node_cells] = dist
         return out
 
-    def grid_distances_to(self, sources: ArrayLike, queries: ArrayLike) -> F64:
-        """(M,) grid geodesic distance (m) from each of ``queries`` (M, 3) to the nearest of
-        ``sources`` (N, 3), one multi-source Dijkstra for all queries (the graph is symmetric).
+    def grid_distance_field_to(self, sources: ArrayLike) -> F64:
+        """(nz, nx) grid geodesic distance (m) from every cell to the nearest of ``sources``
+        (N, 3), one multi-source Dijkstra (the graph is symmetric).
 
         Sources are snapped like :meth:`geodesic_distance`'s targets (none within
-        ``max_snap_distance``: dropped); a query off the navigable cells takes its nearest
+        ``max_snap_distance``: dropped); a cell off the navigable ones takes its nearest
         navigable cell's distance. ``inf`` where no source is reachable. Unlike
-        :meth:`geodesic_distance` this is the grid path length, never smoothed.
+        :meth:`geodesic_distance` this is the grid path length, never smoothed. Read it at world
+        points with :meth:`grid_values_at`.
         """
-        q = np.asarray(queries, dtype=np.float64).reshape(-1, 3)
-        out = np.full(len(q), np.inf)
+        out = np.full(self.shape, np.inf)
         nodes, _ = self._nodes_of(np.asarray(sources, dtype=np.float64).reshape(-1, 3))
-        if len(nodes) == 0 or len(q) == 0:
+        if len(nodes) == 0:
             return out
-        dist = np.asarray(dijkstra(self._graph, directed=True, indices=np.unique(nodes), min_only=True))
-        cells = self._clip_cells(self.world_to_cell(q))
-        near = self._nearest[:, cells[:, 0], cells[:, 1]]  # (2, M): nearest navigable cell
-        ids = self._node_ids[near[0], near[1]]
-        ok = ids >= 0
-        out[ok] = dist[ids[ok]]
-        return out
+        out.ravel()[self._node_cells] = dijkstra(
+            self._graph, directed=True, indices=np.unique(nodes), min_only=True
+        )
+        return np.asarray(out[self._nearest[0], self._nearest[1]])
+
+    def grid_values_at(self, field: ArrayLike, points: ArrayLike) -> F64:
+        """(M,) values of a (nz, nx) grid ``field`` at the cells of world points (M, 3), points
+        outside the grid clipped to its edge."""
+        cells = self._clip_cells(self.world_to_cell(points))
+        return np.asarray(np.asarray(field, dtype=np.float64)[cells[:, 0], cells[:, 1]])
+
+    def grid_distances_to(self, sources: ArrayLike, queries: ArrayLike) -> F64:
+        """(M,) grid geodesic distance (m) from each of ``queries`` (M, 3) to the nearest of
+        ``sources`` (N, 3): :meth:`grid_distance_field_to` read at the queries."""
+        return self.grid_values_at(self.grid_distance_field_to(sources), queries)
 
     def geodesic_distance(self, a: ArrayLike, b: ArrayLike) -> float:
         """Geodesic length (m) from ``a`` (3,) to the nearest of ``b`` (3,) or (N, 3).

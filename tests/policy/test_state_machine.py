@@ -577,23 +577,31 @@ class DetourPlanner(StraightLinePlanner):
         return np.vstack([p[None], self.route[k + 1 :]])
 
 
+def approach_seen_target(
+    planner: PlannerBackend, cfg: PolicyConfig, category: str, target: np.ndarray, steps: int
+) -> tuple[R2FPolicy, Kinematics, list[Action]]:
+    """R2F from the origin with ``target`` (3,) detected (measured) in every frame, until STOP, the
+    first rejected candidate or ``steps`` actions: the policy, the final kinematics, the actions."""
+    world = FakeWorld({0: np.array([0.0, 0.0, 8.0])})
+    policy = R2FPolicy(planner, cfg)
+    policy.reset(TargetQuery(category, (category,)))
+    world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=target, target_points=target[None])
+    kin = Kinematics()
+    return policy, kin, run(policy, world, kin, steps, until_rejected=True)
+
+
 @pytest.mark.parametrize("counts_progress", [False, True])
 def test_approach_cap_counts_only_steps_that_gained_no_path(counts_progress: bool) -> None:
     """A 30-step cap cannot cover an 11 m walk (44 forward steps and the turns); counting only
     the steps that did not shorten the planned path, the agent walks the detour and stops."""
     target = np.array([0.0, 0.5, -3.0])
-    world = FakeWorld({0: np.array([0.0, 0.0, 8.0])})
     cfg = PolicyConfig(
         initial_spin=False,
         max_approach_steps=30,
         approach_cap_counts_progress=counts_progress,
         approach_cap_from_measurement=False,
     )
-    policy = R2FPolicy(DetourPlanner(), cfg)
-    policy.reset(TargetQuery("sofa", ("sofa",)))
-    world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=target, target_points=target[None])
-    kin = Kinematics()
-    actions = run(policy, world, kin, 120, until_rejected=True)
+    policy, kin, actions = approach_seen_target(DetourPlanner(), cfg, "sofa", target, 120)
     if counts_progress:
         assert actions[-1] is Action.STOP and policy.trace.stop_reason.startswith("target reached")
         assert len(actions) > 50 and not policy.rejected
@@ -617,7 +625,6 @@ def test_approach_cap_beside_a_measured_target_stops_instead_of_rejecting(accept
     ``accept_distance`` that is a STOP there (a rejection would lose the target); beyond it, the
     candidate is rejected as before."""
     target = np.array([0.0, 0.5, -3.5])
-    world = FakeWorld({0: np.array([0.0, 0.0, 8.0])})
     cfg = PolicyConfig(
         initial_spin=False,
         max_approach_steps=12,
@@ -625,11 +632,7 @@ def test_approach_cap_beside_a_measured_target_stops_instead_of_rejecting(accept
         approach_cap_from_measurement=False,
         accept_distance=accept_distance,
     )
-    policy = R2FPolicy(CircuitPlanner(), cfg)
-    policy.reset(TargetQuery("chair", ("chair",)))
-    world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=target, target_points=target[None])
-    kin = Kinematics()
-    actions = run(policy, world, kin, 60, until_rejected=True)
+    policy, kin, actions = approach_seen_target(CircuitPlanner(), cfg, "chair", target, 60)
     gap = float(np.linalg.norm((kin.position - target)[[0, 2]]))
     assert len(actions) == cfg.max_approach_steps + 1 and 0.9 < gap <= 1.5
     if accept_distance >= gap:
