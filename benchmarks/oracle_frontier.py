@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -122,38 +123,53 @@ class OracleRunnerFactory:
         return OracleEpisodeRunner(EpisodeRunnerFactory(self.config)())
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--episodes", required=True)
-    ap.add_argument("--out", required=True)
-    ap.add_argument("--workers", type=int, default=1)
-    ap.add_argument("--limit", type=int, default=None)
-    ap.add_argument("--max-steps", type=int, default=None, help="run.max_steps (default 500)")
-    ap.add_argument("--planning", default=None, help="agent.planning (default navmesh)")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override")
-    args = ap.parse_args()
-    logging.basicConfig(level=logging.WARNING)
+def _positive(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def run(args: argparse.Namespace) -> None:
+    """Evaluate the oracle on ``args.episodes`` into ``args.out`` (see the module docstring)."""
     cfg = experiment_config(
         None, None, args.set, episodes=args.episodes, policy=POLICY_NAME,
         max_steps=args.max_steps, planning=args.planning,
     )  # fmt: skip
     episodes = load_episodes(args.episodes)
     if any(e.instruction_text for e in episodes):
-        raise SystemExit("error: oracle-frontier is for ObjectNav episodes")
+        raise ValueError(f"{args.episodes}: oracle-frontier is for ObjectNav episodes, not VLN")
     episodes = episodes[: args.limit] if args.limit else episodes
-    factory = OracleRunnerFactory(cfg)
     EpisodeRunnerFactory(cfg).check()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     save_config(cfg, out / "config.yaml")
     run_evaluation(
         episodes,
-        PerProcess(factory),
+        PerProcess(OracleRunnerFactory(cfg)),
         out,
         workers=args.workers,
         policy=POLICY_NAME,
         encoder=cfg.agent.encoder.name,
     )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--episodes", required=True)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--workers", type=_positive, default=1)
+    ap.add_argument("--limit", type=_positive, default=None)
+    ap.add_argument("--max-steps", type=_positive, default=None, help="run.max_steps (default 500)")
+    ap.add_argument("--planning", default=None, help="agent.planning (default navmesh)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override")
+    args = ap.parse_args()
+    logging.basicConfig(level=logging.WARNING)
+    try:
+        run(args)
+    except (ValueError, OSError) as e:  # bad episodes file, override, output folder: one line
+        print(f"error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
 
 
 if __name__ == "__main__":

@@ -46,3 +46,27 @@ def test_oracle_without_ground_truth_fails_clearly_and_is_registered() -> None:
     policy.reset()
     with pytest.raises(RuntimeError, match="ground truth"):
         policy.choose_goal(None, None, [_candidate(1, 1.0, 1.0, np.zeros(3))])  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--episodes", "/no/such/episodes.json.gz"], "cannot read file"),
+        (["--episodes", "x.json.gz", "--workers", "0"], "must be >= 1"),
+    ],
+)
+def test_bad_input_is_one_error_line_and_exit_2(
+    argv: list[str],
+    message: str,
+    tmp_path: object,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from benchmarks import oracle_frontier
+
+    monkeypatch.setattr("sys.argv", ["oracle_frontier", *argv, "--out", str(tmp_path)])
+    with pytest.raises(SystemExit) as exit_info:
+        oracle_frontier.main()
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert message in err[-1] and "Traceback" not in "\n".join(err)
