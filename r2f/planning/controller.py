@@ -91,6 +91,7 @@ class WaypointController:
         self._wps = np.zeros((0, 2))
         self._prev: NDArray[np.float64] | None = None
         self._arrived = False
+        self._goal_radius = self.config.goal_radius
 
     def reset(self) -> None:
         """Forget the path (``arrived`` is False, :meth:`act` returns STOP)."""
@@ -98,18 +99,25 @@ class WaypointController:
         self._prev = None
         self._arrived = False
 
-    def set_path(self, waypoints: ArrayLike) -> None:
-        """Follow ``waypoints`` (N, 3) world XYZ or (N, 2) XZ, N >= 1; the last is the goal."""
+    def set_path(self, waypoints: ArrayLike, goal_radius: float | None = None) -> None:
+        """Follow ``waypoints`` (N, 3) world XYZ or (N, 2) XZ, N >= 1; the last is the goal.
+
+        ``goal_radius`` (m) replaces the configured ``goal_radius`` for this path (None keeps it).
+        """
         wps = _xz_rows(waypoints)
         if len(wps) == 0:
             raise ValueError("set_path needs at least one waypoint")
+        radius = self.config.goal_radius if goal_radius is None else float(goal_radius)
+        if not 0.0 <= radius < math.inf:
+            raise ValueError(f"set_path: goal_radius must be a finite number >= 0, got {goal_radius}")
+        self._goal_radius = radius
         self._wps = wps
         self._prev = wps[0].copy()
         self._arrived = False
 
     @property
     def arrived(self) -> bool:
-        """True once the agent got within ``goal_radius`` of the final waypoint."""
+        """True once the agent got within the path's goal radius of the final waypoint."""
         return self._arrived
 
     @property
@@ -169,7 +177,7 @@ class WaypointController:
         self._advance(pos)
         goal = self._wps[-1]
         dgoal = float(np.hypot(*(goal - pos)))
-        if dgoal <= cfg.goal_radius:
+        if dgoal <= self._goal_radius:
             self._arrived = True
             return Action.STOP
         target = self.carrot(pos)

@@ -654,6 +654,11 @@ class FrontierNavigationPolicy(abc.ABC):
             return self.at_target(obs, world, leg.reason + ", after the last leg")
         return action
 
+    def _approach_goal_radius(self) -> float | None:
+        """The controller's arrival radius for the approach path: ``precise_goal_radius`` on the
+        margin-free last bit (None there, and on the margin-keeping path: the controller's own)."""
+        return self.config.precise_goal_radius if self.precise_approach else None
+
     def _close_enough_to_stop(self, dist: float) -> bool:
         """Whether an approach that cannot get nearer (stalled, unplannable, path ended, capped)
         STOPs here: the target is measured and ``dist`` (m) is within ``accept_distance``."""
@@ -698,7 +703,7 @@ class FrontierNavigationPolicy(abc.ABC):
                     return self._stop_at_target(obs, world, "target reached (unreachable surface)")
                 self.reject_candidate(self.target_point)
                 return self._select_goal(obs, world)
-            self.controller.set_path(self.path)
+            self.controller.set_path(self.path, self._approach_goal_radius())
             length = planar_path_length(self.path)
             self._path_lengths = (length if self._path_lengths is None else self._path_lengths[0], length)
         action = self.controller.act(obs.agent_position, obs.agent_yaw)
@@ -708,7 +713,7 @@ class FrontierNavigationPolicy(abc.ABC):
             path = self.planner.plan(obs.agent_position, goal, precise=True)
             if path is not None and len(path) > 1:
                 self.path = path
-                self.controller.set_path(path)
+                self.controller.set_path(path, self._approach_goal_radius())
                 action = self.controller.act(obs.agent_position, obs.agent_yaw)
         if self.controller.arrived:
             if self._close_enough_to_stop(dist):

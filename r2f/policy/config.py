@@ -102,6 +102,12 @@ class PolicyConfig:
     """When the approach path ends (at the reachable point closest to the target) farther than
     ``stop_distance`` from a measured target point, STOP anyway within this distance (wall-mounted
     or furniture-surrounded targets cannot be reached closer); farther, reject it and explore."""
+    precise_goal_radius: float | None = None
+    """Arrival radius (m) on the margin-free last bit of an approach (the path to the reachable
+    point nearest the target, planned once the margin-keeping path has ended); None: the
+    controller's ``goal_radius`` (0.25 m), so the agent may STOP up to that far short of the
+    point nearest the object. 0: walk on while a forward step still gets nearer the path's end
+    (the controller's overshoot guard), as close as the body and the action space allow."""
     frontier_validity: FrontierValidityConfig = field(default_factory=FrontierValidityConfig)
     """Which frontier regions are goals: no mapped obstacle between a region and its floor
     projection (:mod:`r2f.world.frontier_validity`)."""
@@ -209,6 +215,9 @@ class PolicyConfig:
             value = getattr(self, name)
             if not 0.0 <= value < float("inf"):
                 raise ValueError(f"PolicyConfig.{name} must be a finite number >= 0, got {value}")
+        radius = self.precise_goal_radius
+        if radius is not None and not 0.0 <= radius < float("inf"):
+            raise ValueError(f"PolicyConfig.precise_goal_radius must be None or >= 0 m, got {radius}")
         if self.evidence_margin is not None and not 0.0 <= self.evidence_margin < float("inf"):
             raise ValueError(f"PolicyConfig.evidence_margin must be None or >= 0, got {self.evidence_margin}")
         for name in (

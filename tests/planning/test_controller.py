@@ -118,6 +118,33 @@ def test_overshoot_guard_with_small_goal_radius() -> None:
     assert abs(agent.pos[2] + 0.5) < 1e-9  # two steps: 0.1 m short beats 0.15 m past
 
 
+def test_per_path_goal_radius_replaces_the_configured_one() -> None:
+    cfg = ControllerConfig()  # goal_radius 0.25
+    ctl = WaypointController(cfg)
+    ctl.set_path(np.array([[0.0, -0.7]]))
+    agent = KinematicAgent((0.0, 0.0, 0.0), 0.0, cfg)
+    for _ in range(10):
+        a = ctl.act(agent.pos, agent.yaw)
+        if ctl.arrived:
+            break
+        agent.apply(a)
+    assert abs(agent.pos[2] + 0.5) < 1e-9  # 0.2 m short is within 0.25: arrived
+    ctl.set_path(np.array([[0.0, -0.7]]), goal_radius=0.0)
+    assert not ctl.arrived
+    for _ in range(10):
+        a = ctl.act(agent.pos, agent.yaw)
+        if ctl.arrived:
+            break
+        agent.apply(a)
+    assert ctl.arrived
+    assert abs(agent.pos[2] + 0.75) < 1e-9  # the overshoot guard: 0.05 m past beats 0.2 m short
+    ctl.set_path(np.array([[0.0, -0.7]]))  # the next path without one: the configured radius again
+    assert ctl.act(agent.pos, agent.yaw) == Action.STOP and ctl.arrived
+    for bad in (-0.1, math.nan, math.inf):
+        with pytest.raises(ValueError, match="goal_radius"):
+            ctl.set_path(np.array([[0.0, -0.7]]), goal_radius=bad)
+
+
 def brute_turns(yaw: float, target_yaw: float, step: float) -> tuple[int, int]:
     """(signed count, residual) minimising |residual| then |count|, by enumeration."""
     best = None

@@ -22,6 +22,8 @@ from r2f.policy.vln import VLNConfig
         ("distance_weight", -0.01),
         ("hidden_centre_min_shift", -0.25),
         ("evidence_margin", -0.05),
+        ("precise_goal_radius", -0.1),
+        ("precise_goal_radius", math.nan),
         ("max_approach_steps", 0),
         ("replan_every", 0),
         ("max_planning_candidates", 0),
