@@ -120,6 +120,18 @@ class PolicyTrace:
     because their frontier vanished on the way (then the next goal is chosen afresh)."""
 
 
+def bend_turns(path: NDArray[np.float64], turn_angle_deg: float) -> int:
+    """Turns of ``turn_angle_deg`` a path (N, 3) takes at its bends (heading changes between
+    consecutive segments, each rounded to whole turns)."""
+    seg = np.diff(np.asarray(path, dtype=np.float64)[:, [0, 2]], axis=0)
+    seg = seg[np.hypot(seg[:, 0], seg[:, 1]) > 1e-9]
+    if len(seg) < 2:
+        return 0
+    heading = np.arctan2(seg[:, 1], seg[:, 0])
+    change = np.abs((np.diff(heading) + np.pi) % (2.0 * np.pi) - np.pi)
+    return int(np.round(change / math.radians(turn_angle_deg)).sum())
+
+
 @dataclass
 class FinalLeg:
     """A last leg under way (:class:`r2f.policy.config.FinalLegConfig`): the STOP it postpones."""
@@ -607,11 +619,22 @@ class FrontierNavigationPolicy(abc.ABC):
             if path is not None:
                 step = self.controller_config.forward_step
                 budget = math.ceil(planar_path_length(path) / step) + self.config.final_leg.extra_steps
+                turns: list[Action] = []
+                if self.config.final_leg.rule == "worst-case" and len(path) > 1:
+                    # A leg round a bed's corner starts by turning away from the bed and turns at
+                    # each bend: the initial turn is queued (turning in place is not a stall) and
+                    # the bends are budgeted.
+                    cc = self.controller_config
+                    turns = turn_actions_towards(obs.agent_yaw, path[1] - obs.agent_position, cc)
+                    budget += bend_turns(path, cc.turn_angle_deg)
                 self._final_leg = FinalLeg(reason=reason, budget=budget)
                 self.path = path
-                self.controller.set_path(path)
+                self.controller.set_path(path, self.config.precise_goal_radius)
                 self.stall.reset()
                 log.debug("final leg of %d steps: %s", budget, reason)
+                if turns:
+                    self.queue.extend(turns[1:])
+                    return turns[0]
                 return self._follow_final_leg(obs, world)
         return self.at_target(obs, world, reason)
 
@@ -623,6 +646,8 @@ class FrontierNavigationPolicy(abc.ABC):
         """The last leg's path (N, 3), or None when the agent is close enough to the object's grown
         centre, no reachable point is enough nearer it, or the leg would leave the detected part."""
         cfg = self.config.final_leg
+        if cfg.rule == "worst-case":
+            return self._worst_case_leg_path(obs)
         grown = self.target.hidden_footprint_centre if cfg.behind_only else self.target.footprint_centre
         centre = grown(world.occupied_at, world.floor_y)
         if centre is None or self.target_point is None:
@@ -641,6 +666,46 @@ class FrontierNavigationPolicy(abc.ABC):
         if planar_path_length(np.vstack([obs.agent_position[None], path])) > cfg.max_path:
             return None
         return path
+
+    def _worst_case_leg_path(self, obs: Observation) -> NDArray[np.float64] | None:
+        """The ``worst-case`` last leg's path (N, 3) (:attr:`FinalLegConfig.rule`), or None when the
+        agent's larger distance to the visible and the deep centre is within ``distance`` already,
+        or no reachable point within ``max_path`` lowers it by ``min_gain``."""
+        cfg = self.config.final_leg
+        deep = self.target.deep_centre()
+        if deep is None or self.target_point is None:
+            return None
+        ends = np.stack([self.target_point, deep])[:, [0, 2]]
+
+        def worst(points_xz: NDArray[np.float64]) -> NDArray[np.float64]:
+            return np.asarray(np.linalg.norm(points_xz[:, None, :] - ends[None], axis=2).max(axis=1))
+
+        here = float(worst(obs.agent_position[None, [0, 2]])[0])
+        if here <= cfg.distance:
+            return None
+        mid = ends.mean(axis=0)
+        radii = np.arange(cfg.ring_step, self.config.accept_distance + 1e-9, cfg.ring_step)
+        angles = np.linspace(0.0, 2.0 * np.pi, cfg.stand_points_per_ring, endpoint=False)
+        unit = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+        ring = mid + (radii[:, None, None] * unit[None]).reshape(-1, 2)
+        floor_y = float(obs.agent_position[1])
+        projected = [self.planner.project(np.array([x, floor_y, z])) for x, z in ring]
+        stands = np.unique(np.round(np.array([p for p in projected if p is not None]), 3), axis=0)
+        if len(stands) == 0:
+            return None
+        risk = worst(stands[:, [0, 2]])
+        order = [int(i) for i in np.argsort(risk, kind="stable") if risk[i] <= here - cfg.min_gain]
+        # Margin-keeping paths first: a stand the body only just fits (a gap between a bed and a
+        # wall) is navigable on the grid, but the discrete moves bump along it.
+        for precise in (False, True):
+            for i in order[: self.config.max_planning_candidates]:
+                path = self.planner.plan(obs.agent_position, stands[i], precise=precise)
+                if path is None or len(path) == 0:
+                    continue
+                length = planar_path_length(np.vstack([obs.agent_position[None], path]))
+                if float(worst(path[-1:, [0, 2]])[0]) <= here - cfg.min_gain and length <= cfg.max_path:
+                    return path
+        return None
 
     def _follow_final_leg(self, obs: Observation, world: WorldModel) -> Action:
         """One step of the last leg; STOP (:meth:`at_target`) at its end, on a stall or past its budget."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 from r2f.world.frontier_validity import FrontierValidityConfig
 from r2f.world.room_prior import RoomPriorConfig
@@ -26,7 +27,7 @@ class FinalLegConfig:
     """
 
     enabled: bool = False
-    """Take the last leg when it helps (see the class docstring). Off (benchmarks/RESULTS.md,
+    """Take the last leg when it helps (see the class docstring and ``rule``). Off (benchmarks/RESULTS.md,
     session 7). Growing every joined cell (``behind_only`` False), whole tuning split: SR -0.7
     points [-3.0, +1.1], SPL -1.1 [-2.4, +0.0] (3 too-far stops fixed, 4 made): in 22 of 30 legs
     the visible centre was already within 0.3 m of the true one, and the growth joined
@@ -35,6 +36,21 @@ class FinalLegConfig:
     +0.2]; fresh episodes in the same houses (``dev_val``, never tuned on): SR +0.0 [-1.1, +1.1],
     SPL -0.6 [-1.4, +0.1], 1 of 7 too-far stops fixed: at beds seen by their foot the map holds
     too little of the far half for the growth to reach the centre."""
+    rule: Literal["grown-centre", "worst-case"] = "grown-centre"
+    """Where the leg ends. ``grown-centre``: the reachable point nearest the own map's grown
+    centre of the object (``behind_only``), when the agent stands farther than ``distance`` from
+    it. ``worst-case``: how deep the object runs behind its visible face is unknown, so its centre
+    lies somewhere between the visible centre and the centre of a deep object of its category
+    (:meth:`r2f.world.target.TargetEstimate.deep_centre`); the leg ends at the reachable point
+    whose larger distance to those two is least (beside a bed's long side rather than off its
+    foot, where a long bed's centre is out of reach), when the agent's own larger distance
+    exceeds ``distance``. Points tried: projections onto the floor of ``stand_points_per_ring``
+    points on rings round the middle of the two centres, every ``ring_step`` out to
+    ``accept_distance``."""
+    stand_points_per_ring: int = 16
+    """``worst-case``: points tried per ring (evenly spaced angles)."""
+    ring_step: float = 0.3
+    """``worst-case``: spacing (m) of the rings of points tried."""
     behind_only: bool = True
     """Grow the object only behind what the camera saw
     (:meth:`r2f.world.target.TargetEstimate.hidden_footprint_centre`). False: every occupied
@@ -58,6 +74,13 @@ class FinalLegConfig:
                 raise ValueError(f"FinalLegConfig.{name} must be >= 0 m, got {value}")
         if self.extra_steps < 0:
             raise ValueError(f"FinalLegConfig.extra_steps must be >= 0, got {self.extra_steps}")
+        if self.rule not in ("grown-centre", "worst-case"):
+            raise ValueError(f"FinalLegConfig.rule must be grown-centre or worst-case, got {self.rule!r}")
+        if self.stand_points_per_ring < 1:
+            n = self.stand_points_per_ring
+            raise ValueError(f"FinalLegConfig.stand_points_per_ring must be >= 1, got {n}")
+        if not 0.0 < self.ring_step < float("inf"):
+            raise ValueError(f"FinalLegConfig.ring_step must be a finite length > 0 m, got {self.ring_step}")
 
 
 @dataclass

@@ -47,12 +47,17 @@ class FootprintPrior:
         long_low: a low percentile of the longer side (the table's: 10th): a visible face narrower
             than this is taken for a short side, so the long side is hidden behind it.
         count: objects the statistics come from.
+        long_high: a high percentile of the longer side (the table's: 90th); None (tables made
+            before it): ``long_median``.
+        short_high: a high percentile of the shorter side (90th); None: ``short_median``.
     """
 
     long_median: float
     short_median: float
     long_low: float
     count: int
+    long_high: float | None = None
+    short_high: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("long_median", "short_median", "long_low"):
@@ -65,12 +70,18 @@ class FootprintPrior:
             )
         if self.count < 1:
             raise ValueError(f"FootprintPrior.count must be >= 1, got {self.count}")
+        for name, median in (("long_high", self.long_median), ("short_high", self.short_median)):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v >= median):
+                raise ValueError(f"FootprintPrior.{name} must be None or a length >= its median, got {v}")
 
-    def depth_behind(self, visible_width: float) -> float:
-        """The object's expected extent (m) along the view, given the width (m) of its visible face:
-        the long side when the face is narrower than nearly every long side (``long_low``), else
-        the short side."""
-        return self.long_median if visible_width < self.long_low else self.short_median
+    def depth_behind(self, visible_width: float, high: bool = False) -> float:
+        """The object's extent (m) along the view, given the width (m) of its visible face: the long
+        side when the face is narrower than nearly every long side (``long_low``), else the short
+        side; its median, or with ``high`` its high percentile (a deep one of the category)."""
+        if visible_width < self.long_low:
+            return self.long_high if high and self.long_high is not None else self.long_median
+        return self.short_high if high and self.short_high is not None else self.short_median
 
 
 class FootprintPriors:
@@ -108,6 +119,8 @@ class FootprintPriors:
                     "short_median": round(v.short_median, 3),
                     "long_low": round(v.long_low, 3),
                     "count": v.count,
+                    **({} if v.long_high is None else {"long_high": round(v.long_high, 3)}),
+                    **({} if v.short_high is None else {"short_high": round(v.short_high, 3)}),
                 }
                 for k, v in sorted(self._table.items())
             },
@@ -124,6 +137,7 @@ class FootprintPriors:
                 table[str(name)] = FootprintPrior(
                     float(entry["long_median"]), float(entry["short_median"]),
                     float(entry["long_low"]), int(entry["count"]),
+                    _optional_length(entry, "long_high"), _optional_length(entry, "short_high"),
                 )  # fmt: skip
             except (KeyError, TypeError, ValueError) as e:
                 raise ValueError(f"{where}: bad entry {name!r}: {e}") from e
@@ -135,12 +149,19 @@ class FootprintPriors:
         return cls.from_json(read_table(path, "footprint prior table"), str(Path(path)))
 
 
+def _optional_length(entry: Mapping[str, Any], key: str) -> float | None:
+    """``entry[key]`` as a float, None when absent (tables made before the field)."""
+    return None if entry.get(key) is None else float(entry[key])
+
+
 def default_footprint_priors() -> FootprintPriors:
     """The table shipped with the package (measured on the tuning houses, see module docstring)."""
     return FootprintPriors.from_json(*packaged_table(DEFAULT_TABLE))
 
 
-def summarise_footprints(sides: NDArray[np.float64], low_percentile: float = 10.0) -> FootprintPrior:
+def summarise_footprints(
+    sides: NDArray[np.float64], low_percentile: float = 10.0, high_percentile: float = 90.0
+) -> FootprintPrior:
     """The prior of objects with floor-plane box sides ``sides`` (N >= 1, 2), any order per row."""
     s = np.asarray(sides, dtype=np.float64).reshape(-1, 2)
     if len(s) == 0:
@@ -151,4 +172,6 @@ def summarise_footprints(sides: NDArray[np.float64], low_percentile: float = 10.
         float(np.median(short_side)),
         float(np.percentile(long_side, low_percentile)),
         len(s),
+        max(float(np.percentile(long_side, high_percentile)), float(np.median(long_side))),
+        max(float(np.percentile(short_side, high_percentile)), float(np.median(short_side))),
     )

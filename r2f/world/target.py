@@ -302,6 +302,25 @@ class TargetEstimate:
             return None
         return self._extent_centre(self.blob, self.anchor, occupied_at, floor_y)
 
+    def deep_centre(self) -> NDArray[np.float64] | None:
+        """The centre (3,) of the measured target were it as deep as a deep one of its category
+        (:meth:`FootprintPrior.depth_behind` with ``high``, the table's 90th percentile) behind its
+        visible face: with the visible centre (:attr:`point`), the range where the true centre
+        lies along the view. Without a category prior, :attr:`hidden_centre`; the visible centre
+        when nothing is hidden; None without a measured blob."""
+        if not self.measured or self.blob is None or self.camera is None or self.point is None:
+            return None
+        cfg = self.config
+        deep: NDArray[np.float64] | None
+        if cfg.category_footprint_prior and self.footprint_prior is not None:
+            prior = self.footprint_prior
+            deep = _centre_behind(
+                self.blob, self.camera, cfg.extent_percentile, lambda width: prior.depth_behind(width, True)
+            )
+        else:
+            deep = self.hidden_centre
+        return self.point.copy() if deep is None else deep
+
     def hidden_footprint_centre(self, occupied_at: OccupiedAt, floor_y: float) -> NDArray[np.float64] | None:
         """The centre (3,) of the measured target's extent grown only *behind* what the camera saw:
         in the floor frame of the last view (``along`` from the camera toward the blob, ``across``
