@@ -9,9 +9,11 @@ import numpy as np
 import pytest
 
 from r2f.language.query import TargetQuery
+from r2f.policy.base import bend_turns
 from r2f.policy.config import FinalLegConfig, PolicyConfig
 from r2f.policy.r2f_policy import R2FPolicy
 from r2f.types import Action
+from r2f.world.target import TargetConfig
 from tests.policy.test_state_machine import FakeDetection, FakeWorld, Kinematics, StraightLinePlanner, run
 
 SOFA_LO, SOFA_HI, BODY = np.array([-0.5, -4.8]), np.array([0.5, -2.0]), 0.2
@@ -112,10 +114,75 @@ def test_no_last_leg_without_a_map_footprint_beyond_the_detected_part() -> None:
     assert actions[-1] is Action.STOP and "last leg" not in policy.trace.stop_reason
 
 
-@pytest.mark.parametrize("field", ["distance", "min_gain", "max_path", "extra_steps"])
-def test_negative_final_leg_settings_are_refused(field: str) -> None:
+def worst_case_stop(**leg: Any) -> tuple[np.ndarray, R2FPolicy]:
+    """Stop at the sofa with the ``worst-case`` leg (the map plays no part) and the category prior."""
+    config = PolicyConfig(
+        initial_spin=False,
+        final_leg=FinalLegConfig(enabled=True, rule="worst-case", **leg),
+        target=TargetConfig(category_footprint_prior=True),
+    )
+    policy = R2FPolicy(SofaPlanner(), config)
+    policy.reset(TargetQuery("sofa", ("sofa",)))
+    world = sofa_world()
+    world.occupied_at = lambda p: np.zeros(len(np.asarray(p).reshape(-1, 3)), bool)  # type: ignore[attr-defined]
+    kin = Kinematics()
+    actions = run(policy, world, kin, 120)
+    assert actions[-1] is Action.STOP and policy.trace.stop_reason.startswith("target reached")
+    return kin.position, policy
+
+
+def test_worst_case_leg_stands_beside_a_long_sofa_seen_end_on() -> None:
+    """Only the near end is seen and the map holds nothing more: the sofa's centre lies between
+    the visible centre (its end) and a deep sofa's centre (the 90th percentile length behind
+    it). Where the approach stops, 0.5 m off its end, the larger of the two distances is 1.85 m;
+    beside the sofa, under 1.1 m."""
+    position, policy = worst_case_stop()
+    assert policy.trace.stop_reason.endswith("after the last leg")
+    deep = policy.target.deep_centre()
+    prior = policy.target.footprint_prior
+    assert deep is not None and prior is not None and prior.long_high is not None
+    assert deep[2] == pytest.approx(-2.0 - prior.long_high / 2.0, abs=0.05)
+    worst = max(planar(position, policy.target_point), planar(position, deep))  # type: ignore[arg-type]
+    assert worst <= 1.1
+    assert abs(position[0]) > 0.5  # beside the sofa, not off its end
+    assert planar(position, SOFA_CENTRE) <= 1.2
+
+
+@pytest.mark.parametrize(
+    ("leg", "why"),
+    [
+        ({"distance": 1.9}, "the larger distance where it stops (1.85 m) is within distance"),
+        ({"min_gain": 1.0}, "no stand lowers it by a metre"),
+        ({"max_path": 0.5}, "every stand beside the sofa is farther than 0.5 m"),
+    ],
+)
+def test_no_worst_case_leg_when_it_does_not_help(leg: dict[str, float], why: str) -> None:
+    position, policy = worst_case_stop(**leg)
+    assert "last leg" not in policy.trace.stop_reason, why
+    assert planar(position, SOFA_CENTRE) > 1.5, why
+
+
+def test_bend_turns_counts_the_turns_at_a_paths_corners() -> None:
+    square = np.array(
+        [[0.0, 0.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, -1.0], [1.0, 0.0, -1.0], [1.0, 0.0, 0.0]]
+    )
+    assert bend_turns(square, 15.0) == 12  # two right angles (the repeated point is no bend)
+    assert bend_turns(square, 30.0) == 6
+    assert bend_turns(square[:2], 15.0) == 0 and bend_turns(square[:1], 15.0) == 0
+    back = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 0.0, 0.0]])
+    assert bend_turns(back, 15.0) == 12  # turning round
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("distance", -1), ("min_gain", -1), ("max_path", -1), ("extra_steps", -1),
+        ("rule", "nearest"), ("stand_points_per_ring", 0), ("ring_step", 0.0),
+    ],
+)  # fmt: skip
+def test_bad_final_leg_settings_are_refused(field: str, value: object) -> None:
     with pytest.raises(ValueError, match=f"FinalLegConfig.{field}"):
-        FinalLegConfig(**{field: -1})
+        FinalLegConfig(**{field: value})  # type: ignore[arg-type]
 
 
 def test_behind_only_growth_ignores_furniture_beside_the_object() -> None:

@@ -41,6 +41,8 @@ def test_summary_matches_numpy_and_ignores_side_order() -> None:
     assert prior.long_median == pytest.approx(np.median(long_side))
     assert prior.short_median == pytest.approx(np.median(short_side))
     assert prior.long_low == pytest.approx(np.percentile(long_side, 10.0))
+    assert prior.long_high == pytest.approx(np.percentile(long_side, 90.0))
+    assert prior.short_high == pytest.approx(np.percentile(short_side, 90.0))
     assert prior.count == 300
     assert summarise_footprints(sides[:, ::-1]) == prior
     with pytest.raises(ValueError, match="no objects"):
@@ -55,6 +57,8 @@ def test_summary_matches_numpy_and_ignores_side_order() -> None:
         ({"long_low": 0.0}, "long_low"),
         ({"short_median": 3.0}, "short_median 3.0 > long_median"),
         ({"count": 0}, "count"),
+        ({"long_high": 1.9}, "long_high"),
+        ({"short_high": float("inf")}, "short_high"),
     ],
 )
 def test_bad_prior_is_refused_naming_the_field(kwargs: dict[str, float], field: str) -> None:
@@ -67,6 +71,39 @@ def test_depth_behind_a_face_is_the_other_side() -> None:
     assert BED.depth_behind(1.3) == 2.08  # a single bed's foot: its length is hidden
     assert BED.depth_behind(2.05) == 1.25  # its side: its width is hidden
     assert SOFA.depth_behind(0.95) == 2.15  # a sofa's arm
+    # A table made before the high percentiles: the median stands in for them.
+    assert BED.depth_behind(1.3, high=True) == 2.08 and BED.depth_behind(2.05, high=True) == 1.25
+    deep = FootprintPrior(2.08, 1.25, 1.86, 200, long_high=2.42, short_high=1.79)
+    assert deep.depth_behind(1.3, high=True) == 2.42 and deep.depth_behind(2.05, high=True) == 1.79
+    assert deep.depth_behind(1.3) == 2.08
+
+
+def test_deep_centre_spans_the_hidden_depth_a_deep_bed_would_have() -> None:
+    """A bed seen by its foot (a 1.25 m face at z = 0, the camera along -z): the expected centre
+    lies half the median length's hidden part behind the face, the deep one half the 90th
+    percentile's; without a category prior the square prior's centre stands in, and an estimate
+    without a measured blob has none."""
+    from tests.policy.test_state_machine import FakeDetection
+
+    deep_bed = FootprintPrior(2.08, 1.25, 1.86, 200, long_high=2.42, short_high=1.79)
+    pts = face_points(-0.62, 0.62, z=0.0)
+    det = FakeDetection(
+        score=0.9, fired=True, hit=True, point=pts[100], target_points=pts, camera_position=CAMERA
+    )
+    est = TargetEstimate(TargetConfig(category_footprint_prior=True))
+    est.footprint_prior = deep_bed
+    assert est.deep_centre() is None  # no candidate yet
+    est.begin(pts[100], measured=True)
+    est.refine(det)  # type: ignore[arg-type]
+    deep, expected = est.deep_centre(), est.hidden_centre
+    assert deep is not None and expected is not None
+    assert deep[0] == pytest.approx(0.0, abs=1e-9) and expected[2] == pytest.approx(-1.04, abs=0.02)
+    assert deep[2] == pytest.approx(-1.21, abs=0.02)  # 2.42 / 2 behind the face
+    square = TargetEstimate(TargetConfig(category_footprint_prior=False))
+    square.begin(pts[100], measured=True)
+    square.refine(det)  # type: ignore[arg-type]
+    assert square.hidden_centre is not None
+    assert np.allclose(square.deep_centre(), square.hidden_centre)  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize(
@@ -137,6 +174,7 @@ def test_shipped_table_has_the_objectnav_categories() -> None:
     bed, chair = table.get("bed"), table.get("chair")
     assert bed is not None and chair is not None
     assert 1.8 < bed.long_median < 2.4 and bed.short_median < bed.long_median
+    assert bed.long_high is not None and bed.long_median < bed.long_high < 2.6
     assert chair.long_median < 0.8
     assert table.first_of(["nothing like it", "BED "]) == bed
     assert table.first_of(["nothing like it"]) is None
@@ -149,6 +187,9 @@ def test_table_round_trip_and_bad_files(tmp_path: Path) -> None:
     path.write_text(json.dumps(table.to_json()))
     back = FootprintPriors.load(path)
     assert back.get("bed") == BED and back.get("SOFA") == SOFA and back.source == "test"
+    deep = FootprintPrior(2.08, 1.25, 1.86, 200, long_high=2.42, short_high=1.79)
+    path.write_text(json.dumps(FootprintPriors({"bed": deep}).to_json()))
+    assert FootprintPriors.load(path).get("bed") == deep
     path.write_text("{not json")
     with pytest.raises(ValueError, match="cannot read footprint prior table"):
         FootprintPriors.load(path)
@@ -189,6 +230,7 @@ def test_build_script_summarises_the_houses_objects(tmp_path: Path) -> None:
         assert got.count == want.count
         assert got.long_median == pytest.approx(want.long_median, abs=5e-4)
         assert got.short_median == pytest.approx(want.short_median, abs=5e-4)
+        assert got.long_high == pytest.approx(want.long_high, abs=5e-4)
 
 
 def test_policy_gives_the_estimate_the_query_categorys_prior() -> None:
