@@ -151,6 +151,12 @@ def _ours() -> ExperimentConfig:
     # detour to it is short; success counts from the centre (benchmarks/RESULTS.md, session 8).
     a.state_machine.approach_hidden_centre = True
     a.state_machine.target = dataclasses.replace(a.state_machine.target, category_footprint_prior=True)
+    # Before STOP at a large object whose centre may lie out of reach (a long bed seen by its
+    # foot), a last leg to where the centre is within reach however deep the object runs behind
+    # what was seen (benchmarks/RESULTS.md, session 11).
+    a.state_machine.final_leg = dataclasses.replace(
+        a.state_machine.final_leg, enabled=True, rule="worst-case", distance=1.4
+    )
     # Without a glimpse, R2F takes the nearest frontier whose rays landed in a room that usually
     # holds the target (r2f/data/room_priors.json, counted on the tuning houses), before the
     # nearest frontier (benchmarks/RESULTS.md, session 9).
