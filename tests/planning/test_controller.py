@@ -104,16 +104,21 @@ def test_turns_toward_target_within_tolerance() -> None:
     assert a == Action.MOVE_FORWARD
 
 
+def follow(ctl: WaypointController, agent: KinematicAgent, steps: int = 10) -> None:
+    """Apply the controller's actions to ``agent`` until it has arrived (or ``steps`` actions)."""
+    for _ in range(steps):
+        a = ctl.act(agent.pos, agent.yaw)
+        if ctl.arrived:
+            return
+        agent.apply(a)
+
+
 def test_overshoot_guard_with_small_goal_radius() -> None:
     cfg = ControllerConfig(goal_radius=0.01)
     ctl = WaypointController(cfg)
     ctl.set_path(np.array([[0.0, -0.6]]))
     agent = KinematicAgent((0.0, 0.0, 0.0), 0.0, cfg)
-    for _ in range(10):
-        a = ctl.act(agent.pos, agent.yaw)
-        if ctl.arrived:
-            break
-        agent.apply(a)
+    follow(ctl, agent)
     assert ctl.arrived
     assert abs(agent.pos[2] + 0.5) < 1e-9  # two steps: 0.1 m short beats 0.15 m past
 
@@ -123,19 +128,11 @@ def test_per_path_goal_radius_replaces_the_configured_one() -> None:
     ctl = WaypointController(cfg)
     ctl.set_path(np.array([[0.0, -0.7]]))
     agent = KinematicAgent((0.0, 0.0, 0.0), 0.0, cfg)
-    for _ in range(10):
-        a = ctl.act(agent.pos, agent.yaw)
-        if ctl.arrived:
-            break
-        agent.apply(a)
-    assert abs(agent.pos[2] + 0.5) < 1e-9  # 0.2 m short is within 0.25: arrived
+    follow(ctl, agent)
+    assert ctl.arrived and abs(agent.pos[2] + 0.5) < 1e-9  # 0.2 m short is within 0.25: arrived
     ctl.set_path(np.array([[0.0, -0.7]]), goal_radius=0.0)
     assert not ctl.arrived
-    for _ in range(10):
-        a = ctl.act(agent.pos, agent.yaw)
-        if ctl.arrived:
-            break
-        agent.apply(a)
+    follow(ctl, agent)
     assert ctl.arrived
     assert abs(agent.pos[2] + 0.75) < 1e-9  # the overshoot guard: 0.05 m past beats 0.2 m short
     ctl.set_path(np.array([[0.0, -0.7]]))  # the next path without one: the configured radius again
