@@ -137,7 +137,10 @@ class PolicyConfig:
     point nearest the target, planned once the margin-keeping path has ended); None: the
     controller's ``goal_radius`` (0.25 m), so the agent may STOP up to that far short of the
     point nearest the object. 0: walk on while a forward step still gets nearer the path's end
-    (the controller's overshoot guard), as close as the body and the action space allow."""
+    (the controller's overshoot guard), as close as the body and the action space allow. 0 on the
+    tuning split (benchmarks/RESULTS.md, session 11): SR +0.4 points [+0.0, +1.1] (1 too-far bed
+    stop fixed), SPL -0.6 [-1.0, +0.2] (126 episodes lose a little: every approach walks its last
+    0.1-0.25 m); so None stays."""
     frontier_validity: FrontierValidityConfig = field(default_factory=FrontierValidityConfig)
     """Which frontier regions are goals: no mapped obstacle between a region and its floor
     projection (:mod:`r2f.world.frontier_validity`)."""
