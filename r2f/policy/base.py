@@ -681,7 +681,10 @@ class FrontierNavigationPolicy(abc.ABC):
             return np.asarray(np.linalg.norm(points_xz[:, None, :] - ends[None], axis=2).max(axis=1))
 
         here = float(worst(obs.agent_position[None, [0, 2]])[0])
-        if here <= cfg.distance:
+        seen = float(np.linalg.norm((self.target_point - obs.agent_position)[[0, 2]]))
+        if here <= cfg.distance or seen > cfg.distance:
+            # The leg hedges the depth not seen: a stop far from the visible part is the approach's
+            # own (accept_distance), and a leg from there led to neighbouring chairs.
             return None
         mid = ends.mean(axis=0)
         radii = np.arange(cfg.ring_step, self.config.accept_distance + 1e-9, cfg.ring_step)

@@ -79,6 +79,12 @@ class VLNConfig:
     +4.2] (benchmarks/RESULTS.md, session 9): every VLN target has a same-category distractor,
     usually in a room of the same type, and the instruction's landmarks, not the room type, say
     which instance is meant."""
+    final_leg: bool = False
+    """Take the last leg before STOP (``PolicyConfig.final_leg``, on in the ``ours`` preset) in
+    R2F-VLN too. Off: R2F-VLN stops at a candidate before its landmarks are verified, and a leg
+    beside a distractor that verification then rejects only moves the agent; on the VLN tuning
+    split it changed SR -0.7 points (1 loss, a chair whose 3 m leg led the search elsewhere),
+    SPL -0.6 (benchmarks/RESULTS.md, session 11)."""
     verify: bool = True
     """False: parse the instruction (target phrase drives scoring and detection) but never verify
     landmarks; this is what ``--policy r2f`` runs on VLN episodes (the paper's ablation)."""
@@ -247,6 +253,8 @@ class R2FVLNPolicy(R2FPolicy):
         cfg = config or PolicyConfig()
         if not vln.room_prior and cfg.room_prior.enabled:  # see VLNConfig.room_prior
             cfg = dataclasses.replace(cfg, room_prior=dataclasses.replace(cfg.room_prior, enabled=False))
+        if not vln.final_leg and cfg.final_leg.enabled:  # see VLNConfig.final_leg
+            cfg = dataclasses.replace(cfg, final_leg=dataclasses.replace(cfg.final_leg, enabled=False))
         super().__init__(planner, cfg, ctrl)
 
     def reset(self, query: TargetQuery | None = None) -> None:

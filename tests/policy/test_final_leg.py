@@ -153,6 +153,7 @@ def test_worst_case_leg_stands_beside_a_long_sofa_seen_end_on() -> None:
     [
         ({"distance": 1.9}, "the larger distance where it stops (1.85 m) is within distance"),
         ({"min_gain": 1.0}, "no stand lowers it by a metre"),
+        ({"distance": 0.4}, "0.5 m from the visible centre: a stop the depth not seen does not explain"),
         ({"max_path": 0.5}, "every stand beside the sofa is farther than 0.5 m"),
     ],
 )
@@ -202,3 +203,18 @@ def test_behind_only_growth_ignores_furniture_beside_the_object() -> None:
     assert every is not None and behind is not None
     assert every[0] > 0.25 and every[2] > -3.0  # pulled sideways and forward by the table
     assert np.allclose(behind[[0, 2]], [0.0, -3.0], atol=0.06)  # the sofa alone, to 2 m from the anchor
+
+
+@pytest.mark.parametrize("vln_final_leg", [False, True])
+def test_r2f_vln_takes_the_last_leg_only_when_asked(vln_final_leg: bool) -> None:
+    from r2f.perception.label import LabelEncoder
+    from r2f.perception.text import MiniLMTextModel
+    from r2f.policy.vln import R2FVLNPolicy, VLNConfig
+
+    encoder = LabelEncoder(category_of={0: "Sofa"}, text_model=MiniLMTextModel.shared())
+    leg = FinalLegConfig(enabled=True, rule="worst-case")
+    policy = R2FVLNPolicy(
+        SofaPlanner(), encoder, PolicyConfig(final_leg=leg), vln_config=VLNConfig(final_leg=vln_final_leg)
+    )
+    assert policy.config.final_leg.enabled is vln_final_leg
+    assert policy.config.final_leg.rule == "worst-case"
