@@ -42,8 +42,8 @@ class FinalLegConfig:
     the far half for the growth to reach the centre."""
     rule: Literal["grown-centre", "worst-case"] = "grown-centre"
     """Where the leg ends. ``grown-centre``: the reachable point nearest the own map's grown centre of the
-    object (``behind_only``), when the agent stands farther than ``distance`` from it. ``worst-
-    case``: how deep the object runs behind its visible face is unknown, so its centre lies
+    object (``behind_only``), when the agent stands farther than ``distance`` from it.
+    ``worst-case``: how deep the object runs behind its visible face is unknown, so its centre lies
     somewhere between the visible centre and the centre of a deep object of its category
     (:meth:`r2f.world.target.TargetEstimate.deep_centre`); the leg ends at the reachable point whose
     larger distance to those two is least (beside a bed's long side rather than off its foot, where
