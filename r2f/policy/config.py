@@ -30,16 +30,17 @@ class FinalLegConfig:
     """Take the last leg when it helps (see the class docstring and ``rule``). Off here; on in the ``ours``
     preset with ``rule`` ``worst-case`` and ``distance`` 1.4 (benchmarks/RESULTS.md, session 11):
     against no leg, tuning split SR +0.7 points [+0.0, +1.9] (2 too-far stops fixed, none made), SPL
-    -0.2; validation part SR +0.4 [+0.0, +1.1] (1 fixed), SPL -0.1; the cost is legs taken beside
-    objects the agent already stood close enough to (8 of 267 and 6 of 267 episodes).
-    ``grown-centre`` (session 7), growing every joined cell (``behind_only`` False), whole tuning
-    split: SR -0.7 points [-3.0, +1.1], SPL -1.1 [-2.4, +0.0] (3 too-far stops fixed, 4 made): in 22
-    of 30 legs the visible centre was already within 0.3 m of the true one, and the growth joined
-    neighbouring furniture of the same height (a coffee table, a nightstand, a sink, a stand under a
-    screen). Growing behind the view only: tuning split SR +0.4 [-0.7, +1.5], SPL -0.6 [-1.3, +0.2];
-    fresh episodes in the same houses (``dev_val``, never tuned on): SR +0.0 [-1.1, +1.1], SPL -0.6
-    [-1.4, +0.1], 1 of 7 too-far stops fixed: at beds seen by their foot the map holds too little of
-    the far half for the growth to reach the centre."""
+    -0.2 [-1.0, +0.6]; validation part SR +0.4 [+0.0, +1.1] (1 fixed, none made), SPL -0.1 [-0.7,
+    +0.5]; the cost is legs taken beside objects the agent already stood close enough to (8 and 6 of
+    267 episodes). R2F-VLN takes it only with ``VLNConfig.final_leg``. ``grown-centre`` (session 7),
+    growing every joined cell (``behind_only`` False), whole tuning split: SR -0.7 points [-3.0,
+    +1.1], SPL -1.1 [-2.4, +0.0] (3 too-far stops fixed, 4 made): in 22 of 30 legs the visible
+    centre was already within 0.3 m of the true one, and the growth joined neighbouring furniture of
+    the same height (a coffee table, a nightstand, a sink, a stand under a screen). Growing behind
+    the view only: tuning split SR +0.4 [-0.7, +1.5], SPL -0.6 [-1.3, +0.2]; fresh episodes in the
+    same houses (``dev_val``, never tuned on): SR +0.0 [-1.1, +1.1], SPL -0.6 [-1.4, +0.1], 1 of 7
+    too-far stops fixed: at beds seen by their foot the map holds too little of the far half for the
+    growth to reach the centre."""
     rule: Literal["grown-centre", "worst-case"] = "grown-centre"
     """Where the leg ends. ``grown-centre``: the reachable point nearest the own map's grown centre of the
     object (``behind_only``), when the agent stands farther than ``distance`` from it.
