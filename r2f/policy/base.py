@@ -34,6 +34,7 @@ from r2f.planning.backends import PlannerBackend
 from r2f.planning.config import ControllerConfig
 from r2f.planning.controller import StallDetector, WaypointController, heading_error, turn_actions_towards
 from r2f.policy.config import PolicyConfig
+from r2f.policy.final_leg import FinalLeg, bend_turns, grown_centre_leg, worst_case_leg
 from r2f.types import Action, Observation
 from r2f.world import WorldModel
 from r2f.world.detector import Detection
@@ -118,29 +119,6 @@ class PolicyTrace:
     goal_switches: int = 0
     """Exploration goals left before arrival: given up (step cap, stalls, unreachable) or dropped
     because their frontier vanished on the way (then the next goal is chosen afresh)."""
-
-
-def bend_turns(path: NDArray[np.float64], turn_angle_deg: float) -> int:
-    """Turns of ``turn_angle_deg`` a path (N, 3) takes at its bends (heading changes between
-    consecutive segments, each rounded to whole turns)."""
-    seg = np.diff(np.asarray(path, dtype=np.float64)[:, [0, 2]], axis=0)
-    seg = seg[np.hypot(seg[:, 0], seg[:, 1]) > 1e-9]
-    if len(seg) < 2:
-        return 0
-    heading = np.arctan2(seg[:, 1], seg[:, 0])
-    change = np.abs((np.diff(heading) + np.pi) % (2.0 * np.pi) - np.pi)
-    return int(np.round(change / math.radians(turn_angle_deg)).sum())
-
-
-@dataclass
-class FinalLeg:
-    """A last leg under way (:class:`r2f.policy.config.FinalLegConfig`): the STOP it postpones."""
-
-    reason: str
-    """Why the approach was about to STOP."""
-    budget: int
-    """Steps allowed for the leg before STOP anyway."""
-    steps: int = 0
 
 
 class FrontierNavigationPolicy(abc.ABC):
@@ -643,72 +621,18 @@ class FrontierNavigationPolicy(abc.ABC):
         return True
 
     def _final_leg_path(self, obs: Observation, world: WorldModel) -> NDArray[np.float64] | None:
-        """The last leg's path (N, 3), or None when the agent is close enough to the object's grown
-        centre, no reachable point is enough nearer it, or the leg would leave the detected part."""
+        """The last leg's path (N, 3) by :attr:`FinalLegConfig.rule`, or None when none helps."""
         cfg = self.config.final_leg
+        if self.target_point is None:
+            return None
         if cfg.rule == "worst-case":
-            return self._worst_case_leg_path(obs)
-        grown = self.target.hidden_footprint_centre if cfg.behind_only else self.target.footprint_centre
-        centre = grown(world.occupied_at, world.floor_y)
-        if centre is None or self.target_point is None:
-            return None
-        here = float(np.linalg.norm((centre - obs.agent_position)[[0, 2]]))
-        if here <= cfg.distance:
-            return None
-        path = self.planner.plan(obs.agent_position, centre, precise=False)
-        if path is None or len(path) == 0:
-            return None
-        end = path[-1]
-        if float(np.linalg.norm((end - centre)[[0, 2]])) > here - cfg.min_gain:
-            return None
-        if float(np.linalg.norm((end - self.target_point)[[0, 2]])) > self.config.accept_distance:
-            return None
-        if planar_path_length(np.vstack([obs.agent_position[None], path])) > cfg.max_path:
-            return None
-        return path
-
-    def _worst_case_leg_path(self, obs: Observation) -> NDArray[np.float64] | None:
-        """The ``worst-case`` last leg's path (N, 3) (:attr:`FinalLegConfig.rule`), or None when the
-        agent's larger distance to the visible and the deep centre is within ``distance`` already,
-        or no reachable point within ``max_path`` lowers it by ``min_gain``."""
-        cfg = self.config.final_leg
-        deep = self.target.deep_centre()
-        if deep is None or self.target_point is None:
-            return None
-        ends = np.stack([self.target_point, deep])[:, [0, 2]]
-
-        def worst(points_xz: NDArray[np.float64]) -> NDArray[np.float64]:
-            return np.asarray(np.linalg.norm(points_xz[:, None, :] - ends[None], axis=2).max(axis=1))
-
-        here = float(worst(obs.agent_position[None, [0, 2]])[0])
-        seen = float(np.linalg.norm((self.target_point - obs.agent_position)[[0, 2]]))
-        if here <= cfg.distance or seen > cfg.distance:
-            # The leg hedges the depth not seen: a stop far from the visible part is the approach's
-            # own (accept_distance), and a leg from there led to neighbouring chairs.
-            return None
-        mid = ends.mean(axis=0)
-        radii = np.arange(cfg.ring_step, self.config.accept_distance + 1e-9, cfg.ring_step)
-        angles = np.linspace(0.0, 2.0 * np.pi, cfg.stand_points_per_ring, endpoint=False)
-        unit = np.stack([np.cos(angles), np.sin(angles)], axis=1)
-        ring = mid + (radii[:, None, None] * unit[None]).reshape(-1, 2)
-        floor_y = float(obs.agent_position[1])
-        projected = [self.planner.project(np.array([x, floor_y, z])) for x, z in ring]
-        stands = np.unique(np.round(np.array([p for p in projected if p is not None]), 3), axis=0)
-        if len(stands) == 0:
-            return None
-        risk = worst(stands[:, [0, 2]])
-        order = [int(i) for i in np.argsort(risk, kind="stable") if risk[i] <= here - cfg.min_gain]
-        # Margin-keeping paths first: a stand the body only just fits (a gap between a bed and a
-        # wall) is navigable on the grid, but the discrete moves bump along it.
-        for precise in (False, True):
-            for i in order[: self.config.max_planning_candidates]:
-                path = self.planner.plan(obs.agent_position, stands[i], precise=precise)
-                if path is None or len(path) == 0:
-                    continue
-                length = planar_path_length(np.vstack([obs.agent_position[None], path]))
-                if float(worst(path[-1:, [0, 2]])[0]) <= here - cfg.min_gain and length <= cfg.max_path:
-                    return path
-        return None
+            return worst_case_leg(
+                self.planner, self.target, obs.agent_position, cfg, self.config.accept_distance,
+                self.config.max_planning_candidates,
+            )  # fmt: skip
+        return grown_centre_leg(
+            self.planner, self.target, world, obs.agent_position, cfg, self.config.accept_distance
+        )
 
     def _follow_final_leg(self, obs: Observation, world: WorldModel) -> Action:
         """One step of the last leg; STOP (:meth:`at_target`) at its end, on a stall or past its budget."""

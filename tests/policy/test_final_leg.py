@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from r2f.language.query import TargetQuery
-from r2f.policy.base import bend_turns
 from r2f.policy.config import FinalLegConfig, PolicyConfig
+from r2f.policy.final_leg import bend_turns
 from r2f.policy.r2f_policy import R2FPolicy
 from r2f.types import Action
 from r2f.world.target import TargetConfig
