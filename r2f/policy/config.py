@@ -12,18 +12,20 @@ from r2f.world.target import TargetConfig
 
 @dataclass
 class FinalLegConfig:
-    """The last leg before STOP: walk toward the object's centre as the own map shows it.
+    """The last leg before STOP: walk to where the object's centre is within reach
+    (:mod:`r2f.policy.final_leg`).
 
     Success counts from the object's centre (ObjectNav: within 1.5 m), and the detector's target
     points cover only what the camera saw of a long object: the near 60% of a bed's top at a
     grazing angle, one end of a sofa. The approach then ends at the reachable point nearest the
     visible part, 1.5-1.8 m from the true centre (untuned split at 016b6c1: 10 of 17 failures,
-    all beds and sofas). The agent's own occupancy map holds the whole object by then; at the
-    stop decision only, the target blob is grown with the occupied voxels joined to it
-    (:meth:`r2f.world.target.TargetEstimate.footprint_centre`), and when the agent stands farther
-    than ``distance`` from that centre it walks to the reachable point nearest it first. Growing
-    the estimate during the whole approach instead (``TargetConfig.map_footprint``) moved every
-    approach and cost SPL in every category.
+    all beds and sofas). Two rules (``rule``): ``grown-centre`` grows the target blob with the own
+    map's occupied voxels joined to it, at the stop decision only
+    (:meth:`r2f.world.target.TargetEstimate.footprint_centre`), and walks to the reachable point
+    nearest that centre; ``worst-case`` (the ``ours`` preset) takes the depth not seen from the
+    category's footprint statistics and walks to where the centre is nearest whatever that depth.
+    Growing the estimate during the whole approach instead (``TargetConfig.map_footprint``) moved
+    every approach and cost SPL in every category.
     """
 
     enabled: bool = False
