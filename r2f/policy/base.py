@@ -627,7 +627,7 @@ class FrontierNavigationPolicy(abc.ABC):
             return None
         if cfg.rule == "worst-case":
             return worst_case_leg(
-                self.planner, self.target, obs.agent_position, cfg, self.config.accept_distance,
+                self.planner, self.target, world, obs.agent_position, cfg, self.config.accept_distance,
                 self.config.max_planning_candidates,
             )  # fmt: skip
         return grown_centre_leg(

@@ -86,22 +86,24 @@ def grown_centre_leg(
 def worst_case_leg(
     planner: PlannerBackend,
     target: TargetEstimate,
+    world: WorldModel,
     agent: NDArray[np.float64],
     cfg: FinalLegConfig,
     accept_distance: float,
     max_candidates: int,
 ) -> NDArray[np.float64] | None:
     """``worst-case``: the path to the reachable point whose larger distance to the visible and
-    the deep centre (:meth:`TargetEstimate.deep_centre`) is least, or None when the agent (3,)
-    stands within ``cfg.distance`` of both already, or farther than that from the visible centre,
-    or no stand within ``cfg.max_path`` lowers its larger distance by ``cfg.min_gain``.
+    the deep centre (:meth:`TargetEstimate.deep_centre`, with the own map of ``world``) is least,
+    or None when the agent (3,) stands within ``cfg.distance`` of both already, or farther than
+    that from the visible centre, or no stand within ``cfg.max_path`` lowers its larger distance by
+    ``cfg.min_gain``.
 
     Stands tried: floor projections of ``cfg.stand_points_per_ring`` points on rings round the
     middle of the two centres, every ``cfg.ring_step`` out to ``accept_distance``, best first, at
     most ``max_candidates`` of them planned, with margin-keeping paths before margin-free ones.
     """
     visible = target.point
-    deep = target.deep_centre()
+    deep = target.deep_centre(world.occupied_at)
     if deep is None or visible is None:
         return None
     ends = np.stack([visible, deep])[:, [0, 2]]

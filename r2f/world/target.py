@@ -31,6 +31,7 @@ __all__ = [
     "footprint_prior_centre",
     "map_footprint",
     "square_footprint_centre",
+    "wall_behind",
 ]
 
 OccupiedAt = Callable[[NDArray[np.float64]], NDArray[np.bool_]]
@@ -108,11 +109,28 @@ class TargetConfig:
     """Path of a footprint table (``scripts/build_footprint_priors.py``) for
     ``category_footprint_prior``; None: the table shipped with the package."""
 
+    deep_wall_low: float | None = None
+    """With the own map, :meth:`TargetEstimate.deep_centre` ends the object at the first *wall*
+    behind its visible part (:func:`wall_behind`): a column occupied from this far (m) above the
+    object's top to ``deep_wall_high`` (a wall; a headboard is lower), on the visible face's middle
+    line or a quarter of its width to either side. None: the category's deep footprint alone.
+    Off: measured only as a diagnostic with 0.8 on the tuning and validation episodes whose outcome
+    the last leg changes (benchmarks/RESULTS.md, session 11, "The leg's false alarms"): legs 12 -> 4
+    and 9 -> 6, SPL loss -0.66 -> -0.03 and -0.28 -> -0.15 (summed over them), one lucky success
+    lost (a leg that ended beside a second bed)."""
+    deep_wall_high: float = 1.2
+    """Top (m above the object's top) of the band ``deep_wall_low`` starts."""
+
     def __post_init__(self) -> None:
         for name in ("footprint_min_height", "footprint_clear_above"):
             value = getattr(self, name)
             if not value >= 0:
                 raise ValueError(f"TargetConfig.{name} must be >= 0 m, got {value}")
+        low, high = self.deep_wall_low, self.deep_wall_high
+        if low is not None and not 0.0 <= low <= high < math.inf:
+            raise ValueError(
+                f"TargetConfig.deep_wall_low must be None or in [0, deep_wall_high], got {low} (high {high})"
+            )
         if self.footprint_priors is not None:
             # Read once here, so a missing or corrupt table is one error before any episode.
             FootprintPriors.load(self.footprint_priors)
@@ -302,21 +320,31 @@ class TargetEstimate:
             return None
         return self._extent_centre(self.blob, self.anchor, occupied_at, floor_y)
 
-    def deep_centre(self) -> NDArray[np.float64] | None:
+    def deep_centre(self, occupied_at: OccupiedAt | None = None) -> NDArray[np.float64] | None:
         """The centre (3,) of the measured target were it as deep as a deep one of its category
         (:meth:`FootprintPrior.depth_behind` with ``high``, the table's 90th percentile) behind its
         visible face: with the visible centre (:attr:`point`), the range where the true centre
-        lies along the view. Without a category prior, :attr:`hidden_centre`; the visible centre
-        when nothing is hidden; None without a measured blob."""
+        lies along the view. With ``TargetConfig.deep_wall_low`` and the own map's
+        ``occupied_at``, the object ends at the first wall behind it (:func:`wall_behind`).
+        Without a category prior, :attr:`hidden_centre`; the visible centre when nothing is
+        hidden; None without a measured blob."""
         if not self.measured or self.blob is None or self.camera is None or self.point is None:
             return None
         cfg = self.config
         deep: NDArray[np.float64] | None
         if cfg.category_footprint_prior and self.footprint_prior is not None:
             prior = self.footprint_prior
+            blob = self.blob
+            low = cfg.deep_wall_low
+
+            def wall(frame: ViewFrame, hidden: float) -> float:
+                assert occupied_at is not None and low is not None
+                return wall_behind(blob, frame, hidden, occupied_at, (low, cfg.deep_wall_high), cfg.cell)
+
             deep = _centre_behind(
-                self.blob, self.camera, cfg.extent_percentile, lambda width: prior.depth_behind(width, True)
-            )
+                blob, self.camera, cfg.extent_percentile, lambda width: prior.depth_behind(width, True),
+                wall if occupied_at is not None and low is not None else None,
+            )  # fmt: skip
         else:
             deep = self.hidden_centre
         return self.point.copy() if deep is None else deep
@@ -405,15 +433,49 @@ def footprint_prior_centre(
     return _centre_behind(points, camera, percentile, prior.depth_behind)
 
 
+def wall_behind(
+    points: NDArray[np.float64],
+    frame: ViewFrame,
+    hidden: float,
+    occupied_at: OccupiedAt,
+    band: tuple[float, float],
+    cell: float,
+) -> float:
+    """How far (m, at most ``hidden``) an object whose visible points (N, 3) are ``points`` can run
+    on behind their far edge, in the floor frame ``frame`` of the view: up to the first *wall*
+    column of the own map, a column with an occupied voxel from ``band[0]`` to ``band[1]`` m above
+    the points' top (their 98th height percentile), on the visible face's middle line or a
+    quarter of its width to either side, sampled every ``cell`` m."""
+    if hidden <= 0.0:
+        return 0.0
+    top = float(np.percentile(np.asarray(points, dtype=np.float64).reshape(-1, 3)[:, 1], 98.0))
+    heights = np.arange(top + band[0], top + band[1] + 1e-9, cell)
+    if len(heights) == 0:
+        return hidden
+    across_lo, across_hi = frame.across_extent
+    steps = np.arange(0.0, hidden + 1e-9, cell)  # (T,) behind the far edge
+    lines = (across_lo + across_hi) / 2.0 + np.array([-0.25, 0.0, 0.25]) * (across_hi - across_lo)
+    xz = (frame.along_extent[1] + steps)[:, None, None] * frame.along + lines[None, :, None] * frame.across
+    t, n, h = len(steps), len(lines), len(heights)
+    pts = np.empty((t, n, h, 3))
+    pts[..., 0] = xz[:, :, None, 0]
+    pts[..., 1] = heights[None, None, :]
+    pts[..., 2] = xz[:, :, None, 1]
+    wall = np.asarray(occupied_at(pts.reshape(-1, 3))).reshape(t, n * h).any(axis=1)
+    return float(steps[int(np.argmax(wall))]) if wall.any() else hidden
+
+
 def _centre_behind(
     points: NDArray[np.float64],
     camera: NDArray[np.float64],
     percentile: float,
     depth_of_width: Callable[[float], float],
+    limit: Callable[[ViewFrame, float], float] | None = None,
 ) -> NDArray[np.float64] | None:
     """The centre (3,) of an object ``depth_of_width(visible width)`` deep along the view whose
     visible points (N, 3) are ``points``: the middle of their robust extents moved half the
-    depth not seen away from ``camera``; None when nothing is hidden or the view is undefined."""
+    depth not seen away from ``camera``; None when nothing is hidden or the view is undefined.
+    ``limit(frame, hidden)`` may shorten the depth not seen (:func:`wall_behind`)."""
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if len(p) == 0:
         return None
@@ -426,6 +488,8 @@ def _centre_behind(
     hidden = depth_of_width(across_hi - across_lo) - (along_hi - along_lo)
     if hidden <= 0.0:
         return None
+    if limit is not None:
+        hidden = min(hidden, limit(frame, hidden))
     centre_xz = u * ((along_lo + along_hi) / 2.0 + hidden / 2.0) + v * (across_lo + across_hi) / 2.0
     return np.array([centre_xz[0], float(np.median(p[:, 1])), centre_xz[1]])
 

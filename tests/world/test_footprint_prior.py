@@ -33,6 +33,46 @@ def face_points(x0: float, x1: float, z: float, heights: tuple[float, float] = (
 CAMERA = np.array([0.0, 1.25, 5.0])
 
 
+def test_deep_centre_ends_at_a_wall_but_not_at_a_headboard() -> None:
+    """A bed seen by its foot (face at z = 0, camera along -z, top 0.9 m): a deep bed's centre lies
+    1.21 m behind the face; with a wall 1.5 m behind it (occupied up to 2.5 m) and the cut on, the
+    object ends there (centre 0.75 m behind); a headboard (occupied up to 1.3 m, below the band
+    0.8-1.2 m over the top) does not cut; nor does anything with the cut off or without a map."""
+    from tests.policy.test_state_machine import FakeDetection
+
+    deep_bed = FootprintPrior(2.08, 1.25, 1.86, 200, long_high=2.42, short_high=1.79)
+    pts = face_points(-0.62, 0.62, z=0.0)
+    det = FakeDetection(
+        score=0.9, fired=True, hit=True, point=pts[100], target_points=pts, camera_position=CAMERA
+    )
+
+    def behind_up_to(height: float):  # type: ignore[no-untyped-def]
+        def occupied(p: np.ndarray) -> np.ndarray:
+            p = np.asarray(p, float).reshape(-1, 3)
+            return np.asarray((p[:, 2] <= -1.5) & (p[:, 1] > 0.0) & (p[:, 1] <= height))
+
+        return occupied
+
+    def deep_z(occupied, low: float | None) -> float:  # type: ignore[no-untyped-def]
+        est = TargetEstimate(TargetConfig(category_footprint_prior=True, deep_wall_low=low))
+        est.footprint_prior = deep_bed
+        est.begin(pts[100], measured=True)
+        est.refine(det)  # type: ignore[arg-type]
+        centre = est.deep_centre(occupied)
+        assert centre is not None
+        return float(centre[2])
+
+    wall, headboard = behind_up_to(2.5), behind_up_to(1.3)
+    assert deep_z(wall, 0.8) == pytest.approx(-0.75, abs=0.03)
+    assert deep_z(headboard, 0.8) == pytest.approx(-1.21, abs=0.02)
+    assert deep_z(wall, None) == pytest.approx(-1.21, abs=0.02)
+    assert deep_z(None, 0.8) == pytest.approx(-1.21, abs=0.02)
+    with pytest.raises(ValueError, match="deep_wall_low"):
+        TargetConfig(deep_wall_low=1.5, deep_wall_high=1.2)
+    with pytest.raises(ValueError, match="deep_wall_low"):
+        TargetConfig(deep_wall_low=-0.1)
+
+
 def test_summary_matches_numpy_and_ignores_side_order() -> None:
     rng = np.random.default_rng(0)
     sides = rng.uniform(0.2, 2.5, size=(300, 2))
