@@ -450,18 +450,11 @@ def wall_behind(
         return 0.0
     top = float(np.percentile(np.asarray(points, dtype=np.float64).reshape(-1, 3)[:, 1], 98.0))
     heights = np.arange(top + band[0], top + band[1] + 1e-9, cell)
-    if len(heights) == 0:
-        return hidden
     across_lo, across_hi = frame.across_extent
     steps = np.arange(0.0, hidden + 1e-9, cell)  # (T,) behind the far edge
     lines = (across_lo + across_hi) / 2.0 + np.array([-0.25, 0.0, 0.25]) * (across_hi - across_lo)
     xz = (frame.along_extent[1] + steps)[:, None, None] * frame.along + lines[None, :, None] * frame.across
-    t, n, h = len(steps), len(lines), len(heights)
-    pts = np.empty((t, n, h, 3))
-    pts[..., 0] = xz[:, :, None, 0]
-    pts[..., 1] = heights[None, None, :]
-    pts[..., 2] = xz[:, :, None, 1]
-    wall = np.asarray(occupied_at(pts.reshape(-1, 3))).reshape(t, n * h).any(axis=1)
+    wall = _occupied_columns(xz[..., 0], xz[..., 1], heights, occupied_at).any(axis=1)  # (T,)
     return float(steps[int(np.argmax(wall))]) if wall.any() else hidden
 
 
