@@ -32,7 +32,14 @@ from r2f.types import FeatureMap, Observation
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Detection", "DetectorConfig", "GoalDetector", "patch_depth", "patch_points"]
+__all__ = [
+    "Detection",
+    "DetectorConfig",
+    "GoalDetector",
+    "patch_depth",
+    "patch_points",
+    "patch_points_and_cells",
+]
 
 
 @dataclass
@@ -100,6 +107,7 @@ class Detection:
             valid depth (empty when this frame is not a hit): the visible extent of the
             target, whose centre is a better approach goal for large objects than the
             argmax patch on their near edge.
+        target_scores: (K,) the similarity of each of ``target_points``' patches.
         tau_g: the threshold the frame was judged with (scores mean something only
             relative to it: it travels with the encoder).
     """
@@ -115,6 +123,7 @@ class Detection:
     depth_valid: bool
     camera_position: NDArray[np.float64]
     target_points: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
+    target_scores: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     tau_g: float = math.nan
 
     @property
@@ -170,9 +179,21 @@ def patch_points(
     Patches with fewer than ``min_valid_fraction`` finite in-range depth pixels are left out.
     When the image does not tile evenly into the grid, each patch's centre pixel depth is used.
     """
+    return patch_points_and_cells(obs, feature_map, mask, r_max, min_valid_fraction)[0]
+
+
+def patch_points_and_cells(
+    obs: Observation,
+    feature_map: FeatureMap,
+    mask: NDArray[np.bool_],
+    r_max: float,
+    min_valid_fraction: float,
+) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
+    """:func:`patch_points` with the (row, col) grid cell of each point: (K, 3), (K,), (K,),
+    in the raster order of ``mask``."""
     rows, cols = np.nonzero(mask)
     if len(rows) == 0:
-        return np.zeros((0, 3))
+        return np.zeros((0, 3)), rows.astype(np.int64), cols.astype(np.int64)
     h, w = feature_map.grid_shape
     H, W = obs.depth.shape
     depth = np.asarray(obs.depth, dtype=np.float64)
@@ -192,7 +213,8 @@ def patch_points(
     u, v = feature_map.cell_center_pixel(rows, cols)
     k = obs.intrinsics
     p_cam = np.stack([(np.asarray(u) - k.cx) / k.fx * z, (np.asarray(v) - k.cy) / k.fy * z, z], axis=1)
-    return p_cam @ obs.pose[:3, :3].T + obs.pose[:3, 3]
+    points = p_cam @ obs.pose[:3, :3].T + obs.pose[:3, 3]
+    return points, rows.astype(np.int64), cols.astype(np.int64)
 
 
 class GoalDetector:
@@ -255,13 +277,16 @@ class GoalDetector:
         else:
             est = cfg.beyond_range_distance
             distance = float(cfg.r_max if est is None else est)
-        points = (
-            patch_points(obs, feature_map, sim >= self.tau_g, cfg.r_max, cfg.target_min_valid_fraction)
-            if self.consecutive > 0
-            else np.zeros((0, 3))
-        )
+        if self.consecutive > 0:
+            points, prow, pcol = patch_points_and_cells(
+                obs, feature_map, sim >= self.tau_g, cfg.r_max, cfg.target_min_valid_fraction
+            )
+            point_scores = sim[prow, pcol].astype(np.float64)
+        else:
+            points, point_scores = np.zeros((0, 3)), np.zeros(0)
         det = Detection(
             target_points=points,
+            target_scores=point_scores,
             score=score,
             consecutive=self.consecutive,
             fired=fired,

@@ -28,6 +28,7 @@ __all__ = [
     "TargetConfig",
     "TargetEstimate",
     "connected_blob",
+    "connected_mask",
     "footprint_prior_centre",
     "map_footprint",
     "square_footprint_centre",
@@ -121,6 +122,17 @@ class TargetConfig:
     deep_wall_high: float = 1.2
     """Top (m above the object's top) of the band ``deep_wall_low`` starts."""
 
+    keep_instance: bool = False
+    """Once measured, the anchor stays on the object it is on while a frame shows that object as
+    well as any other: a strong frame whose argmax patch lies on another blob (not joined to the
+    anchor at ``link_distance`` through this frame's and the approach's target points) re-anchors
+    on the anchor's own object when one of its patches scores as high as the argmax, and moves
+    to the other object only when that one scores strictly higher. Two instances of the category
+    in view score alike (the label encoder: exactly alike, and the argmax is the first in raster
+    order), so without this the anchor jumps between them as the view turns: validation episode
+    25-2 circled between two dining chairs 1.2 m apart for 60 steps and gave the approach up
+    beside one of them. False: the latest strong argmax patch anchors the target."""
+
     def __post_init__(self) -> None:
         for name in ("footprint_min_height", "footprint_clear_above"):
             value = getattr(self, name)
@@ -146,8 +158,16 @@ def connected_blob(
     apart are two blobs at ``link`` 0.3 m; one bed stays one blob. Empty input gives empty output.
     """
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    return p[connected_mask(p, seed, link, cell)]
+
+
+def connected_mask(
+    points: NDArray[np.float64], seed: NDArray[np.float64], link: float, cell: float
+) -> NDArray[np.bool_]:
+    """(N,) which of ``points`` (N, 3) :func:`connected_blob` keeps."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if len(p) == 0:
-        return p
+        return np.zeros(0, dtype=bool)
     ij = np.floor(p[:, [0, 2]] / cell).astype(np.int64)
     cells, inverse = np.unique(ij, axis=0, return_inverse=True)
     inverse = inverse.reshape(-1)
@@ -158,7 +178,8 @@ def connected_blob(
     labels = connected_components(graph, directed=False)[1]
     s = np.asarray(seed, dtype=np.float64).reshape(3)[[0, 2]]
     start = int(np.argmin(np.linalg.norm(centres - s, axis=1)))
-    return p[labels[inverse] == labels[start]]
+    mask: NDArray[np.bool_] = labels[inverse] == labels[start]
+    return mask
 
 
 class TargetEstimate:
@@ -230,8 +251,7 @@ class TargetEstimate:
         strong = self._strong_enough(det)
         if det.depth_valid and det.goal_point is not None:
             if strong:
-                self.anchor = det.goal_point
-                self.anchor_score = det.score
+                self.anchor, self.anchor_score = self._next_anchor(det)
                 self.measured = True
         elif not self.measured:
             # Still beyond range: follow the latest ray, r_max ahead, until depth measures it.
@@ -269,6 +289,31 @@ class TargetEstimate:
         grow = self.occupied_at if cfg.map_footprint else None
         self.point = self._extent_centre(near, anchor, grow, self.floor_y)
         self.hidden_centre = self._hidden_centre(near, det.camera_position)
+
+    def _next_anchor(self, det: Detection) -> tuple[NDArray[np.float64], float]:
+        """The anchor (3,) and its score after a strong measured frame: the frame's argmax patch,
+        or with :attr:`TargetConfig.keep_instance` the best patch of the anchor's own object
+        when that scores as high (ties go to the object already approached)."""
+        assert det.goal_point is not None
+        cfg = self.config
+        points = det.target_points
+        if not (cfg.keep_instance and self.measured and self.anchor is not None and len(points)):
+            return det.goal_point, det.score
+        scores = np.asarray(det.target_scores, dtype=np.float64)
+        if len(scores) != len(points):
+            raise ValueError(f"detection has {len(points)} target points but {len(scores)} target scores")
+        anchor = self.anchor
+        past = np.zeros((0, 3)) if self.cloud is None else self.cloud
+        past = past[np.linalg.norm((past - anchor)[:, [0, 2]], axis=1) <= cfg.cluster_radius]
+        pool = np.vstack([anchor[None, :], past, points, det.goal_point[None, :]])
+        joined = connected_mask(pool, anchor, cfg.link_distance, cfg.cell)
+        own = joined[1 + len(past) : -1]
+        if joined[-1] or not own.any():
+            return det.goal_point, det.score  # the argmax is on the anchor's object, or that is out of view
+        best = int(np.flatnonzero(own)[np.argmax(scores[own])])
+        if scores[best] >= det.score:
+            return points[best].copy(), float(scores[best])
+        return det.goal_point, det.score
 
     def _hidden_centre(
         self, blob: NDArray[np.float64], camera: NDArray[np.float64]
