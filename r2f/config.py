@@ -151,6 +151,10 @@ def _ours() -> ExperimentConfig:
     # detour to it is short; success counts from the centre (benchmarks/RESULTS.md, session 8).
     a.state_machine.approach_hidden_centre = True
     a.state_machine.target = dataclasses.replace(a.state_machine.target, category_footprint_prior=True)
+    # Two instances in view that score alike (dining chairs) do not pull the approach back and
+    # forth: the anchor stays on its object unless another scores strictly higher
+    # (benchmarks/RESULTS.md, session 12).
+    a.state_machine.target = dataclasses.replace(a.state_machine.target, keep_instance=True)
     # Before STOP at a large object whose centre may lie out of reach (a long bed seen by its
     # foot), a last leg to where the centre is within reach however deep the object runs behind
     # what was seen (benchmarks/RESULTS.md, session 11).

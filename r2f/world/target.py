@@ -131,7 +131,9 @@ class TargetConfig:
     in view score alike (the label encoder: exactly alike, and the argmax is the first in raster
     order), so without this the anchor jumps between them as the view turns: validation episode
     25-2 circled between two dining chairs 1.2 m apart for 60 steps and gave the approach up
-    beside one of them. False: the latest strong argmax patch anchors the target."""
+    beside one of them. False: the latest strong argmax patch anchors the target. Off here; on in
+    the ``ours`` preset (tuning / validation splits: SR unchanged, SPL -0.0 [-0.2, +0.1] and +0.3
+    [+0.1, +0.7] points, 12 wins and 1 loss, all chairs; benchmarks/RESULTS.md, session 12)."""
 
     def __post_init__(self) -> None:
         for name in ("footprint_min_height", "footprint_clear_above"):
