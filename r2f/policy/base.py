@@ -174,6 +174,7 @@ class FrontierNavigationPolicy(abc.ABC):
         self.rejected: list[NDArray[np.float64]] = []
         self.floor_goals_tried: list[NDArray[np.float64]] = []
         self.reached_goals: list[NDArray[np.float64]] = []
+        self.stalled_goals: list[NDArray[np.float64]] = []
         self._last_action: Action | None = None
         self._last_position: NDArray[np.float64] | None = None
         self.trace = PolicyTrace()
@@ -249,7 +250,7 @@ class FrontierNavigationPolicy(abc.ABC):
                 continue
             if np.linalg.norm((target - obs.agent_position)[[0, 2]]) < self.config.min_goal_distance:
                 continue
-            if not relaxed and self._reached_before(target):
+            if not relaxed and (self._reached_before(target) or self._stalled_before(target)):
                 continue
             out.append(Candidate(int(rid), c, target))
         if out and not relaxed and self.config.frontier_validity.enabled:
@@ -325,10 +326,18 @@ class FrontierNavigationPolicy(abc.ABC):
 
     def _reached_before(self, target: NDArray[np.float64]) -> bool:
         """Whether ``target`` (3,) is within ``revisit_radius`` of an exploration goal already reached."""
+        return self._within_revisit_radius(target, self.reached_goals)
+
+    def _stalled_before(self, target: NDArray[np.float64]) -> bool:
+        """Whether ``target`` (3,) is within ``revisit_radius`` of a goal given up for stalls
+        (:attr:`PolicyConfig.avoid_stalled_goals`)."""
+        return self._within_revisit_radius(target, self.stalled_goals)
+
+    def _within_revisit_radius(self, target: NDArray[np.float64], points: list[NDArray[np.float64]]) -> bool:
         r = self.config.revisit_radius
-        if r <= 0.0 or not self.reached_goals:
+        if r <= 0.0 or not points:
             return False
-        d = np.linalg.norm((np.asarray(self.reached_goals) - target)[:, [0, 2]], axis=1)
+        d = np.linalg.norm((np.asarray(points) - target)[:, [0, 2]], axis=1)
         return bool(np.any(d < r))
 
     def _select_goal(self, obs: Observation, world: WorldModel) -> Action:
@@ -420,6 +429,8 @@ class FrontierNavigationPolicy(abc.ABC):
         if self.goal is not None:
             where = self.goal.centroid if self.goal.centroid is not None else self.goal.target
             world.invalidate_near(where)
+            if why == "stalled" and self.config.avoid_stalled_goals:
+                self.stalled_goals.append(np.asarray(self.goal.target, dtype=np.float64).copy())
             log.debug("abandon goal %s: %s", self.goal.region_id, why)
             self.trace.goal_switches += 1
         self.goal = None

@@ -125,6 +125,14 @@ class PolicyConfig:
     window or over furniture regrows after invalidation (new voxels, new centroid) and would
     otherwise pull the agent back to the same spot again and again. 0 disables; the relaxed
     last-resort selection ignores it."""
+    avoid_stalled_goals: bool = False
+    """Remember the target of every exploration goal given up for stalls
+    (``max_stalls_per_goal``), and skip later regions whose navigable projection lies within
+    ``revisit_radius`` of one, as for goals already reached. The frontier regrows after
+    invalidation, so without this the agent walks back to the same spot it could not pass (a
+    planned path its discrete headings cannot follow: dev_tune 104-0 spent 248 of its 500 steps
+    wedged there on three more goals at the same frontier). The relaxed last-resort selection
+    ignores it."""
     look_at_preferred_bin: bool = True
     """On arrival at a semantic goal, turn toward the direction of its best bin."""
     stop_distance: float = 0.5

@@ -288,6 +288,32 @@ def test_stall_triggers_recovery_and_abandons_goal_after_two() -> None:
     assert world.invalidated, "the goal was abandoned after repeated stalls"
 
 
+@pytest.mark.parametrize("avoid", [False, True])
+def test_a_goal_given_up_for_stalls_is_not_chosen_again_when_its_frontier_regrows(avoid: bool) -> None:
+    """A wall in front: the nearer frontier (5 m ahead) is given up after two stalls; its region
+    regrows at the same place. Remembered, the farther frontier behind the agent is next."""
+    ahead, behind = np.array([0.0, 0.0, -5.0]), np.array([0.0, 0.0, 7.0])
+    world = FakeWorld({0: ahead, 1: behind})
+    cfg = PolicyConfig(initial_spin=False, no_goal_turns=0, avoid_stalled_goals=avoid)
+    policy = NearestFrontierPolicy(StraightLinePlanner(), cfg)
+    policy.reset(TargetQuery("chair", ("chair",)))
+    kin = Kinematics()
+    for _ in range(200):
+        a = policy.act(kin.obs(), world)
+        if policy.trace.goal_switches:
+            break
+        if a is not Action.MOVE_FORWARD:  # forward moves do nothing
+            kin.apply(a)
+    assert policy.trace.goal_switches == 1 and policy.goal is None
+    world.regions[2] = ahead + np.array([0.1, 0.0, 0.0])  # the frontier regrows after invalidation
+    while policy.queue:  # the recovery under way
+        kin.apply(policy.act(kin.obs(), world))
+    policy.act(kin.obs(), world)
+    assert policy.goal is not None
+    assert policy.goal.region_id == (1 if avoid else 2)
+    assert len(policy.stalled_goals) == int(avoid)
+
+
 def test_beyond_range_estimate_is_not_a_stop() -> None:
     """A detection without valid depth gives only a direction estimate: reaching it is not success."""
     world = FakeWorld({0: np.array([0.0, 0.0, -8.0])})
