@@ -229,3 +229,59 @@ class StallDetector:
             self._hist.clear()
             return True
         return False
+
+
+class BlockedHeadings:
+    """The headings in which a forward step did not move the agent, at the spot it stands on.
+
+    A planned path through a gap the body only just fits can need a heading between two of the
+    discrete ones: a forward step at either bumps, and steering toward the path alternates
+    between them for good. Kept per spot (forgotten once the agent moves more than
+    ``same_spot`` m), the bumped headings let :meth:`next_action` sweep outward to the free
+    heading nearest the wanted one instead.
+    """
+
+    def __init__(self, turn_angle_deg: float, same_spot: float) -> None:
+        self.turn = math.radians(turn_angle_deg)
+        self.same_spot = same_spot
+        self._spot: NDArray[np.float64] | None = None
+        self._yaws: list[float] = []
+
+    def reset(self) -> None:
+        """Forget the spot and its bumps."""
+        self._spot = None
+        self._yaws = []
+
+    @property
+    def any(self) -> bool:
+        """Whether a forward step bumped at the current spot."""
+        return bool(self._yaws)
+
+    def update(self, position: ArrayLike, yaw: float, bumped: bool) -> None:
+        """Record the agent's ``position`` (3,) or (2,) and ``yaw``; ``bumped``: the last forward
+        step (taken at ``yaw``) did not move it."""
+        pos = _xz(position)
+        if self._spot is None or float(np.hypot(*(pos - self._spot))) > self.same_spot:
+            self._spot = pos.copy()
+            self._yaws = []
+        if bumped:
+            self._yaws.append(float(yaw))
+
+    def blocked(self, yaw: float) -> bool:
+        """Whether a forward step at ``yaw`` (radians) bumped here (to within half a turn)."""
+        return any(abs(wrap_angle(yaw - y)) < 0.5 * self.turn for y in self._yaws)
+
+    def next_action(self, yaw: float, wanted: float) -> Action | None:
+        """MOVE_FORWARD when ``yaw`` is the reachable heading (``yaw`` plus whole turns) nearest to
+        ``wanted`` (radians) that has not bumped here, else one turn toward that heading; None
+        when every heading bumped."""
+        n = round(2.0 * math.pi / self.turn)
+        steps = np.arange(-(n // 2), n - n // 2)
+        headings = yaw + steps * self.turn
+        free = [k for k, h in zip(steps.tolist(), headings.tolist(), strict=True) if not self.blocked(h)]
+        if not free:
+            return None
+        k = min(free, key=lambda k: (abs(wrap_angle(yaw + k * self.turn - wanted)), abs(k)))
+        if k == 0:
+            return Action.MOVE_FORWARD
+        return Action.TURN_LEFT if k > 0 else Action.TURN_RIGHT

@@ -32,7 +32,14 @@ from r2f.geometry import planar_path_length
 from r2f.language.query import TargetQuery
 from r2f.planning.backends import PlannerBackend
 from r2f.planning.config import ControllerConfig
-from r2f.planning.controller import StallDetector, WaypointController, heading_error, turn_actions_towards
+from r2f.planning.controller import (
+    BlockedHeadings,
+    StallDetector,
+    WaypointController,
+    heading_error,
+    turn_actions_towards,
+    yaw_facing,
+)
 from r2f.policy.config import PolicyConfig
 from r2f.policy.final_leg import FinalLeg, bend_turns, grown_centre_leg, worst_case_leg
 from r2f.types import Action, Observation
@@ -179,6 +186,9 @@ class FrontierNavigationPolicy(abc.ABC):
         self._last_position: NDArray[np.float64] | None = None
         self.trace = PolicyTrace()
         self.stall.reset()
+        self.blocked_headings = BlockedHeadings(
+            self.controller_config.turn_angle_deg, self.config.bump_motion
+        )
         if self.config.initial_spin:
             n = round(360.0 / self.controller_config.turn_angle_deg)
             self.queue.extend([Action.TURN_LEFT] * n)
@@ -213,6 +223,19 @@ class FrontierNavigationPolicy(abc.ABC):
         )
         bumped = self._last_action is Action.MOVE_FORWARD and moved < self.config.bump_motion
         self._last_position = np.asarray(obs.agent_position, dtype=np.float64).copy()
+        if self.config.bump_sweep:
+            self.blocked_headings.update(obs.agent_position, obs.agent_yaw, bumped)
+            if (
+                self.blocked_headings.any
+                and self.mode in (Mode.TRACK_GOAL, Mode.APPROACH)
+                and action in (Action.MOVE_FORWARD, Action.TURN_LEFT, Action.TURN_RIGHT)
+                and self.controller.target is not None
+            ):
+                carrot = self.controller.carrot(obs.agent_position[[0, 2]])
+                wanted = yaw_facing(np.array([carrot[0], 0.0, carrot[1]]) - obs.agent_position)
+                action = self.blocked_headings.next_action(obs.agent_yaw, wanted) or action
+                self._last_action = action
+                return action
         if action is Action.MOVE_FORWARD and bumped and self.controller.target is not None:
             carrot = self.controller.carrot(obs.agent_position[[0, 2]])
             direction = np.array([carrot[0], 0.0, carrot[1]]) - obs.agent_position

@@ -221,6 +221,12 @@ class PolicyConfig:
     bump_motion: float = 0.01
     """A MOVE_FORWARD that moved the agent less than this (m) counts as a bump; the next forward
     move is replaced by one turn toward the path."""
+    bump_sweep: bool = False
+    """While following a path, a spot where a forward step bumped is left by the free heading
+    nearest the path (:class:`r2f.planning.controller.BlockedHeadings`): forward at it, or turns
+    toward it, headings that bumped there skipped. False: the bump rule alone (one turn toward
+    the path before pushing again), which in a gap between two discrete headings turns back and
+    forth until the stall recovery (dev_tune 104-0 and 104-1: 80-94-step goals spent on 0.3 m)."""
     no_goal_turns: int = 24
     """With no frontier left, look around for this many turns before terminating with STOP."""
     max_floor_frontier_points: int = 400

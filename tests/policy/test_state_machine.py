@@ -825,3 +825,50 @@ def test_approach_cap_counts_stall_recovery_when_asked() -> None:
     recovery = len(policy.controller_config.recovery_actions)
     assert ends[True] <= cfg.max_approach_steps + recovery  # a recovery under way is finished
     assert ends[False] > cfg.max_approach_steps + recovery
+
+
+class GapKinematics(Kinematics):
+    """At the start the path runs through a gap between two discrete headings: forward steps
+    within 10 deg of -82 deg (the -75 and -90 deg headings) bump there; elsewhere they move."""
+
+    def apply(self, a: Action) -> None:
+        at_start = float(np.linalg.norm(self.position[[0, 2]])) < 0.01
+        if a is Action.MOVE_FORWARD and at_start and abs(math.degrees(self.yaw) + 82.0) < 10.0:
+            return
+        super().apply(a)
+
+
+@pytest.mark.parametrize("sweep", [False, True])
+def test_bump_sweep_leaves_a_gap_between_two_headings(sweep: bool) -> None:
+    goal = 6.0 * heading_vector(math.radians(-82.0))
+    world = FakeWorld({0: goal + np.array([0.0, 1.0, 0.0])})
+    cfg = PolicyConfig(initial_spin=False, no_goal_turns=0, bump_sweep=sweep)
+    policy = NearestFrontierPolicy(StraightLinePlanner(), cfg)
+    policy.reset(TargetQuery("chair", ("chair",)))
+    kin = GapKinematics(yaw=math.radians(-90.0))
+    actions = run(policy, world, kin, 14)  # within the stall window: no recovery yet
+    left = float(np.linalg.norm(kin.position[[0, 2]])) > 0.2
+    assert left == sweep, actions
+    if sweep:
+        # Forward at -90 and -75 bumped, so the agent left by -60 deg, the free heading nearest.
+        turned = [a for a in actions[: actions.index(Action.MOVE_FORWARD, 3)] if a is not Action.MOVE_FORWARD]
+        assert turned == [Action.TURN_LEFT, Action.TURN_LEFT]
+        assert np.linalg.norm((kin.position - goal)[[0, 2]]) < 5.0  # over a metre on its way
+
+
+def test_blocked_headings_sweep_outward_and_forget_on_moving() -> None:
+    from r2f.planning.controller import BlockedHeadings
+
+    b = BlockedHeadings(15.0, 0.01)
+    here, r = np.zeros(3), math.radians
+    b.update(here, r(-90), bumped=True)
+    assert b.next_action(r(-90), r(-82)) is Action.TURN_LEFT  # to -75
+    b.update(here, r(-75), bumped=True)
+    assert b.next_action(r(-75), r(-82)) is Action.TURN_LEFT  # to -60 (22 deg off; -105 is 23)
+    assert b.next_action(r(-60), r(-82)) is Action.MOVE_FORWARD
+    assert b.blocked(r(-89)) and not b.blocked(r(-60))
+    b.update(np.array([0.2, 0.0, 0.0]), r(-60), bumped=False)
+    assert not b.any and b.next_action(r(-75), r(-82)) is Action.MOVE_FORWARD
+    for k in range(24):
+        b.update(here, r(15 * k), bumped=True)
+    assert b.next_action(r(0), r(10)) is None
