@@ -161,6 +161,9 @@ def _ours() -> ExperimentConfig:
     a.state_machine.final_leg = dataclasses.replace(
         a.state_machine.final_leg, enabled=True, rule="worst-case", distance=1.4
     )
+    # A frontier goal given up for stalls is not chosen again when its region regrows
+    # (benchmarks/RESULTS.md, session 12).
+    a.state_machine.avoid_stalled_goals = True
     # Without a glimpse, R2F takes the nearest frontier whose rays landed in a room that usually
     # holds the target (r2f/data/room_priors.json, counted on the tuning houses), before the
     # nearest frontier (benchmarks/RESULTS.md, session 9).

@@ -132,7 +132,8 @@ class PolicyConfig:
     invalidation, so without this the agent walks back to the same spot it could not pass (a
     planned path its discrete headings cannot follow: dev_tune 104-0 spent 248 of its 500 steps
     wedged there on three more goals at the same frontier). The relaxed last-resort selection
-    ignores it."""
+    ignores it. Off here; on in the ``ours`` preset (tuning split: that episode becomes a success,
+    no other changes; validation split: no change; benchmarks/RESULTS.md, session 12)."""
     look_at_preferred_bin: bool = True
     """On arrival at a semantic goal, turn toward the direction of its best bin."""
     stop_distance: float = 0.5
