@@ -164,6 +164,9 @@ def _ours() -> ExperimentConfig:
     # A frontier goal given up for stalls is not chosen again when its region regrows
     # (benchmarks/RESULTS.md, session 12).
     a.state_machine.avoid_stalled_goals = True
+    # A spot where a forward step bumped is left by the free heading nearest the path, not by
+    # turning between two blocked headings (benchmarks/RESULTS.md, session 12).
+    a.state_machine.bump_sweep = True
     # Without a glimpse, R2F takes the nearest frontier whose rays landed in a room that usually
     # holds the target (r2f/data/room_priors.json, counted on the tuning houses), before the
     # nearest frontier (benchmarks/RESULTS.md, session 9).

@@ -227,7 +227,10 @@ class PolicyConfig:
     nearest the path (:class:`r2f.planning.controller.BlockedHeadings`): forward at it, or turns
     toward it, headings that bumped there skipped. False: the bump rule alone (one turn toward
     the path before pushing again), which in a gap between two discrete headings turns back and
-    forth until the stall recovery (dev_tune 104-0 and 104-1: 80-94-step goals spent on 0.3 m)."""
+    forth until the stall recovery (dev_tune 104-0 and 104-1: 80-94-step goals spent on 0.3 m).
+    Off here; on in the ``ours`` preset (tuning / validation splits: SR +1.1 [+0.0, +2.6] points
+    on each, 6 successes made, none lost; SPL +0.8 [+0.1, +1.7] / +0.4 [-0.1, +1.2];
+    benchmarks/RESULTS.md, session 12)."""
     no_goal_turns: int = 24
     """With no frontier left, look around for this many turns before terminating with STOP."""
     max_floor_frontier_points: int = 400
