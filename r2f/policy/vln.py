@@ -85,6 +85,12 @@ class VLNConfig:
     beside a distractor that verification then rejects only moves the agent; on the VLN tuning
     split it changed SR -0.7 points (1 loss, a chair whose 3 m leg led the search elsewhere),
     SPL -0.6 (benchmarks/RESULTS.md, session 11)."""
+    keep_instance: bool = False
+    """Keep the approach anchor on its instance (``TargetConfig.keep_instance``, on in the ``ours``
+    preset) in R2F-VLN too. Off: on the VLN tuning split it changed SR -2.1 points [-4.9, +0.0]
+    (3 chairs lost, none won) and SPL -1.5 [-3.5, -0.0] (benchmarks/RESULTS.md, session 12):
+    the instruction names one of several instances, and the anchor held on the first one seen
+    is not the one its landmarks single out."""
     verify: bool = True
     """False: parse the instruction (target phrase drives scoring and detection) but never verify
     landmarks; this is what ``--policy r2f`` runs on VLN episodes (the paper's ablation)."""
@@ -255,6 +261,8 @@ class R2FVLNPolicy(R2FPolicy):
             cfg = dataclasses.replace(cfg, room_prior=dataclasses.replace(cfg.room_prior, enabled=False))
         if not vln.final_leg and cfg.final_leg.enabled:  # see VLNConfig.final_leg
             cfg = dataclasses.replace(cfg, final_leg=dataclasses.replace(cfg.final_leg, enabled=False))
+        if not vln.keep_instance and cfg.target.keep_instance:  # see VLNConfig.keep_instance
+            cfg = dataclasses.replace(cfg, target=dataclasses.replace(cfg.target, keep_instance=False))
         super().__init__(planner, cfg, ctrl)
 
     def reset(self, query: TargetQuery | None = None) -> None:
@@ -542,8 +550,7 @@ class R2FVLNPolicy(R2FPolicy):
             # A retry: the detector may fire near it again.
             r = self.config.rejected_radius
             self.rejected = [
-                q for q in self.rejected
-                if np.linalg.norm((inst.points - q)[:, [0, 2]], axis=1).min() > r
+                q for q in self.rejected if np.linalg.norm((inst.points - q)[:, [0, 2]], axis=1).min() > r
             ]
             inst.rejected = False
         inst.visits += 1

@@ -59,3 +59,16 @@ def test_landmarks_are_verified_at_the_target(encoder: LabelEncoder, seen: str, 
         assert not policy.verifications[0].confirmed
         assert any(np.allclose(q, target) for q in policy.rejected)
         assert policy.mode is not Mode.DONE or policy.trace.stop_reason == "no frontier left"
+
+
+@pytest.mark.parametrize("vln_keep", [False, True])
+def test_r2f_vln_keeps_the_instance_only_when_asked(encoder: LabelEncoder, vln_keep: bool) -> None:
+    """The instruction names one of several instances: R2F-VLN lets the anchor move to another
+    unless VLNConfig.keep_instance (its policy config and its target estimate both say so)."""
+    from r2f.world.target import TargetConfig
+
+    cfg = PolicyConfig(initial_spin=False, target=TargetConfig(keep_instance=True))
+    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, cfg, vln_config=VLNConfig(keep_instance=vln_keep))
+    policy.reset(understand_query("the chair near the lamp", instruction=True))
+    assert policy.config.target.keep_instance is vln_keep
+    assert policy.target.config.keep_instance is vln_keep
