@@ -144,6 +144,9 @@ class FrontierNavigationPolicy(abc.ABC):
         self.planner = planner
         self.controller = WaypointController(self.controller_config)
         self.stall = StallDetector(self.controller_config)
+        self.blocked_headings = BlockedHeadings(
+            self.controller_config.turn_angle_deg, self.config.bump_motion
+        )
         self.footprint_priors = self._load_footprint_priors()
         self.reset()
 
@@ -186,9 +189,7 @@ class FrontierNavigationPolicy(abc.ABC):
         self._last_position: NDArray[np.float64] | None = None
         self.trace = PolicyTrace()
         self.stall.reset()
-        self.blocked_headings = BlockedHeadings(
-            self.controller_config.turn_angle_deg, self.config.bump_motion
-        )
+        self.blocked_headings.reset()
         if self.config.initial_spin:
             n = round(360.0 / self.controller_config.turn_angle_deg)
             self.queue.extend([Action.TURN_LEFT] * n)
@@ -215,7 +216,9 @@ class FrontierNavigationPolicy(abc.ABC):
 
     def _avoid_repeated_bump(self, obs: Observation, action: Action) -> Action:
         """A MOVE_FORWARD that did not move the agent hit something (the discrete heading can be
-        a few degrees off a narrow path): turn once toward the steering point before pushing again."""
+        a few degrees off a narrow path): turn once toward the steering point before pushing again.
+        With :attr:`PolicyConfig.bump_sweep`, while following a path at a spot where a forward step
+        bumped, head for the free heading nearest the steering point instead (:class:`BlockedHeadings`)."""
         moved = (
             math.inf
             if self._last_position is None
@@ -225,22 +228,21 @@ class FrontierNavigationPolicy(abc.ABC):
         self._last_position = np.asarray(obs.agent_position, dtype=np.float64).copy()
         if self.config.bump_sweep:
             self.blocked_headings.update(obs.agent_position, obs.agent_yaw, bumped)
-            if (
-                self.blocked_headings.any
-                and self.mode in (Mode.TRACK_GOAL, Mode.APPROACH)
-                and action in (Action.MOVE_FORWARD, Action.TURN_LEFT, Action.TURN_RIGHT)
-                and self.controller.target is not None
-            ):
-                carrot = self.controller.carrot(obs.agent_position[[0, 2]])
-                wanted = yaw_facing(np.array([carrot[0], 0.0, carrot[1]]) - obs.agent_position)
-                action = self.blocked_headings.next_action(obs.agent_yaw, wanted) or action
-                self._last_action = action
-                return action
-        if action is Action.MOVE_FORWARD and bumped and self.controller.target is not None:
+        sweep = (
+            self.config.bump_sweep
+            and self.blocked_headings.any
+            and self.mode in (Mode.TRACK_GOAL, Mode.APPROACH)
+            and action in (Action.MOVE_FORWARD, Action.TURN_LEFT, Action.TURN_RIGHT)
+        )
+        if self.controller.target is not None and (sweep or (action is Action.MOVE_FORWARD and bumped)):
             carrot = self.controller.carrot(obs.agent_position[[0, 2]])
             direction = np.array([carrot[0], 0.0, carrot[1]]) - obs.agent_position
-            err = heading_error(obs.agent_yaw, direction)
-            action = Action.TURN_LEFT if err >= 0.0 else Action.TURN_RIGHT
+            if sweep:
+                action = self.blocked_headings.next_action(obs.agent_yaw, yaw_facing(direction)) or action
+            else:
+                action = (
+                    Action.TURN_LEFT if heading_error(obs.agent_yaw, direction) >= 0.0 else Action.TURN_RIGHT
+                )
         self._last_action = action
         return action
 
