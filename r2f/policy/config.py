@@ -55,6 +55,16 @@ class FinalLegConfig:
     stop farther from what was seen is the approach's own). Points tried: projections onto the floor
     of ``stand_points_per_ring`` points on rings round the middle of the two centres, every
     ``ring_step`` out to ``accept_distance``."""
+    centres: Literal["view", "box"] = "view"
+    """``worst-case``: where the object's centre may lie, besides the visible centre. ``view``:
+    the deep centre (:meth:`r2f.world.target.TargetEstimate.deep_centre`), the hidden depth laid
+    along the view, its length by whether the visible face is narrower than the category's long
+    sides. ``box``: the centres of :func:`r2f.world.target.box_centres`, the category's high sides
+    laid both ways on the axes of the least-area rectangle round the visible points. Traced on the
+    six tuning and validation beds stopped 1.51-1.57 m from their centres at 56b43cb: three were
+    seen obliquely (the view-axis depth went diagonally, or an oblique face 2.65 m wide was taken
+    for a long side and given the short depth) and one was a king-size bed whose 1.9 m face was
+    taken for a side."""
     stand_points_per_ring: int = 16
     """``worst-case``: points tried per ring (evenly spaced angles)."""
     ring_step: float = 0.3
@@ -86,6 +96,8 @@ class FinalLegConfig:
                 raise ValueError(f"FinalLegConfig.{name} must be >= 0 m, got {value}")
         if self.extra_steps < 0:
             raise ValueError(f"FinalLegConfig.extra_steps must be >= 0, got {self.extra_steps}")
+        if self.centres not in ("view", "box"):
+            raise ValueError(f"FinalLegConfig.centres must be view or box, got {self.centres!r}")
         if self.rule not in ("grown-centre", "worst-case"):
             raise ValueError(f"FinalLegConfig.rule must be grown-centre or worst-case, got {self.rule!r}")
         if self.stand_points_per_ring < 1:

@@ -92,21 +92,29 @@ def worst_case_leg(
     accept_distance: float,
     max_candidates: int,
 ) -> NDArray[np.float64] | None:
-    """``worst-case``: the path to the reachable point whose larger distance to the visible and
-    the deep centre (:meth:`TargetEstimate.deep_centre`, with the own map of ``world``) is least,
-    or None when the agent (3,) stands within ``cfg.distance`` of both already, or farther than
-    that from the visible centre, or no stand within ``cfg.max_path`` lowers its larger distance by
+    """``worst-case``: the path to the reachable point whose largest distance to the centres the
+    object may have (``cfg.centres``: the visible centre and :meth:`TargetEstimate.deep_centre`
+    with the own map of ``world``, or :meth:`TargetEstimate.box_centres`) is least, or None when
+    the agent (3,) stands within ``cfg.distance`` of them all already, or farther than that from
+    the visible centre, or no stand within ``cfg.max_path`` lowers its largest distance by
     ``cfg.min_gain``.
 
     Stands tried: floor projections of ``cfg.stand_points_per_ring`` points on rings round the
-    middle of the two centres, every ``cfg.ring_step`` out to ``accept_distance``, best first, at
+    mean of the centres, every ``cfg.ring_step`` out to ``accept_distance``, best first, at
     most ``max_candidates`` of them planned, with margin-keeping paths before margin-free ones.
     """
     visible = target.point
-    deep = target.deep_centre(world.occupied_at)
-    if deep is None or visible is None:
+    if visible is None:
         return None
-    ends = np.stack([visible, deep])[:, [0, 2]]
+    # With ``box``, the rectangle's middle is the centre when nothing is hidden, and the box
+    # centres span the rest; a category without a footprint prior keeps the view rule.
+    centres = target.box_centres() if cfg.centres == "box" else None
+    if centres is None:
+        deep = target.deep_centre(world.occupied_at)
+        if deep is None:
+            return None
+        centres = np.stack([visible, deep])
+    ends = centres[:, [0, 2]]
 
     def worst(points_xz: NDArray[np.float64]) -> NDArray[np.float64]:
         return np.asarray(np.linalg.norm(points_xz[:, None, :] - ends[None], axis=2).max(axis=1))

@@ -27,6 +27,7 @@ from r2f.world.footprint_prior import FootprintPrior, FootprintPriors
 __all__ = [
     "TargetConfig",
     "TargetEstimate",
+    "box_centres",
     "connected_blob",
     "connected_mask",
     "footprint_prior_centre",
@@ -396,6 +397,14 @@ class TargetEstimate:
             deep = self.hidden_centre
         return self.point.copy() if deep is None else deep
 
+    def box_centres(self) -> NDArray[np.float64] | None:
+        """Where the measured target's centre may lie (K, 3), by :func:`box_centres` of its blob,
+        the last view's camera and the category's footprint prior; None without a measured blob or
+        a prior."""
+        if not self.measured or self.blob is None or self.camera is None or self.footprint_prior is None:
+            return None
+        return box_centres(self.blob, self.camera, self.config.extent_percentile, self.footprint_prior)
+
     def hidden_footprint_centre(self, occupied_at: OccupiedAt, floor_y: float) -> NDArray[np.float64] | None:
         """The centre (3,) of the measured target's extent grown only *behind* what the camera saw:
         in the floor frame of the last view (``along`` from the camera toward the blob, ``across``
@@ -478,6 +487,54 @@ def footprint_prior_centre(
     nothing is hidden (the visible points are as deep already) or the view direction is undefined.
     """
     return _centre_behind(points, camera, percentile, prior.depth_behind)
+
+
+def box_centres(
+    points: NDArray[np.float64],
+    camera: NDArray[np.float64],
+    percentile: float,
+    prior: FootprintPrior,
+    angle_step_deg: float = 2.0,
+) -> NDArray[np.float64]:
+    """Centres (K, 3), K in 1..2 (equal ones merged), an object of footprint ``prior`` may have
+    whose visible points (N, 3) are ``points``, seen from ``camera`` (3,).
+
+    The object's axes are those of the least-area rectangle round the points' robust extents
+    (``percentile`` to ``100 -`` it; angles every ``angle_step_deg``): furniture is a box, and
+    seen obliquely its visible faces fill a corner of it, not a strip across the view (the view
+    axis of :class:`ViewFrame` then sends the hidden part diagonally, and an oblique face looks
+    wider than any side). Each of the two ways of laying the category's high sides
+    (``long_high`` and ``short_high``) on those axes gives one centre: on each axis with the
+    camera outside the visible extent, the side's length not seen lies behind, away from the
+    camera; on an axis the camera faces across, nothing is hidden; a side seen longer than the
+    table's hides nothing."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(p) == 0:
+        raise ValueError("box_centres needs at least one point")
+    xz = p[:, [0, 2]]
+    angles = np.radians(np.arange(0.0, 90.0, angle_step_deg))
+    u = np.stack([np.cos(angles), np.sin(angles)], axis=1)  # (A, 2) first axis
+    v = np.stack([-u[:, 1], u[:, 0]], axis=1)  # (A, 2) second axis
+    lo_u, hi_u = np.percentile(xz @ u.T, [percentile, 100.0 - percentile], axis=0)  # (A,) each
+    lo_v, hi_v = np.percentile(xz @ v.T, [percentile, 100.0 - percentile], axis=0)
+    best = int(np.argmin((hi_u - lo_u) * (hi_v - lo_v)))
+    axes = np.stack([u[best], v[best]])  # (2, 2)
+    lo = np.array([lo_u[best], lo_v[best]])
+    hi = np.array([hi_u[best], hi_v[best]])
+    seen = hi - lo
+    cam = axes @ np.asarray(camera, dtype=np.float64)[[0, 2]]
+    behind = np.where(cam < lo, 1.0, np.where(cam > hi, -1.0, 0.0))  # (2,) direction away from the camera
+    long_side = prior.long_high if prior.long_high is not None else prior.long_median
+    short_side = prior.short_high if prior.short_high is not None else prior.short_median
+    middle = (lo + hi) / 2.0
+    y = float(np.median(p[:, 1]))
+    centres = []
+    for sides in ((long_side, short_side), (short_side, long_side)):
+        # A side seen longer than the table's: a nightstand joined to a bed, say.
+        hidden = np.maximum(np.array(sides) - seen, 0.0)
+        c = (middle + behind * hidden / 2.0) @ axes
+        centres.append([c[0], y, c[1]])
+    return np.unique(np.round(np.array(centres), 9), axis=0)
 
 
 def wall_behind(
