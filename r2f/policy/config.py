@@ -60,7 +60,7 @@ class FinalLegConfig:
     the deep centre (:meth:`r2f.world.target.TargetEstimate.deep_centre`), the hidden depth laid
     along the view, its length by whether the visible face is narrower than the category's long
     sides. ``box``: the centres of :func:`r2f.world.target.box_centres`, the category's high sides
-    laid both ways on the axes of the least-area rectangle round the visible points. Traced on the
+    laid both ways on the axes of the least-perimeter rectangle round the visible points. Traced on the
     six tuning and validation beds stopped 1.51-1.57 m from their centres at 56b43cb: three were
     seen obliquely (the view-axis depth went diagonally, or an oblique face 2.65 m wide was taken
     for a long side and given the short depth) and one was a king-size bed whose 1.9 m face was

@@ -499,15 +499,16 @@ def box_centres(
     """Centres (K, 3), K in 1..2 (equal ones merged), an object of footprint ``prior`` may have
     whose visible points (N, 3) are ``points``, seen from ``camera`` (3,).
 
-    The object's axes are those of the least-area rectangle round the points' robust extents
-    (``percentile`` to ``100 -`` it; angles every ``angle_step_deg``): furniture is a box, and
-    seen obliquely its visible faces fill a corner of it, not a strip across the view (the view
-    axis of :class:`ViewFrame` then sends the hidden part diagonally, and an oblique face looks
-    wider than any side). Each of the two ways of laying the category's high sides
-    (``long_high`` and ``short_high``) on those axes gives one centre: on each axis with the
-    camera outside the visible extent, the side's length not seen lies behind, away from the
-    camera; on an axis the camera faces across, nothing is hidden; a side seen longer than the
-    table's hides nothing."""
+    The object's axes are those of the least-perimeter rectangle round the points' robust
+    extents (``percentile`` to ``100 -`` it; angles every ``angle_step_deg``): furniture is a box,
+    and seen obliquely its visible faces fill a corner of it, not a strip across the view (the
+    view axis of :class:`ViewFrame` then sends the hidden part diagonally, and an oblique face
+    looks wider than any side). Least area would not do: two faces meeting at a corner fit a
+    rectangle along their diagonal of the same area as the one along them. Each of the two ways
+    of laying the category's high sides (``long_high`` and ``short_high``) on those axes gives one
+    centre: on each axis with the camera outside the visible extent, the side's length not seen
+    lies behind, away from the camera; on an axis the camera faces across, nothing is hidden; a
+    side seen longer than the table's hides nothing."""
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if len(p) == 0:
         raise ValueError("box_centres needs at least one point")
@@ -517,7 +518,7 @@ def box_centres(
     v = np.stack([-u[:, 1], u[:, 0]], axis=1)  # (A, 2) second axis
     lo_u, hi_u = np.percentile(xz @ u.T, [percentile, 100.0 - percentile], axis=0)  # (A,) each
     lo_v, hi_v = np.percentile(xz @ v.T, [percentile, 100.0 - percentile], axis=0)
-    best = int(np.argmin((hi_u - lo_u) * (hi_v - lo_v)))
+    best = int(np.argmin((hi_u - lo_u) + (hi_v - lo_v)))
     axes = np.stack([u[best], v[best]])  # (2, 2)
     lo = np.array([lo_u[best], lo_v[best]])
     hi = np.array([hi_u[best], hi_v[best]])
