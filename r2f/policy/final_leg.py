@@ -93,8 +93,8 @@ def worst_case_leg(
     max_candidates: int,
 ) -> NDArray[np.float64] | None:
     """``worst-case``: the path to the reachable point whose largest distance to the centres the
-    object may have (``cfg.centres``: the visible centre and :meth:`TargetEstimate.deep_centre`
-    with the own map of ``world``, or :meth:`TargetEstimate.box_centres`) is least, or None when
+    object may have (the visible centre and, by ``cfg.centres``, :meth:`TargetEstimate.deep_centre`
+    with the own map of ``world`` or :meth:`TargetEstimate.box_centres`) is least, or None when
     the agent (3,) stands within ``cfg.distance`` of them all already, or farther than that from
     the visible centre, or no stand within ``cfg.max_path`` lowers its largest distance by
     ``cfg.min_gain``.
@@ -106,15 +106,13 @@ def worst_case_leg(
     visible = target.point
     if visible is None:
         return None
-    # With ``box``, the rectangle's middle is the centre when nothing is hidden, and the box
-    # centres span the rest; a category without a footprint prior keeps the view rule.
-    centres = target.box_centres() if cfg.centres == "box" else None
-    if centres is None:
-        deep = target.deep_centre(world.occupied_at)
-        if deep is None:
+    # A category without a footprint prior keeps the view rule.
+    hidden = target.box_centres() if cfg.centres == "box" else None
+    if hidden is None:
+        hidden = target.deep_centre(world.occupied_at)
+        if hidden is None:
             return None
-        centres = np.stack([visible, deep])
-    ends = centres[:, [0, 2]]
+    ends = np.vstack([visible[None], np.reshape(hidden, (-1, 3))])[:, [0, 2]]
 
     def worst(points_xz: NDArray[np.float64]) -> NDArray[np.float64]:
         return np.asarray(np.linalg.norm(points_xz[:, None, :] - ends[None], axis=2).max(axis=1))

@@ -495,6 +495,7 @@ def box_centres(
     percentile: float,
     prior: FootprintPrior,
     angle_step_deg: float = 2.0,
+    slack: float = 0.1,
 ) -> NDArray[np.float64]:
     """Centres (K, 3), K in 1..2 (equal ones merged), an object of footprint ``prior`` may have
     whose visible points (N, 3) are ``points``, seen from ``camera`` (3,).
@@ -506,9 +507,12 @@ def box_centres(
     looks wider than any side). Least area would not do: two faces meeting at a corner fit a
     rectangle along their diagonal of the same area as the one along them. Each of the two ways
     of laying the category's high sides (``long_high`` and ``short_high``) on those axes gives one
-    centre: on each axis with the camera outside the visible extent, the side's length not seen
-    lies behind, away from the camera; on an axis the camera faces across, nothing is hidden; a
-    side seen longer than the table's hides nothing."""
+    centre when the visible extents fit it (each at most ``slack`` m longer than its side; when
+    neither way fits, the way they overrun least): on each axis with the camera outside the
+    visible extent, the side's length not seen lies behind, away from the camera; on an axis the
+    camera faces across, nothing is hidden; a side seen longer than the table's hides nothing.
+    A sofa seen along its front (1.9 m of it, the table's short side 1.2 m) is not also taken
+    for one seen end-on."""
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if len(p) == 0:
         raise ValueError("box_centres needs at least one point")
@@ -529,10 +533,14 @@ def box_centres(
     short_side = prior.short_high if prior.short_high is not None else prior.short_median
     middle = (lo + hi) / 2.0
     y = float(np.median(p[:, 1]))
+    ways = np.array([[long_side, short_side], [short_side, long_side]])  # (2, 2) sides on (u, v)
+    excess = (seen[None, :] - ways).max(axis=1)  # (2,) how much more was seen than a way allows
+    fits = excess <= slack
+    if not fits.any():
+        fits = excess == excess.min()  # larger than the table's (a nightstand joined): the nearer way
     centres = []
-    for sides in ((long_side, short_side), (short_side, long_side)):
-        # A side seen longer than the table's: a nightstand joined to a bed, say.
-        hidden = np.maximum(np.array(sides) - seen, 0.0)
+    for sides in ways[fits]:
+        hidden = np.maximum(sides - seen, 0.0)
         c = (middle + behind * hidden / 2.0) @ axes
         centres.append([c[0], y, c[1]])
     return np.unique(np.round(np.array(centres), 9), axis=0)

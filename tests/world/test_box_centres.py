@@ -86,13 +86,23 @@ def test_a_bed_seen_square_on_from_its_foot_runs_away_from_the_camera() -> None:
 
 
 def test_a_face_longer_than_the_tables_side_hides_nothing_along_it() -> None:
-    """A 2.8 m face (a bed with a nightstand joined) is longer than any side of the table: along
-    it nothing is hidden; only behind it, the short side's rest (one hypothesis)... or the long
-    side's, when the face is taken for the short side's axis: both stay behind the face."""
+    """A 2.8 m face (a bed with a nightstand joined) fits neither way; the nearer way lays the
+    long side along it: nothing hidden along it, the short side's rest behind it."""
     face = np.stack([np.linspace(-1.4, 1.4, 50), np.zeros(50)], axis=1)
     centres = box_centres(lift(face), np.array([0.0, 1.2, 3.0]), 2.0, BED)
-    assert np.allclose(centres[:, 0], 0.0, atol=0.03)
-    assert np.all(centres[:, 2] < -0.8)
+    assert len(centres) == 1
+    assert np.allclose(centres[0, [0, 2]], [0.0, -1.79 / 2.0], atol=0.03)
+
+
+def test_a_sofa_seen_along_its_front_is_not_also_taken_end_on() -> None:
+    """1.9 m of a sofa's front is longer than the table's short side (1.2 m) plus the slack: the
+    only centre lies the short side's rest behind the front, not the long side's."""
+    sofa = FootprintPrior(2.15, 0.95, 1.55, 89, long_high=2.7, short_high=1.21)
+    front = np.stack([np.linspace(-0.95, 0.95, 40), np.zeros(40)], axis=1)
+    centres = box_centres(lift(front), np.array([0.2, 1.2, 2.5]), 2.0, sofa)
+    assert len(centres) == 1
+    assert centres[0, 2] == pytest.approx(-1.21 / 2.0, abs=0.03)
+    assert centres[0, 0] == pytest.approx(0.0, abs=0.03)
 
 
 def test_no_points_is_refused() -> None:
