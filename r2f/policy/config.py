@@ -60,11 +60,18 @@ class FinalLegConfig:
     the deep centre (:meth:`r2f.world.target.TargetEstimate.deep_centre`), the hidden depth laid
     along the view, its length by whether the visible face is narrower than the category's long
     sides. ``box``: the centres of :func:`r2f.world.target.box_centres`, the category's high sides
-    laid both ways on the axes of the least-perimeter rectangle round the visible points. Traced on the
-    six tuning and validation beds stopped 1.51-1.57 m from their centres at 56b43cb: three were
-    seen obliquely (the view-axis depth went diagonally, or an oblique face 2.65 m wide was taken
-    for a long side and given the short depth) and one was a king-size bed whose 1.9 m face was
-    taken for a side."""
+    laid on the axes of the least-perimeter rectangle round the visible points each way they fit.
+    Traced on the six tuning and validation beds stopped 1.51-1.57 m from
+    their centres at 56b43cb: three were seen obliquely (the view-axis depth went diagonally, or an
+    oblique face 2.65 m wide was taken for a long side and given the short depth) and one was a
+    king-size bed whose 1.9 m face was taken for a side; the box centres lay within 0.05-0.25 m of
+    the true ones. Off: on the tuning split (benchmarks/RESULTS.md, session 13) SR -0.4 points
+    [-1.1, +0.0], SPL -0.6 [-1.3, -0.0] (with ``min_gain`` 0.15: -0.7, -0.8): the estimates are
+    better, but the hypotheses spread wider, so legs are taken beside objects already within
+    reach (10 SPL losses, 4 wins), and none of the traced stops was fixed; the first version
+    (both ways always, no visible centre, ``min_gain`` 0.15) fixed 1 and 2 of them but lost 6
+    successes per part, sofas seen along their front taken end-on and legs away from the visible
+    centre."""
     stand_points_per_ring: int = 16
     """``worst-case``: points tried per ring (evenly spaced angles)."""
     ring_step: float = 0.3
