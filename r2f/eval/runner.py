@@ -22,7 +22,9 @@ Shutdown: SIGINT and SIGTERM during :func:`run_evaluation` kill the workers at
 once, keep every finished record, write the summary and raise
 :class:`EvaluationInterrupted`. Workers ignore SIGINT (the parent decides) and
 die with the parent: ``PR_SET_PDEATHSIG`` on Linux, and a thread that watches
-the parent PID elsewhere (and as a back-up).
+the parent PID elsewhere (and as a back-up). An episode run inline (one worker)
+that the signal interrupts gets no record, also when a compiled kernel wraps
+the stop in a ``SystemError``: a resumed run runs it again.
 
 ``run_episode`` is any callable ``Episode -> dict`` (the record). With
 ``workers > 1`` it is pickled once into every worker process (``spawn``
@@ -210,6 +212,18 @@ def _error_record(episode: Episode, error: str, tb: str | None = None) -> Episod
     return rec
 
 
+def _stop_in(error: BaseException) -> _Stop | None:
+    """The :class:`_Stop` in ``error``'s chain of causes and contexts, if any."""
+    seen: set[int] = set()
+    cur: BaseException | None = error
+    while cur is not None and id(cur) not in seen:
+        if isinstance(cur, _Stop):
+            return cur
+        seen.add(id(cur))
+        cur = cur.__cause__ or cur.__context__
+    return None
+
+
 def _run_one(run_episode: RunEpisode, episode: Episode) -> EpisodeRecord:
     """Run one episode, turning an exception into an error record."""
     t0 = time.perf_counter()
@@ -224,6 +238,11 @@ def _run_one(run_episode: RunEpisode, episode: Episode) -> EpisodeRecord:
         rec.setdefault("error", None)
         return _clean(rec)
     except Exception as e:
+        stop = _stop_in(e)
+        if stop is not None:
+            # The stop signal's handler ran inside a compiled kernel's call, which wrapped it in
+            # a SystemError: the episode was interrupted, it did not fail.
+            raise stop from None
         log.warning(
             "episode %s (%s) failed: %s: %s", episode.episode_id, episode.scene_id, type(e).__name__, e
         )

@@ -15,6 +15,7 @@ import psutil
 import pytest
 
 from r2f.eval.lock import LOCK_FILE
+from r2f.types import Episode
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -128,3 +129,34 @@ def test_a_signal_during_a_records_append_is_counted_in_the_summary(
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert [r["episode_id"] for r in records] == ["e0", "e1"]
     assert summary["episodes"] == 2 and summary["interrupted"] == "SIGINT"
+
+
+def _three_episodes() -> list[Episode]:
+    import numpy as np
+
+    return [Episode(f"e{i}", "s", np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]), "bed", []) for i in range(3)]
+
+
+def _record(ep: Episode) -> dict:
+    return {"success": True, "spl": 1.0}
+
+
+def test_a_stop_wrapped_by_a_compiled_kernel_is_an_interruption_not_an_error(tmp_path: Path) -> None:
+    """A signal handled while a numba kernel returns reaches Python as ``SystemError: ...
+    returned a result with an exception set`` caused by the handler's stop: the run stops, and
+    the interrupted episode gets no error record (a resumed run then runs it again)."""
+    from r2f.eval import runner
+
+    def run(ep: Episode) -> dict:
+        if ep.episode_id == "e1":
+            raise SystemError("CPUDispatcher(...) returned a result with an exception set") from runner._Stop(
+                signal.SIGTERM
+            )
+        return _record(ep)
+
+    with pytest.raises(runner.EvaluationInterrupted) as info:
+        runner.run_evaluation(_three_episodes(), run, tmp_path, progress=False, show_table=False)
+    assert info.value.signal_name == "SIGTERM"
+    records = [json.loads(s) for s in (tmp_path / "episodes.jsonl").read_text().splitlines()]
+    assert [r["episode_id"] for r in records] == ["e0"]
+    assert all(r.get("error") is None for r in records)
