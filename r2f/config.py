@@ -167,10 +167,6 @@ def _ours() -> ExperimentConfig:
     # A spot where a forward step bumped is left by the free heading nearest the path, not by
     # turning between two blocked headings (benchmarks/RESULTS.md, session 12).
     a.state_machine.bump_sweep = True
-    # Nearest frontiers are ranked by steps, turns included: the step budget is what big houses
-    # run out of, and the nearest by metres is often behind the agent (benchmarks/RESULTS.md,
-    # session 13).
-    a.state_machine.turn_cost = True
     # Without a glimpse, R2F takes the nearest frontier whose rays landed in a room that usually
     # holds the target (r2f/data/room_priors.json, counted on the tuning houses), before the
     # nearest frontier (benchmarks/RESULTS.md, session 9).

@@ -265,14 +265,14 @@ class PolicyConfig:
     the agent (traces of the tuning split's step-budget runs: ~100 of 500 steps were such
     re-orientation turns). Only frontiers within half a turn's worth of steps of the nearest are
     planned (no farther one can win); the rest keep their order. R2F's semantic choice is
-    unchanged; its nearest-frontier fallback and ties take the quickest. Off here; on in the
-    ``ours`` preset (benchmarks/RESULTS.md, sessions 12 and 13): against the same defaults
-    without it, tuning split SR -0.7 points [-2.6, +0.7], SPL +0.6 [-0.8, +2.0]; validation part
-    SR +0.7 [-1.1, +3.0], SPL +1.2 [+0.0, +2.5]; both parts together (534 episodes) SR +0.0
-    [-1.3, +1.3], SPL +0.9 [+0.0, +1.9]. On an older state machine (R2F glimpse +
-    ``frontier_validity.connected``, first 164 tuning episodes) it had lost SR, -3.0 points
-    [-7.3, +0.6], SPL -0.9 [-3.0, +1.3] ("Step-budget failures"): leaving the frontier beside or
-    behind for the one ahead sends the agent back for it later."""
+    unchanged; its nearest-frontier fallback and ties take the quickest. Off (benchmarks/RESULTS.md,
+    sessions 12 and 13): R2F on the tuning and validation parts together (534 episodes) SR +0.0
+    points [-1.3, +1.3], SPL +0.9 [+0.0, +1.9]; nearest-frontier SR -0.6 [-1.9, +0.7] (6 made, 9
+    lost), SPL +1.6 [+0.5, +2.7]. The rule fixed before that measurement (keep it only if
+    nearest-frontier's SR falls by less than 0.5 points) took it out again. On an older state
+    machine (R2F glimpse + ``frontier_validity.connected``, first 164 tuning episodes) it had lost
+    SR, -3.0 points [-7.3, +0.6], SPL -0.9 [-3.0, +1.3] ("Step-budget failures"): leaving the
+    frontier beside or behind for the one ahead sends the agent back for it later."""
     turn_cost_lookahead: float = 0.75
     """Distance (m) along a candidate's planned path to the point whose bearing gives the
     heading the agent must turn to (beyond the controller's 0.5 m pure-pursuit look-ahead)."""
