@@ -82,7 +82,8 @@ log = logging.getLogger("r2f")
 PresetOption = Annotated[
     str | None,
     typer.Option(
-        "--preset", help="Configuration preset: ours (default: the paper plus measured changes), paper, "
+        "--preset",
+        help="Configuration preset: ours (default: the paper plus measured changes), paper, "
         "authors_code or habitat.",
     ),
 ]
@@ -576,8 +577,15 @@ def report(
 
 @app.command()
 def compare(
-    dir_a: Annotated[Path, typer.Argument(help="Evaluation folder of run A (the baseline).")],
-    dir_b: Annotated[Path, typer.Argument(help="Evaluation folder of run B.")],
+    folders: Annotated[
+        list[Path],
+        typer.Argument(
+            help="DIR_A DIR_B: the evaluation folders of run A (the baseline) and run B. More pairs "
+            "(DIR_A2 DIR_B2 ...: the other parts of a split) are pooled with the first: episodes pair "
+            "within each pair of folders.",
+            show_default=False,
+        ),
+    ],
     json_out: Annotated[bool, typer.Option("--json", help="Print the comparison as JSON.")] = False,
     resamples: Annotated[int, typer.Option(help="Bootstrap resamples.")] = 2000,
     seed: Annotated[int, typer.Option(help="Bootstrap seed.")] = 0,
@@ -587,18 +595,22 @@ def compare(
 ) -> None:
     """Run B against run A on the same episodes: SR, SPL, paired 95% intervals of B - A, wins /
     losses / ties, outcome transitions and the most different episodes with their replay commands.
-    Different episode sets are refused unless --common."""
+    Different episode sets are refused unless --common. Several pairs of folders are pooled."""
     import json
 
     from r2f.report.compare import CompareConfig, compare_folders, format_comparison
     from r2f.report.stats import BootstrapConfig
 
-    _check(lambda: _check_dir(dir_a, "DIR_A"), lambda: _check_dir(dir_b, "DIR_B"))
+    if len(folders) < 2 or len(folders) % 2:
+        _fail(f"give folders in pairs, DIR_A DIR_B [DIR_A2 DIR_B2 ...]; got {len(folders)}")
+    names = [f"DIR_{side}{'' if i == 0 else i + 1}" for i in range(len(folders) // 2) for side in "AB"]
+    _check(*(lambda f=f, n=n: _check_dir(f, n) for f, n in zip(folders, names, strict=True)))
+    pairs = [(folders[i], folders[i + 1]) for i in range(0, len(folders), 2)]
     try:
         config = CompareConfig(
             bootstrap=BootstrapConfig(n_resamples=resamples, seed=seed), common_only=common
         )
-        result = compare_folders(dir_a, dir_b, config)
+        result = compare_folders(*pairs[0], config, more_pairs=pairs[1:])
     except (OSError, ValueError) as e:
         _fail(str(e))
     typer.echo(json.dumps(result, indent=2) if json_out else format_comparison(result))

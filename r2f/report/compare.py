@@ -2,6 +2,9 @@
 
 The two evaluation folders are paired by ``(scene_id, episode_id)``; they must hold the same
 episode set (a comparison over different episodes is refused, :class:`EpisodeSetMismatch`).
+More pairs of folders (the parts of a development set: a tuning and a validation part whose
+episode ids overlap) are pooled: episodes pair within each pair of folders, and the statistics
+run over all the pairs' episodes together.
 The statistics are those of :func:`r2f.report.stats.compare_runs` (paired percentile bootstrap
 of the per-episode SR and SPL differences B - A, wins / losses / ties, outcome transitions);
 this module adds each run's SR and SPL and the episodes that differ most, each with the
@@ -10,6 +13,7 @@ this module adds each run's SR and SPL and the episodes that differ most, each w
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -106,16 +110,9 @@ def _differences(a: RunData, b: RunData, config: CompareConfig) -> list[dict[str
     return differing[: config.top_episodes]
 
 
-def compare_folders(dir_a: Path, dir_b: Path, config: CompareConfig = CompareConfig()) -> dict[str, Any]:
-    """The comparison of two evaluation folders as a JSON-ready dict.
-
-    Keys: ``a`` and ``b`` (folder, episodes, success_rate, spl), ``difference`` (B - A: the
-    :meth:`PairedComparison.as_dict` fields, intervals included), ``top_episodes``.
-
-    Raises:
-        EpisodeSetMismatch: when the folders hold different episode sets.
-        ValueError: when a folder is not an evaluation folder.
-    """
+def _load_pair(dir_a: Path, dir_b: Path, config: CompareConfig) -> tuple[RunData, RunData]:
+    """Two folders, restricted to their shared episodes with ``common_only``, checked to hold the
+    same episode set."""
     a, b = load_run(Path(dir_a)), load_run(Path(dir_b))
     if config.common_only:
         common = _keys(a) & _keys(b)
@@ -126,24 +123,68 @@ def compare_folders(dir_a: Path, dir_b: Path, config: CompareConfig = CompareCon
                 r for r in run.records if (str(r.get("scene_id")), str(r.get("episode_id"))) in common
             ]
     _check_same_episodes(a, b, config)
-    paired: PairedComparison = compare_runs(a.records, b.records, config.bootstrap)
+    return a, b
 
-    def side(run: RunData) -> dict[str, Any]:
+
+def _pooled(runs: list[RunData]) -> list[dict[str, Any]]:
+    """The records of ``runs`` (one side of every pair), each pair's keys kept apart: with more
+    than one pair, the scene id gets the pair's number (``2:houses.jsonl.gz#4``)."""
+    if len(runs) == 1:
+        return runs[0].records
+    return [
+        dict(r, scene_id=f"{i}:{r.get('scene_id')}") for i, run in enumerate(runs, 1) for r in run.records
+    ]
+
+
+def compare_folders(
+    dir_a: Path,
+    dir_b: Path,
+    config: CompareConfig = CompareConfig(),
+    more_pairs: Sequence[tuple[Path, Path]] = (),
+) -> dict[str, Any]:
+    """The comparison of two evaluation folders, pooled with ``more_pairs`` (A, B) of folders
+    when given, as a JSON-ready dict.
+
+    Keys: ``a`` and ``b`` (folder, folders, episodes, success_rate, spl, over all pairs),
+    ``difference`` (B - A: the :meth:`PairedComparison.as_dict` fields, intervals included),
+    ``pairs`` (per pair of folders: folders, episodes, SR and SPL of each side), ``top_episodes``.
+
+    Raises:
+        EpisodeSetMismatch: when the folders of a pair hold different episode sets.
+        ValueError: when a folder is not an evaluation folder.
+    """
+    pairs = [_load_pair(x, y, config) for x, y in [(dir_a, dir_b), *more_pairs]]
+    records_a, records_b = _pooled([a for a, _ in pairs]), _pooled([b for _, b in pairs])
+    paired: PairedComparison = compare_runs(records_a, records_b, config.bootstrap)
+
+    def rates(records: list[dict[str, Any]]) -> dict[str, Any]:
         return {
-            "folder": str(run.folder),
-            "episodes": len(run.records),
-            "success_rate": float(np.mean([record_success(r) for r in run.records])),
-            "spl": float(np.mean([record_spl(r) for r in run.records])),
+            "episodes": len(records),
+            "success_rate": float(np.mean([record_success(r) for r in records])),
+            "spl": float(np.mean([record_spl(r) for r in records])),
         }
 
+    def side(runs: list[RunData], records: list[dict[str, Any]]) -> dict[str, Any]:
+        folders = [str(run.folder) for run in runs]
+        return {"folder": " + ".join(folders), "folders": folders, **rates(records)}
+
+    rows = [row for a, b in pairs for row in _differences(a, b, config)]
+    rows.sort(key=lambda r: (-abs(r["spl_difference"]), -abs(r["success_difference"])))
     return {
-        "a": side(a),
-        "b": side(b),
+        "a": side([a for a, _ in pairs], records_a),
+        "b": side([b for _, b in pairs], records_b),
         "difference": paired.as_dict(),
+        "pairs": [
+            {
+                "a": {"folder": str(a.folder), **rates(a.records)},
+                "b": {"folder": str(b.folder), **rates(b.records)},
+            }
+            for a, b in pairs
+        ],
         "confidence": config.bootstrap.confidence,
         "bootstrap_resamples": config.bootstrap.n_resamples,
         "bootstrap_seed": config.bootstrap.seed,
-        "top_episodes": _differences(a, b, config),
+        "top_episodes": rows[: config.top_episodes],
     }
 
 
@@ -155,12 +196,16 @@ def format_comparison(result: dict[str, Any]) -> str:
     def pct(x: float | None) -> str:
         return "-" if x is None else f"{100 * x:+.1f}"
 
-    lines = [
-        *(
-            f"{name}: {s['folder']}  SR {100 * s['success_rate']:.1f}%  SPL {100 * s['spl']:.1f}%"
-            f"  ({s['episodes']} episodes)"
-            for name, s in (("A", a), ("B", b))
-        ),
+    def rates(s: dict[str, Any]) -> str:
+        return f"SR {100 * s['success_rate']:.1f}%  SPL {100 * s['spl']:.1f}%  ({s['episodes']} episodes)"
+
+    pairs = result.get("pairs", [])
+    lines = [f"{name}: {s['folder']}  {rates(s)}" for name, s in (("A", a), ("B", b))]
+    if len(pairs) > 1:
+        for i, pair in enumerate(pairs, 1):
+            lines.append(f"  pair {i}: A {pair['a']['folder']}  {rates(pair['a'])}")
+            lines.append(f"          B {pair['b']['folder']}  {rates(pair['b'])}")
+    lines += [
         f"B - A over {d['n_pairs']} paired episodes ({conf}% paired bootstrap, "
         f"{result['bootstrap_resamples']} resamples, seed {result['bootstrap_seed']}):",
     ]

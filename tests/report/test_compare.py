@@ -144,3 +144,49 @@ def test_common_only_pairs_the_shared_episodes(tmp_path: Path) -> None:
     c = _write(tmp_path / "c", disjoint)
     with pytest.raises(EpisodeSetMismatch, match="no episode in common"):
         compare_folders(a, c, CompareConfig(common_only=True))
+
+
+def test_pairs_of_folders_are_pooled_with_their_episode_ids_kept_apart(tmp_path: Path) -> None:
+    """A tuning and a validation part whose episode ids overlap ("0-0" in both): pooled, the
+    difference is the mean over both parts' episodes, the interval is a direct resampling of
+    those 16 differences, and each part's folders pair only with each other."""
+    spl = {
+        "ta": [0.5, 0.4, 0.0, 0.2, 0.9, 0.9, 0.1, 0.3],
+        "tb": [0.6, 0.4, 0.7, 0.2, 0.9, 0.0, 0.1, 0.3],
+        "va": [0.2, 0.2, 0.2, 0.2, 0.0, 0.0, 0.8, 0.8],
+        "vb": [0.3, 0.2, 0.2, 0.1, 0.5, 0.0, 0.8, 0.9],
+    }
+    dirs = {
+        k: _write(tmp_path / k, _records(v, ["success" if x > 0 else "never_seen" for x in v]))
+        for k, v in spl.items()
+    }
+    cfg = CompareConfig(bootstrap=BootstrapConfig(n_resamples=3000, seed=1))
+    res = compare_folders(dirs["ta"], dirs["tb"], cfg, more_pairs=[(dirs["va"], dirs["vb"])])
+    diff = np.array(spl["tb"] + spl["vb"]) - np.array(spl["ta"] + spl["va"])
+    d = res["difference"]
+    assert d["n_pairs"] == 16
+    assert d["spl"]["difference"]["estimate"] == pytest.approx(diff.mean())
+    idx = np.random.default_rng(1).integers(0, 16, size=(3000, 16))
+    lo, hi = np.percentile(diff[idx].mean(axis=1), [2.5, 97.5])
+    assert d["spl"]["difference"]["low"] == pytest.approx(lo) and d["spl"]["difference"][
+        "high"
+    ] == pytest.approx(hi)
+    assert (d["success"]["wins"], d["success"]["losses"]) == (2, 1)  # 0-2 and 1-0 made, 1-1 lost
+    assert res["a"]["episodes"] == 16 and res["a"]["spl"] == pytest.approx(np.mean(spl["ta"] + spl["va"]))
+    assert [p["a"]["spl"] for p in res["pairs"]] == pytest.approx([np.mean(spl["ta"]), np.mean(spl["va"])])
+    top = res["top_episodes"]
+    assert [(t["episode_id"], round(t["spl_difference"], 3)) for t in top[:3]] == [
+        ("1-1", -0.9), ("0-2", 0.7), ("1-0", 0.5)  # tuning, tuning, validation part
+    ]  # fmt: skip
+    assert top[2]["replay_a"].startswith("r2f replay --episodes") and str(dirs["va"]) in top[2]["replay_a"]
+
+    cli = CliRunner()
+    r = cli.invoke(app, ["compare", *(str(dirs[k]) for k in ("ta", "tb", "va", "vb")), "--resamples", "300"])
+    assert r.exit_code == 0, r.output
+    assert "(16 episodes)" in r.output and "pair 2: A" in r.output
+    r = cli.invoke(app, ["compare", str(dirs["ta"]), str(dirs["tb"]), str(dirs["va"])])
+    assert r.exit_code == 2 and "give folders in pairs" in r.output
+    # A mismatch inside the second pair is refused, naming its folders.
+    short = _write(tmp_path / "short", _records(spl["vb"][:7], ["success"] * 7))
+    with pytest.raises(EpisodeSetMismatch, match="short"):
+        compare_folders(dirs["ta"], dirs["tb"], cfg, more_pairs=[(dirs["va"], short)])
