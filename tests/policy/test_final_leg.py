@@ -148,6 +148,19 @@ def test_worst_case_leg_stands_beside_a_long_sofa_seen_end_on() -> None:
     assert planar(position, SOFA_CENTRE) <= 1.2
 
 
+def test_box_centres_leg_also_stands_beside_a_long_sofa_seen_end_on() -> None:
+    """``centres="box"``: the sofa's near end fits the table's sides both ways (its end along the
+    short side, or along the long one), and the leg hedges both and the visible centre."""
+    position, policy = worst_case_stop(centres="box")
+    assert policy.trace.stop_reason.endswith("after the last leg")
+    centres = policy.target.box_centres()
+    prior = policy.target.footprint_prior
+    assert centres is not None and prior is not None and prior.long_high is not None
+    assert centres[:, 2].min() == pytest.approx(-2.0 - prior.long_high / 2.0, abs=0.05)
+    assert abs(position[0]) > 0.5  # beside the sofa, not off its end
+    assert planar(position, SOFA_CENTRE) <= 1.2
+
+
 @pytest.mark.parametrize(
     ("leg", "why"),
     [
@@ -178,7 +191,7 @@ def test_bend_turns_counts_the_turns_at_a_paths_corners() -> None:
     ("field", "value"),
     [
         ("distance", -1), ("min_gain", -1), ("max_path", -1), ("extra_steps", -1),
-        ("rule", "nearest"), ("stand_points_per_ring", 0), ("ring_step", 0.0),
+        ("rule", "nearest"), ("stand_points_per_ring", 0), ("ring_step", 0.0), ("centres", "middle"),
     ],
 )  # fmt: skip
 def test_bad_final_leg_settings_are_refused(field: str, value: object) -> None:
