@@ -170,7 +170,9 @@ def _ours() -> ExperimentConfig:
     # Without a glimpse, R2F takes the nearest frontier whose rays landed in a room that usually
     # holds the target (r2f/data/room_priors.json, counted on the tuning houses), before the
     # nearest frontier (benchmarks/RESULTS.md, session 9).
-    a.state_machine.room_prior = dataclasses.replace(a.state_machine.room_prior, enabled=True)
+    # Only for categories whose room says where they are (min_lift 2: beds, sofas, toilets,
+    # screens; not plants and chairs, found in most rooms alike; benchmarks/RESULTS.md, session 13).
+    a.state_machine.room_prior = dataclasses.replace(a.state_machine.room_prior, enabled=True, min_lift=2.0)
     return cfg
 
 

@@ -64,7 +64,12 @@ class RoomPriorConfig:
     """``likely-room``: a region qualifies only when its room makes the target at least this many
     times as likely as a room drawn at random (:meth:`RoomPriors.base_rate`): the tier is for
     categories whose room says where they are (a toilet, a bed), not for those found in most rooms
-    alike (a plant, a chair). 1 = no such condition."""
+    alike (a plant, a chair). 1 = no such condition (the default here); 2 in the ``ours`` preset
+    (benchmarks/RESULTS.md, session 13): on the unseen houses of the untuned split the tier lost
+    two plant searches, and with 2, by a rule fixed before measuring, the tuning and validation
+    parts together gave SR +0.0 points [-0.6, +0.6], SPL -0.3 [-0.8, +0.2], and 60 episodes in 20
+    freshly generated houses SR +1.7 [+0.0, +5.0], SPL +0.9 [-0.3, +3.2] (session 9, on older
+    defaults: SPL +1.4 / +0.8 against +1.6 / +1.0 without the condition)."""
     min_rays: float = 20.0
     """A room type counts for a region once this many of the region's rays (weights) landed in it,
     accumulated over the episode: a sliver of floor through a door gap is not a room seen."""
