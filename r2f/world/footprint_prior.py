@@ -79,9 +79,18 @@ class FootprintPrior:
         """The object's extent (m) along the view, given the width (m) of its visible face: the long
         side when the face is narrower than nearly every long side (``long_low``), else the short
         side; its median, or with ``high`` its high percentile (a deep one of the category)."""
-        if visible_width < self.long_low:
-            return self.long_high if high and self.long_high is not None else self.long_median
-        return self.short_high if high and self.short_high is not None else self.short_median
+        long_side, short_side = self.sides(high)
+        return long_side if visible_width < self.long_low else short_side
+
+    def sides(self, high: bool = False) -> tuple[float, float]:
+        """The long and the short side (m): their medians, or with ``high`` their high percentiles
+        (the medians for a table made without them)."""
+        if not high:
+            return self.long_median, self.short_median
+        return (
+            self.long_median if self.long_high is None else self.long_high,
+            self.short_median if self.short_high is None else self.short_high,
+        )
 
 
 class FootprintPriors:

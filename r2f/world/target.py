@@ -529,8 +529,7 @@ def box_centres(
     seen = hi - lo
     cam = axes @ np.asarray(camera, dtype=np.float64)[[0, 2]]
     behind = np.where(cam < lo, 1.0, np.where(cam > hi, -1.0, 0.0))  # (2,) direction away from the camera
-    long_side = prior.long_high if prior.long_high is not None else prior.long_median
-    short_side = prior.short_high if prior.short_high is not None else prior.short_median
+    long_side, short_side = prior.sides(high=True)
     middle = (lo + hi) / 2.0
     y = float(np.median(p[:, 1]))
     ways = np.array([[long_side, short_side], [short_side, long_side]])  # (2, 2) sides on (u, v)
