@@ -136,7 +136,8 @@ def run_episode(
     median per-phase step times (``step_ms``), the policy's stop reason, and the evaluation-only
     fields of the outcome (:mod:`r2f.eval.outcomes`): ``first_goal_seen_step`` and ``goal_seen``
     (from the ground-truth semantic image, which the agent never reads), ``recent_travel_m`` and
-    ``outcome``.
+    ``outcome``; from the policy's trace the phase step counts, the goal counts, ``goal_switches``
+    and ``stall_recoveries``.
     """
     t_start = time.perf_counter()
     obs = sim.reset(episode)
@@ -203,6 +204,7 @@ def run_episode(
         semantic_goals=sum(1 for g in goals if g.reason == "semantic"),
         room_prior_goals=sum(1 for g in goals if g.reason == "room-prior"),
         goal_switches=getattr(trace, "goal_switches", 0),
+        stall_recoveries=getattr(trace, "stall_recoveries", 0),
     )
     record["outcome"] = classify_outcome(record, metrics_config.success_radius, outcome_cfg)
     if not math.isfinite(record.get("episode_s") or 0.0):

@@ -73,6 +73,10 @@ class MetricsConfig:
             when computing ``L*`` (:func:`optimal_path_length`).
         outcomes: thresholds of the per-episode outcome classes
             (:mod:`r2f.eval.outcomes`).
+        blocked_motion: metres; a MOVE_FORWARD after which the agent stands less than this
+            (planar) from where it stood counts in ``blocked_forward_steps`` (half the
+            project's 0.25 m step: a step that slid along an obstacle for half its length or
+            more moved the agent and is not counted).
     """
 
     success_radius: float = 1.5
@@ -81,8 +85,11 @@ class MetricsConfig:
     require_stop: bool = True
     success_point_spacing: float = 0.1
     outcomes: OutcomeConfig = field(default_factory=OutcomeConfig)
+    blocked_motion: float = 0.125
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.blocked_motion < float("inf"):
+            raise ValueError(f"blocked_motion must be a finite length >= 0 m, got {self.blocked_motion}")
         if not self.success_radius > 0:
             raise ValueError(f"success_radius must be positive, got {self.success_radius}")
         if self.max_steps < 1:
@@ -410,6 +417,9 @@ class EpisodeMetricsResult:
         false_positive_stop: VLN only (distractors given), see :func:`false_positive_stop`.
         episode_s: wall time from ``on_reset`` to ``finalize`` (s).
         mean_step_ms: ``episode_s`` / ``steps`` in milliseconds (0 without steps).
+        blocked_forward_steps: MOVE_FORWARD actions that moved the agent less than
+            ``MetricsConfig.blocked_motion`` (bumps into obstacles; habitat-lab's
+            ``collisions`` count, from positions, so any simulator or robot log gives it).
     """
 
     success: bool
@@ -425,6 +435,7 @@ class EpisodeMetricsResult:
     false_positive_stop: bool | None = None
     episode_s: float = 0.0
     mean_step_ms: float = 0.0
+    blocked_forward_steps: int = 0
     extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -476,6 +487,7 @@ class EpisodeMetrics:
         self._oracle: NavigationOracle | None = None
         self._positions: list[NDArray[np.float64]] = []
         self._steps = 0
+        self._blocked = 0
         self._stop_step: int | None = None
         self._t0: float | None = None
         self._optimal = math.nan
@@ -530,6 +542,7 @@ class EpisodeMetrics:
         p = np.asarray(position, dtype=np.float64).reshape(3).copy()
         self._positions = [p]
         self._steps = 0
+        self._blocked = 0
         self._stop_step = None
         self._t0 = self.clock()
         self._oracle = None  # the simulator may have loaded another scene
@@ -557,7 +570,13 @@ class EpisodeMetrics:
         if self._stop_step is not None:
             raise RuntimeError(f"on_step after STOP (at step {self._stop_step})")
         self._steps += 1
-        self._positions.append(np.asarray(position, dtype=np.float64).reshape(3).copy())
+        here = np.asarray(position, dtype=np.float64).reshape(3).copy()
+        if (
+            Action(action) == Action.MOVE_FORWARD
+            and planar_distance(here, self._positions[-1]) < self.config.blocked_motion
+        ):
+            self._blocked += 1
+        self._positions.append(here)
         if Action(action) == Action.STOP:
             self._stop_step = self._steps
 
@@ -594,8 +613,10 @@ class EpisodeMetrics:
         d_planar = planar_distance_to_goals(final, self._centres)
         geo: float | None = None
         if self.sim is not None:
-            geo = 0.0 if d_planar <= cfg.success_radius else geodesic_distance_to_points(
-                self._nav(), final, self._points()
+            geo = (
+                0.0
+                if d_planar <= cfg.success_radius
+                else geodesic_distance_to_points(self._nav(), final, self._points())
             )
         vp_success: bool | None = None
         if len(self._view_points):
@@ -628,6 +649,7 @@ class EpisodeMetrics:
             false_positive_stop=fp,
             episode_s=float(elapsed),
             mean_step_ms=1000.0 * elapsed / self._steps if self._steps else 0.0,
+            blocked_forward_steps=self._blocked,
             extra=dict(extra),
         )
 

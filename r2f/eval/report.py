@@ -81,7 +81,10 @@ def _aggregate(records: Sequence[Mapping[str, Any]], vln: bool) -> dict[str, Any
     dtg = [float(r["distance_to_goal"]) for r in ok if isinstance(r.get("distance_to_goal"), int | float)]
     if dtg:
         out["mean_distance_to_goal"] = _mean(dtg)
-    for key in ("steps_exploring", "steps_approaching", "steps_verifying", "goals", "goal_switches"):
+    for key in (
+        "steps_exploring", "steps_approaching", "steps_verifying", "goals", "goal_switches",
+        "blocked_forward_steps", "stall_recoveries",
+    ):  # fmt: skip
         if any(key in r for r in ok):
             out[f"mean_{key}"] = _mean([_num(r, key) for r in ok])
     if vln:

@@ -126,6 +126,10 @@ class PolicyTrace:
     goal_switches: int = 0
     """Exploration goals left before arrival: given up (step cap, stalls, unreachable) or dropped
     because their frontier vanished on the way (then the next goal is chosen afresh)."""
+    stall_recoveries: int = 0
+    """Stalls answered with the controller's recovery sequence
+    (:attr:`r2f.planning.config.ControllerConfig.recovery_actions`), each costing its length in
+    steps."""
 
 
 class FrontierNavigationPolicy(abc.ABC):
@@ -482,10 +486,9 @@ class FrontierNavigationPolicy(abc.ABC):
             self.stalls_on_goal += 1
             if self.stalls_on_goal >= self.config.max_stalls_per_goal:
                 self._abandon_goal(world, "stalled")
-            self.queue.extend(self.controller_config.recovery_actions)
             self.stall.reset()
             self.path = None
-            return self.queue.popleft()
+            return self._recover()
         if self.path is None or self.steps_on_goal % self.config.replan_every == 0:
             path = self.planner.plan(obs.agent_position, self.goal.target)
             if path is None:
@@ -497,6 +500,12 @@ class FrontierNavigationPolicy(abc.ABC):
         if self.controller.arrived:
             return self._on_arrival(obs, world)
         return action
+
+    def _recover(self) -> Action:
+        """Queue the controller's stall recovery sequence; its first action."""
+        self.trace.stall_recoveries += 1
+        self.queue.extend(self.controller_config.recovery_actions)
+        return self.queue.popleft()
 
     def _on_arrival(self, obs: Observation, world: WorldModel) -> Action:
         goal = self.goal
@@ -722,8 +731,7 @@ class FrontierNavigationPolicy(abc.ABC):
             self.path = None
             if self._close_enough_to_stop(dist):
                 return self._stop_at_target(obs, world, "target reached (stalled close to it)")
-            self.queue.extend(self.controller_config.recovery_actions)
-            return self.queue.popleft()
+            return self._recover()
         if replan:
             self.path = self.planner.plan(obs.agent_position, goal, precise=self.precise_approach)
             if self.path is None:

@@ -42,6 +42,9 @@ def test_goal_counts_match_the_trace(episode_file: Path) -> None:
     summary = summarize([rec])
     assert summary["mean_goals"] == rec["goals"]
     assert summary["mean_goal_switches"] == rec["goal_switches"]
+    assert rec["stall_recoveries"] == trace.stall_recoveries
+    assert summary["mean_stall_recoveries"] == rec["stall_recoveries"]
+    assert summary["mean_blocked_forward_steps"] == rec["blocked_forward_steps"] >= 0
 
 
 def test_a_step_cap_per_goal_shows_up_as_switches(episode_file: Path) -> None:

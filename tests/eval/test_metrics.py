@@ -65,6 +65,30 @@ def test_is_success_budget_radius_and_stop() -> None:
     assert is_success(False, None, 1.0, no_stop)
 
 
+def test_blocked_forward_steps_count_forward_moves_that_went_nowhere() -> None:
+    """Forward steps of 0.25 m, 0.05 m (a bump), 0 m (against a wall) and 0.15 m (a slide along
+    it); turns in place and the STOP do not count."""
+    m = EpisodeMetrics(
+        np.array([[10.0, 0.0, 0.0]]), MetricsConfig(max_steps=10), clock=Clock(0.0, 1.0, 2.0, 3.0)
+    )
+    m.on_reset([0.0, 0.0, 0.0], optimal_path_length=10.0)
+    moves = [
+        (Action.MOVE_FORWARD, [0.25, 0.0, 0.0]),
+        (Action.MOVE_FORWARD, [0.30, 0.0, 0.0]),
+        (Action.TURN_LEFT, [0.30, 0.0, 0.0]),
+        (Action.MOVE_FORWARD, [0.30, 0.0, 0.0]),
+        (Action.MOVE_FORWARD, [0.30, 0.0, 0.15]),
+        (Action.STOP, [0.30, 0.0, 0.15]),
+    ]
+    for action, position in moves:
+        m.on_step(position, action)
+    result = m.finalize()
+    assert result.blocked_forward_steps == 2
+    assert result.to_dict()["blocked_forward_steps"] == 2
+    m.on_reset([0.0, 0.0, 0.0], optimal_path_length=10.0)  # a new episode starts from zero
+    assert m.finalize().blocked_forward_steps == 0
+
+
 def test_config_validation() -> None:
     with pytest.raises(ValueError, match="success_radius"):
         MetricsConfig(success_radius=0)
@@ -72,6 +96,8 @@ def test_config_validation() -> None:
         MetricsConfig(max_steps=0)
     with pytest.raises(ValueError, match="success_mode"):
         MetricsConfig(success_mode="geodesic")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="blocked_motion"):
+        MetricsConfig(blocked_motion=float("nan"))
 
 
 def test_false_positive_stop() -> None:

@@ -284,8 +284,11 @@ def test_stall_triggers_recovery_and_abandons_goal_after_two() -> None:
             kin.apply(a)
     recovery = policy.controller_config.recovery_actions
     n = len(recovery)
-    assert any(actions[i : i + n] == recovery for i in range(len(actions) - n))
+    starts = [i for i in range(len(actions) - n + 1) if actions[i : i + n] == recovery]
+    assert starts
     assert world.invalidated, "the goal was abandoned after repeated stalls"
+    # Every recovery sequence the policy queued is counted once in its trace.
+    assert policy.trace.stall_recoveries == len(starts) >= 2
 
 
 @pytest.mark.parametrize("avoid", [False, True])

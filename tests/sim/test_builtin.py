@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from r2f.eval.metrics import EpisodeMetrics, MetricsConfig
 from r2f.geometry import heading_vector, yaw_to_quaternion
 from r2f.scene.procthor import load_scene
 from r2f.sim.base import Simulator
@@ -70,6 +71,22 @@ def test_reset_step_turn_move_and_collide(tmp_path: Path) -> None:
     assert sim.is_navigable([1.0, 0.0, 1.0]) and not sim.is_navigable([0.05, 0.0, 1.0])
     assert sim.is_navigable(sim.snap_to_navigable([0.05, 0.0, 1.0]))
     assert sim.intrinsics.width == 32 and abs(sim.intrinsics.hfov_deg - 79.0) < 1e-9
+
+
+def test_blocked_forward_steps_match_the_simulators_collisions(tmp_path: Path) -> None:
+    """The metric counts bumps from positions alone; walking into a wall, it agrees with the
+    simulator's own collision count (every bump there stops the body within half a step)."""
+    _houses_file(tmp_path)
+    sim = BuiltinSimulator(_small_config(), scenes_dir=tmp_path)
+    obs = sim.reset(_episode("houses.jsonl.gz#1", [2.0, 0.3, 3.0], math.pi / 2))  # faces -X
+    metrics = EpisodeMetrics(np.array([[0.0, 0.0, 3.0]]), MetricsConfig(max_steps=50))
+    metrics.on_reset(obs.agent_position, optimal_path_length=2.0)
+    for action in [Action.MOVE_FORWARD] * 12 + [Action.TURN_LEFT] * 3 + [Action.MOVE_FORWARD]:
+        obs = sim.step(action)
+        metrics.on_step(obs.agent_position, action)
+    blocked = metrics.finalize(stopped=False).blocked_forward_steps
+    assert blocked >= 4  # 2 m of floor, 0.25 m steps: at most 8 of the 12 move
+    assert blocked == sim.collisions
 
 
 def test_scene_cache_and_start_snapping(tmp_path: Path) -> None:
