@@ -137,7 +137,7 @@ def run_episode(
     fields of the outcome (:mod:`r2f.eval.outcomes`): ``first_goal_seen_step`` and ``goal_seen``
     (from the ground-truth semantic image, which the agent never reads), ``recent_travel_m`` and
     ``outcome``; from the policy's trace the phase step counts, the goal counts, ``goal_switches``
-    and ``stall_recoveries``.
+    ``stall_recoveries`` and ``stall_escapes``.
     """
     t_start = time.perf_counter()
     obs = sim.reset(episode)
@@ -205,6 +205,7 @@ def run_episode(
         room_prior_goals=sum(1 for g in goals if g.reason == "room-prior"),
         goal_switches=getattr(trace, "goal_switches", 0),
         stall_recoveries=getattr(trace, "stall_recoveries", 0),
+        stall_escapes=getattr(trace, "stall_escapes", 0),
     )
     record["outcome"] = classify_outcome(record, metrics_config.success_radius, outcome_cfg)
     if not math.isfinite(record.get("episode_s") or 0.0):

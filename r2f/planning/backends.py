@@ -54,6 +54,15 @@ class PlannerBackend(abc.ABC):
         finally:
             self.elapsed_s += time.perf_counter() - t0
 
+    def navigable(self, points: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Whether the body fits with its centre at each of ``points`` (M, 3): (M,) bool."""
+        t0 = time.perf_counter()
+        try:
+            pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+            return np.zeros(0, dtype=bool) if len(pts) == 0 else self._navigable(pts)
+        finally:
+            self.elapsed_s += time.perf_counter() - t0
+
     def path_lengths(self, start: NDArray[np.float64], goals: NDArray[np.float64]) -> NDArray[np.float64]:
         """Path length (M,) from ``start`` (3,) to each of ``goals`` (M, 3); ``inf`` if unreachable."""
         t0 = time.perf_counter()
@@ -71,6 +80,9 @@ class PlannerBackend(abc.ABC):
 
     @abc.abstractmethod
     def _project(self, point: NDArray[np.float64]) -> NDArray[np.float64] | None: ...
+
+    @abc.abstractmethod
+    def _navigable(self, points: NDArray[np.float64]) -> NDArray[np.bool_]: ...
 
     @abc.abstractmethod
     def _path_lengths(
@@ -114,6 +126,12 @@ class NavmeshPlanner(PlannerBackend):
     def _project(self, point: NDArray[np.float64]) -> NDArray[np.float64] | None:
         p = np.asarray(self.sim.snap_to_navigable(point), dtype=np.float64)
         return p if np.all(np.isfinite(p)) else None
+
+    def _navigable(self, points: NDArray[np.float64]) -> NDArray[np.bool_]:
+        many = getattr(self.sim, "navigable_points", None)
+        if callable(many):
+            return np.asarray(many(points), dtype=bool)
+        return np.array([self.sim.is_navigable(p) for p in points], dtype=bool)
 
     def _path_lengths(self, start: NDArray[np.float64], goals: NDArray[np.float64]) -> NDArray[np.float64]:
         return np.array([self.sim.geodesic_distance(start, g) for g in goals], dtype=np.float64)
@@ -161,6 +179,10 @@ class OccupancyGridPlanner(PlannerBackend):
         self._ensure_grid()
         xz = self.planner.nearest_traversable(np.asarray(point)[[0, 2]])
         return None if xz is None else self._lift(xz)[0]
+
+    def _navigable(self, points: NDArray[np.float64]) -> NDArray[np.bool_]:
+        self._ensure_grid()
+        return self.planner.traversable(points[:, [0, 2]])
 
     def _path_lengths(self, start: NDArray[np.float64], goals: NDArray[np.float64]) -> NDArray[np.float64]:
         self._ensure_grid()

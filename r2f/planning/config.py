@@ -85,6 +85,48 @@ def _default_recovery() -> list[Action]:
 
 
 @dataclass
+class StallEscapeConfig:
+    """After a stall, the fewest turns and whole free forward steps back onto the path beyond the
+    agent (:func:`r2f.planning.lattice.escape_actions`), before the fixed recovery sequence.
+
+    In a doorway the body only just fits, the navigable band can be a few centimetres wide: no
+    discrete heading gives a free forward step along the path from where the agent stands, the
+    bump sweep turns between blocked headings, and the recovery (turn round, two steps, turn
+    back) returns to the same spot (untuned episode 125-0: 55 steps at one spot, then the goal
+    given up and a second recovery). A breadth-first search over the poses the actions reach
+    finds the way through (there: 17 actions).
+    """
+
+    enabled: bool = False
+    """Search on a stall (a goal's or an approach's) and follow the sequence found; the
+    recovery sequence (``ControllerConfig.recovery_actions``) when none is found or the goal was
+    given up."""
+    ahead: float = 0.5
+    """The search ends on the path at least this far (m, along it) beyond the agent's own
+    projection onto it, or at the path's end when that is nearer: past the gap, two steps on."""
+    reach: float = 0.1
+    """... within this distance (m) of the path (twice the built-in navmesh's cell)."""
+    sample_spacing: float = 0.025
+    """Spacing (m) of the points checked along a forward step (the built-in simulator checks
+    every half cell, 0.025 m at its 0.05 m grid)."""
+    max_actions: int = 24
+    """Longest sequence searched (a half turn both ways and a few steps; the 17 actions of
+    125-0 fit)."""
+    max_poses: int = 50000
+    """Poses expanded at most before giving up (about 10 ms per thousand layers' worth)."""
+
+    def __post_init__(self) -> None:
+        for name in ("reach", "sample_spacing"):
+            value = getattr(self, name)
+            if not 0.0 < value < float("inf"):
+                raise ValueError(f"StallEscapeConfig.{name} must be finite and > 0 m, got {value}")
+        if not 0.0 <= self.ahead < float("inf"):
+            raise ValueError(f"StallEscapeConfig.ahead must be finite and >= 0 m, got {self.ahead}")
+        if self.max_actions < 1 or self.max_poses < 1:
+            raise ValueError("StallEscapeConfig.max_actions and max_poses must be >= 1")
+
+
+@dataclass
 class ControllerConfig:
     """Settings of :class:`r2f.planning.controller.WaypointController` and
     :class:`r2f.planning.controller.StallDetector`."""
@@ -142,6 +184,9 @@ class ControllerConfig:
     recovery_actions: list[Action] = field(default_factory=_default_recovery)
     """Action sequence executed after a stall: by default turn 180 deg, two steps
     forward, turn back (the released R2F code's recovery)."""
+
+    stall_escape: StallEscapeConfig = field(default_factory=StallEscapeConfig)
+    """Before the recovery sequence, a searched way back onto the path (off by default)."""
 
     def __post_init__(self) -> None:
         if self.forward_step <= 0 or self.turn_angle_deg <= 0:

@@ -398,10 +398,15 @@ class GridPlanner:
 
     def is_traversable(self, xz: ArrayLike) -> bool:
         """Whether the agent's centre may be at world point ``xz`` (2,) or (3,)."""
-        c = self.world_to_cell(_as_xz(xz))
-        if not self.in_grid(c)[0]:
-            return False
-        return bool(np.isfinite(self.cost[c[0, 0], c[0, 1]]))
+        return bool(self.traversable(_as_xz(xz)[None])[0])
+
+    def traversable(self, xz: ArrayLike) -> NDArray[np.bool_]:
+        """Whether the agent's centre may be at each of the world points ``xz`` (M, 2): (M,)."""
+        c = self.world_to_cell(np.asarray(xz, dtype=np.float64).reshape(-1, 2))
+        inside = self.in_grid(c)
+        out = np.zeros(len(c), dtype=bool)
+        out[inside] = np.isfinite(self.cost[c[inside, 0], c[inside, 1]])
+        return out
 
     # -- search ------------------------------------------------------------
 

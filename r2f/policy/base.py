@@ -40,6 +40,7 @@ from r2f.planning.controller import (
     turn_actions_towards,
     yaw_facing,
 )
+from r2f.planning.lattice import escape_actions
 from r2f.policy.config import PolicyConfig
 from r2f.policy.final_leg import FinalLeg, bend_turns, grown_centre_leg, worst_case_leg
 from r2f.types import Action, Observation
@@ -130,6 +131,9 @@ class PolicyTrace:
     """Stalls answered with the controller's recovery sequence
     (:attr:`r2f.planning.config.ControllerConfig.recovery_actions`), each costing its length in
     steps."""
+    stall_escapes: int = 0
+    """Stalls answered with a searched way back onto the path
+    (:class:`r2f.planning.config.StallEscapeConfig`)."""
 
 
 class FrontierNavigationPolicy(abc.ABC):
@@ -484,11 +488,13 @@ class FrontierNavigationPolicy(abc.ABC):
             return self._select_goal(obs, world)
         if self.stall.update(obs.agent_position):
             self.stalls_on_goal += 1
+            path = self.path
             if self.stalls_on_goal >= self.config.max_stalls_per_goal:
                 self._abandon_goal(world, "stalled")
+                path = None
             self.stall.reset()
             self.path = None
-            return self._recover()
+            return self._recover(obs, path)
         if self.path is None or self.steps_on_goal % self.config.replan_every == 0:
             path = self.planner.plan(obs.agent_position, self.goal.target)
             if path is None:
@@ -501,10 +507,29 @@ class FrontierNavigationPolicy(abc.ABC):
             return self._on_arrival(obs, world)
         return action
 
-    def _recover(self) -> Action:
-        """Queue the controller's stall recovery sequence; its first action."""
+    def _recover(self, obs: Observation, path: NDArray[np.float64] | None) -> Action:
+        """After a stall on the way along ``path`` (N, 3) (None: the goal was given up): queue the
+        searched way back onto it (:class:`r2f.planning.config.StallEscapeConfig`) when enabled
+        and found, else the controller's recovery sequence; its first action."""
+        cc = self.controller_config
+        if cc.stall_escape.enabled and path is not None and len(path):
+            floor_y = float(obs.agent_position[1])
+
+            def navigable(xz: NDArray[np.float64]) -> NDArray[np.bool_]:
+                return self.planner.navigable(
+                    np.stack([xz[:, 0], np.full(len(xz), floor_y), xz[:, 1]], axis=1)
+                )
+
+            actions = escape_actions(
+                obs.agent_position[[0, 2]], obs.agent_yaw, np.asarray(path)[:, [0, 2]], navigable,
+                cc.forward_step, cc.turn_angle_deg, cc.stall_escape,
+            )  # fmt: skip
+            if actions:
+                self.trace.stall_escapes += 1
+                self.queue.extend(actions)
+                return self.queue.popleft()
         self.trace.stall_recoveries += 1
-        self.queue.extend(self.controller_config.recovery_actions)
+        self.queue.extend(cc.recovery_actions)
         return self.queue.popleft()
 
     def _on_arrival(self, obs: Observation, world: WorldModel) -> Action:
@@ -728,10 +753,10 @@ class FrontierNavigationPolicy(abc.ABC):
             return self._select_goal(obs, world)
         if self.stall.update(obs.agent_position):
             self.stall.reset()
-            self.path = None
+            path, self.path = self.path, None
             if self._close_enough_to_stop(dist):
                 return self._stop_at_target(obs, world, "target reached (stalled close to it)")
-            return self._recover()
+            return self._recover(obs, path)
         if replan:
             self.path = self.planner.plan(obs.agent_position, goal, precise=self.precise_approach)
             if self.path is None:

@@ -268,5 +268,9 @@ class BuiltinSimulator:
     def snap_to_navigable(self, p: ArrayLike) -> NDArray[np.float64]:
         return self.navgrid.snap_to_navigable(p)
 
+    def navigable_points(self, points: ArrayLike) -> NDArray[np.bool_]:
+        """Whether the body fits at each floor point of ``points`` (N, 3): (N,) bool."""
+        return self.navgrid.navigable_points(points)
+
     def is_navigable(self, p: ArrayLike) -> bool:
         return self.navgrid.is_navigable(p)

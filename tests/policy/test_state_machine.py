@@ -13,6 +13,8 @@ import pytest
 from r2f.geometry import camera_pose, heading_vector, wrap_angle
 from r2f.language.query import TargetQuery
 from r2f.planning.backends import PlannerBackend
+from r2f.planning.config import ControllerConfig, StallEscapeConfig
+from r2f.planning.lattice import escape_actions
 from r2f.policy.base import Mode
 from r2f.policy.baselines import NearestFrontierPolicy
 from r2f.policy.config import PolicyConfig
@@ -30,6 +32,9 @@ class StraightLinePlanner(PlannerBackend):
 
     def _project(self, point: Any) -> Any:
         return np.asarray(point, float) * np.array([1.0, 0.0, 1.0])
+
+    def _navigable(self, points: Any) -> Any:
+        return np.ones(len(points), dtype=bool)
 
     def _path_lengths(self, start: Any, goals: Any) -> Any:
         return np.linalg.norm((np.asarray(goals) - start)[:, [0, 2]], axis=1)
@@ -289,6 +294,39 @@ def test_stall_triggers_recovery_and_abandons_goal_after_two() -> None:
     assert world.invalidated, "the goal was abandoned after repeated stalls"
     # Every recovery sequence the policy queued is counted once in its trace.
     assert policy.trace.stall_recoveries == len(starts) >= 2
+
+
+def test_a_stall_with_the_escape_on_follows_the_searched_way_then_the_recovery() -> None:
+    """The first stall queues the lattice search's actions back onto the path (the planner says
+    the floor is free); the wall still blocks them, so the second stall gives the goal up and
+    runs the fixed recovery."""
+    world = FakeWorld({0: np.array([0.0, 0.0, -5.0])})
+    cc = ControllerConfig(stall_escape=StallEscapeConfig(enabled=True))
+    policy = NearestFrontierPolicy(
+        StraightLinePlanner(), PolicyConfig(initial_spin=False, no_goal_turns=0), cc
+    )
+    policy.reset(TargetQuery("chair", ("chair",)))
+    kin = Kinematics()
+    actions: list[Action] = []
+    first_escape = None
+    for _ in range(80):
+        path = None if policy.path is None else policy.path.copy()
+        a = policy.act(kin.obs(), world)
+        actions.append(a)
+        if first_escape is None and policy.trace.stall_escapes == 1:
+            assert path is not None
+            expected = escape_actions(
+                kin.position[[0, 2]], kin.yaw, path[:, [0, 2]], lambda p: np.ones(len(p), bool),
+                cc.forward_step, cc.turn_angle_deg, cc.stall_escape,
+            )  # fmt: skip
+            assert expected
+            first_escape = [a, *policy.queue]
+            assert first_escape == expected
+        if a is not Action.MOVE_FORWARD:
+            kin.apply(a)  # a wall in front: forward moves do nothing
+    assert first_escape is not None
+    assert policy.trace.stall_escapes == 1 and policy.trace.stall_recoveries >= 1
+    assert world.invalidated, "the goal was given up at the second stall"
 
 
 @pytest.mark.parametrize("avoid", [False, True])
