@@ -417,6 +417,8 @@ class EpisodeMetricsResult:
         false_positive_stop: VLN only (distractors given), see :func:`false_positive_stop`.
         episode_s: wall time from ``on_reset`` to ``finalize`` (s).
         mean_step_ms: ``episode_s`` / ``steps`` in milliseconds (0 without steps).
+        turn_steps: TURN_LEFT and TURN_RIGHT actions (steps that add no path length but
+            spend the step budget).
         blocked_forward_steps: MOVE_FORWARD actions that moved the agent less than
             ``MetricsConfig.blocked_motion`` (bumps into obstacles; habitat-lab's
             ``collisions`` count, from positions, so any simulator or robot log gives it).
@@ -435,6 +437,7 @@ class EpisodeMetricsResult:
     false_positive_stop: bool | None = None
     episode_s: float = 0.0
     mean_step_ms: float = 0.0
+    turn_steps: int = 0
     blocked_forward_steps: int = 0
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -487,6 +490,7 @@ class EpisodeMetrics:
         self._oracle: NavigationOracle | None = None
         self._positions: list[NDArray[np.float64]] = []
         self._steps = 0
+        self._turns = 0
         self._blocked = 0
         self._stop_step: int | None = None
         self._t0: float | None = None
@@ -542,6 +546,7 @@ class EpisodeMetrics:
         p = np.asarray(position, dtype=np.float64).reshape(3).copy()
         self._positions = [p]
         self._steps = 0
+        self._turns = 0
         self._blocked = 0
         self._stop_step = None
         self._t0 = self.clock()
@@ -571,13 +576,16 @@ class EpisodeMetrics:
             raise RuntimeError(f"on_step after STOP (at step {self._stop_step})")
         self._steps += 1
         here = np.asarray(position, dtype=np.float64).reshape(3).copy()
+        a = Action(action)
         if (
-            Action(action) == Action.MOVE_FORWARD
+            a == Action.MOVE_FORWARD
             and planar_distance(here, self._positions[-1]) < self.config.blocked_motion
         ):
             self._blocked += 1
+        elif a in (Action.TURN_LEFT, Action.TURN_RIGHT):
+            self._turns += 1
         self._positions.append(here)
-        if Action(action) == Action.STOP:
+        if a == Action.STOP:
             self._stop_step = self._steps
 
     @property
@@ -649,6 +657,7 @@ class EpisodeMetrics:
             false_positive_stop=fp,
             episode_s=float(elapsed),
             mean_step_ms=1000.0 * elapsed / self._steps if self._steps else 0.0,
+            turn_steps=self._turns,
             blocked_forward_steps=self._blocked,
             extra=dict(extra),
         )

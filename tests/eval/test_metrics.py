@@ -67,7 +67,7 @@ def test_is_success_budget_radius_and_stop() -> None:
 
 def test_blocked_forward_steps_count_forward_moves_that_went_nowhere() -> None:
     """Forward steps of 0.25 m, 0.05 m (a bump), 0 m (against a wall) and 0.15 m (a slide along
-    it); turns in place and the STOP do not count."""
+    it); turns in place and the STOP do not count as bumps; the one turn counts in turn_steps."""
     m = EpisodeMetrics(
         np.array([[10.0, 0.0, 0.0]]), MetricsConfig(max_steps=10), clock=Clock(0.0, 1.0, 2.0, 3.0)
     )
@@ -85,8 +85,10 @@ def test_blocked_forward_steps_count_forward_moves_that_went_nowhere() -> None:
     result = m.finalize()
     assert result.blocked_forward_steps == 2
     assert result.to_dict()["blocked_forward_steps"] == 2
+    assert result.turn_steps == 1
     m.on_reset([0.0, 0.0, 0.0], optimal_path_length=10.0)  # a new episode starts from zero
-    assert m.finalize().blocked_forward_steps == 0
+    fresh = m.finalize()
+    assert fresh.blocked_forward_steps == 0 and fresh.turn_steps == 0
 
 
 def test_config_validation() -> None:
