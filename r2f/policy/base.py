@@ -195,6 +195,7 @@ class FrontierNavigationPolicy(abc.ABC):
         self.stalled_goals: list[NDArray[np.float64]] = []
         self._last_action: Action | None = None
         self._last_position: NDArray[np.float64] | None = None
+        self._planned_sequence = False
         self.trace = PolicyTrace()
         self.stall.reset()
         self.blocked_headings.reset()
@@ -236,13 +237,21 @@ class FrontierNavigationPolicy(abc.ABC):
         self._last_position = np.asarray(obs.agent_position, dtype=np.float64).copy()
         if self.config.bump_sweep:
             self.blocked_headings.update(obs.agent_position, obs.agent_yaw, bumped)
+        # A searched action sequence (the stall escape) is followed as planned: re-steering its
+        # first action would shift every later one.
+        planned, self._planned_sequence = self._planned_sequence, False
         sweep = (
-            self.config.bump_sweep
+            not planned
+            and self.config.bump_sweep
             and self.blocked_headings.any
             and self.mode in (Mode.TRACK_GOAL, Mode.APPROACH)
             and action in (Action.MOVE_FORWARD, Action.TURN_LEFT, Action.TURN_RIGHT)
         )
-        if self.controller.target is not None and (sweep or (action is Action.MOVE_FORWARD and bumped)):
+        if (
+            not planned
+            and self.controller.target is not None
+            and (sweep or (action is Action.MOVE_FORWARD and bumped))
+        ):
             carrot = self.controller.carrot(obs.agent_position[[0, 2]])
             direction = np.array([carrot[0], 0.0, carrot[1]]) - obs.agent_position
             if sweep:
@@ -527,6 +536,7 @@ class FrontierNavigationPolicy(abc.ABC):
             if actions:
                 self.trace.stall_escapes += 1
                 self.queue.extend(actions)
+                self._planned_sequence = True
                 return self.queue.popleft()
         self.trace.stall_recoveries += 1
         self.queue.extend(cc.recovery_actions)

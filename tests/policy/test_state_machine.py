@@ -296,35 +296,39 @@ def test_stall_triggers_recovery_and_abandons_goal_after_two() -> None:
     assert policy.trace.stall_recoveries == len(starts) >= 2
 
 
-def test_a_stall_with_the_escape_on_follows_the_searched_way_then_the_recovery() -> None:
-    """The first stall queues the lattice search's actions back onto the path (the planner says
-    the floor is free); the wall still blocks them, so the second stall gives the goal up and
-    runs the fixed recovery."""
+@pytest.mark.parametrize("window", [14, 15])
+@pytest.mark.parametrize("sweep", [False, True])
+def test_a_stall_with_the_escape_on_follows_the_searched_way_then_the_recovery(
+    sweep: bool, window: int
+) -> None:
+    """The first stall emits exactly the lattice search's actions back onto the path (the planner
+    says the floor is free; the bump rules do not re-steer them: with the sweep and a stall that
+    fires while the agent faces the path, its first forward step would become a turn); the wall
+    still blocks them, so the second stall gives the goal up and runs the fixed recovery."""
     world = FakeWorld({0: np.array([0.0, 0.0, -5.0])})
-    cc = ControllerConfig(stall_escape=StallEscapeConfig(enabled=True))
-    policy = NearestFrontierPolicy(
-        StraightLinePlanner(), PolicyConfig(initial_spin=False, no_goal_turns=0), cc
-    )
+    cc = ControllerConfig(stall_window=window, stall_escape=StallEscapeConfig(enabled=True))
+    cfg = PolicyConfig(initial_spin=False, no_goal_turns=0, bump_sweep=sweep)
+    policy = NearestFrontierPolicy(StraightLinePlanner(), cfg, cc)
     policy.reset(TargetQuery("chair", ("chair",)))
     kin = Kinematics()
-    actions: list[Action] = []
-    first_escape = None
+    expected: list[Action] | None = None
+    emitted: list[Action] = []
     for _ in range(80):
         path = None if policy.path is None else policy.path.copy()
+        position, yaw = kin.position.copy(), kin.yaw
         a = policy.act(kin.obs(), world)
-        actions.append(a)
-        if first_escape is None and policy.trace.stall_escapes == 1:
+        if expected is None and policy.trace.stall_escapes == 1:
             assert path is not None
             expected = escape_actions(
-                kin.position[[0, 2]], kin.yaw, path[:, [0, 2]], lambda p: np.ones(len(p), bool),
+                position[[0, 2]], yaw, path[:, [0, 2]], lambda p: np.ones(len(p), bool),
                 cc.forward_step, cc.turn_angle_deg, cc.stall_escape,
             )  # fmt: skip
             assert expected
-            first_escape = [a, *policy.queue]
-            assert first_escape == expected
+        if expected is not None and len(emitted) < len(expected):
+            emitted.append(a)
         if a is not Action.MOVE_FORWARD:
             kin.apply(a)  # a wall in front: forward moves do nothing
-    assert first_escape is not None
+    assert expected is not None and emitted == expected
     assert policy.trace.stall_escapes == 1 and policy.trace.stall_recoveries >= 1
     assert world.invalidated, "the goal was given up at the second stall"
 
