@@ -100,7 +100,10 @@ class StallEscapeConfig:
     enabled: bool = False
     """Search on a stall (a goal's or an approach's) and follow the sequence found; the
     recovery sequence (``ControllerConfig.recovery_actions``) when none is found or the goal was
-    given up."""
+    given up. Off: on the development set (tuning + validation parts, 534 episodes; 9488b5e,
+    benchmarks/RESULTS.md, session 14) SR -0.2 points [-0.6, +0.0], SPL +0.1 [-0.1, +0.3]; it
+    took 18 episodes off their recoveries and saved 716 steps there, but turned one success at
+    494 of 500 steps into a step-budget run, and the rule fixed beforehand asked for SR >= 0."""
     ahead: float = 0.5
     """The search ends on the path at least this far (m, along it) beyond the agent's own
     projection onto it, or at the path's end when that is nearer: past the gap, two steps on."""
