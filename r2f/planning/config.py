@@ -186,7 +186,10 @@ class ControllerConfig:
 
     recovery_actions: list[Action] = field(default_factory=_default_recovery)
     """Action sequence executed after a stall: by default turn 180 deg, two steps
-    forward, turn back (the released R2F code's recovery)."""
+    forward, turn back (the released R2F code's recovery). Its first action passes through the
+    policy's bump rules like any other (at a spot where a forward step bumped they may turn it
+    the other way, so the half turn can end one turn off); emitting the sequence exactly as
+    written measured worse on the development set (benchmarks/RESULTS.md, session 14)."""
 
     stall_escape: StallEscapeConfig = field(default_factory=StallEscapeConfig)
     """Before the recovery sequence, a searched way back onto the path (off by default)."""

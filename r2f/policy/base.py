@@ -538,6 +538,8 @@ class FrontierNavigationPolicy(abc.ABC):
                 self.queue.extend(actions)
                 self._planned_sequence = True
                 return self.queue.popleft()
+        # Unlike the escape, the recovery's first action is left to the bump rules: emitting it
+        # as written measured worse (ControllerConfig.recovery_actions).
         self.trace.stall_recoveries += 1
         self.queue.extend(cc.recovery_actions)
         return self.queue.popleft()
