@@ -42,7 +42,7 @@ from r2f.planning.controller import (
 )
 from r2f.planning.lattice import escape_actions
 from r2f.policy.config import PolicyConfig
-from r2f.policy.final_leg import FinalLeg, bend_turns, grown_centre_leg, worst_case_leg
+from r2f.policy.final_leg import FinalLeg, bend_turns, grown_centre_leg, nudge_leg, worst_case_leg
 from r2f.types import Action, Observation
 from r2f.world import WorldModel
 from r2f.world.detector import Detection
@@ -189,6 +189,7 @@ class FrontierNavigationPolicy(abc.ABC):
         self._approach_point: NDArray[np.float64] | None = None
         self._final_leg: FinalLeg | None = None
         self._final_leg_tried = False
+        self._final_leg_radius: float | None = None
         self.rejected: list[NDArray[np.float64]] = []
         self.floor_goals_tried: list[NDArray[np.float64]] = []
         self.reached_goals: list[NDArray[np.float64]] = []
@@ -675,6 +676,7 @@ class FrontierNavigationPolicy(abc.ABC):
         at most once per approach), else :meth:`at_target`."""
         if self.config.final_leg.enabled and not self._final_leg_tried and self._final_leg_allowed():
             self._final_leg_tried = True
+            self._final_leg_radius = self.config.precise_goal_radius
             path = self._final_leg_path(obs, world)
             if path is not None:
                 step = self.controller_config.forward_step
@@ -689,7 +691,7 @@ class FrontierNavigationPolicy(abc.ABC):
                     budget += bend_turns(path, cc.turn_angle_deg)
                 self._final_leg = FinalLeg(reason=reason, budget=budget)
                 self.path = path
-                self.controller.set_path(path, self.config.precise_goal_radius)
+                self.controller.set_path(path, self._final_leg_radius)
                 self.stall.reset()
                 log.debug("final leg of %d steps: %s", budget, reason)
                 if turns:
@@ -708,10 +710,15 @@ class FrontierNavigationPolicy(abc.ABC):
         if self.target_point is None:
             return None
         if cfg.rule == "worst-case":
-            return worst_case_leg(
+            path = worst_case_leg(
                 self.planner, self.target, world, obs.agent_position, cfg, self.config.accept_distance,
                 self.config.max_planning_candidates,
             )  # fmt: skip
+            if path is None and cfg.nudge > 0:
+                path = nudge_leg(self.planner, self.target, world, obs.agent_position, cfg)
+                # One step: walk on while a forward step still gets nearer the stand.
+                self._final_leg_radius = 0.0 if path is not None else self.config.precise_goal_radius
+            return path
         return grown_centre_leg(
             self.planner, self.target, world, obs.agent_position, cfg, self.config.accept_distance
         )

@@ -95,9 +95,19 @@ class FinalLegConfig:
     side, not a trip to furniture the growth joined by mistake."""
     extra_steps: int = 12
     """Steps allowed beyond the leg's length in forward steps (turns) before STOP anyway."""
+    nudge: float = 0.0
+    """``worst-case``: when the agent already stands within ``distance`` of both centre
+    hypotheses, still step to the reachable stand this far (m) from it whose larger distance to
+    them is at least ``nudge_gain`` less, then STOP; 0 disables. Too-far stops stood 0.05-0.34 m
+    from the success region in 11 of 15 cases (benchmarks/RESULTS.md, session 14): the
+    hidden-centre estimate had put the agent within ``distance`` already. The larger distance to
+    the two hypotheses bounds the distance to any centre on the segment between them (distance
+    is convex), so the step lowers that bound."""
+    nudge_gain: float = 0.1
+    """``nudge``: the least reduction (m) of the larger distance worth the step."""
 
     def __post_init__(self) -> None:
-        for name in ("distance", "min_gain", "max_path"):
+        for name in ("distance", "min_gain", "max_path", "nudge", "nudge_gain"):
             value = getattr(self, name)
             if not value >= 0:
                 raise ValueError(f"FinalLegConfig.{name} must be >= 0 m, got {value}")

@@ -24,7 +24,15 @@ from r2f.world.target import TargetEstimate
 if TYPE_CHECKING:
     from r2f.world import WorldModel
 
-__all__ = ["FinalLeg", "bend_turns", "grown_centre_leg", "worst_case_leg"]
+__all__ = [
+    "FinalLeg",
+    "bend_turns",
+    "centre_hypotheses",
+    "grown_centre_leg",
+    "larger_distance",
+    "nudge_leg",
+    "worst_case_leg",
+]
 
 
 @dataclass
@@ -103,26 +111,19 @@ def worst_case_leg(
     mean of the centres, every ``cfg.ring_step`` out to ``accept_distance``, best first, at
     most ``max_candidates`` of them planned, with margin-keeping paths before margin-free ones.
     """
-    visible = target.point
-    if visible is None:
+    ends = centre_hypotheses(target, world, cfg)
+    if ends is None:
         return None
-    # A category without a footprint prior keeps the view rule.
-    hidden = target.box_centres() if cfg.centres == "box" else None
-    if hidden is None:
-        hidden = target.deep_centre(world.occupied_at)
-        if hidden is None:
-            return None
-    ends = np.vstack([visible[None], np.reshape(hidden, (-1, 3))])[:, [0, 2]]
-
-    def worst(points_xz: NDArray[np.float64]) -> NDArray[np.float64]:
-        return np.asarray(np.linalg.norm(points_xz[:, None, :] - ends[None], axis=2).max(axis=1))
-
-    here = float(worst(agent[None, [0, 2]])[0])
-    seen = float(np.linalg.norm((visible - agent)[[0, 2]]))
+    here = float(larger_distance(agent[None, [0, 2]], ends)[0])
+    seen = float(np.linalg.norm(ends[0] - agent[[0, 2]]))
     if here <= cfg.distance or seen > cfg.distance:
         # The leg hedges the depth not seen: a stop far from the visible part is the approach's
         # own (accept_distance), and a leg from there led to neighbouring chairs.
         return None
+
+    def worst(points_xz: NDArray[np.float64]) -> NDArray[np.float64]:
+        return larger_distance(points_xz, ends)
+
     mid = ends.mean(axis=0)
     radii = np.arange(cfg.ring_step, accept_distance + 1e-9, cfg.ring_step)
     angles = np.linspace(0.0, 2.0 * np.pi, cfg.stand_points_per_ring, endpoint=False)
@@ -146,3 +147,62 @@ def worst_case_leg(
             if float(worst(path[-1:, [0, 2]])[0]) <= here - cfg.min_gain and length <= cfg.max_path:
                 return path
     return None
+
+
+def centre_hypotheses(
+    target: TargetEstimate, world: WorldModel, cfg: FinalLegConfig
+) -> NDArray[np.float64] | None:
+    """Where the object's centre may lie, planar (K, 2): the visible centre first, then by
+    ``cfg.centres`` the deep centre or the box centres; None without a measured target or a
+    footprint prior of its category (which keeps the view rule)."""
+    visible = target.point
+    if visible is None:
+        return None
+    hidden = target.box_centres() if cfg.centres == "box" else None
+    if hidden is None:
+        hidden = target.deep_centre(world.occupied_at)
+        if hidden is None:
+            return None
+    return np.vstack([visible[None], np.reshape(hidden, (-1, 3))])[:, [0, 2]]
+
+
+def larger_distance(points_xz: NDArray[np.float64], ends: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The largest planar distance (M,) from each of ``points_xz`` (M, 2) to the ``ends`` (K, 2)."""
+    return np.asarray(np.linalg.norm(points_xz[:, None, :] - ends[None], axis=2).max(axis=1))
+
+
+def nudge_leg(
+    planner: PlannerBackend,
+    target: TargetEstimate,
+    world: WorldModel,
+    agent: NDArray[np.float64],
+    cfg: FinalLegConfig,
+) -> NDArray[np.float64] | None:
+    """``FinalLegConfig.nudge``, where the worst-case leg found none: the path (N, 3) to the
+    reachable stand ``cfg.nudge`` from the agent (3,) whose larger distance to the centre
+    hypotheses (:func:`centre_hypotheses`) is least, when it is at least ``cfg.nudge_gain`` below
+    the agent's own, the agent stands within ``cfg.distance`` of the visible centre and the path
+    is no longer than twice the nudge; else None."""
+    ends = centre_hypotheses(target, world, cfg)
+    if cfg.nudge <= 0 or ends is None or float(np.linalg.norm(ends[0] - agent[[0, 2]])) > cfg.distance:
+        return None
+    here = float(larger_distance(agent[None, [0, 2]], ends)[0])
+    angles = np.linspace(0.0, 2.0 * np.pi, cfg.stand_points_per_ring, endpoint=False)
+    ring = agent[[0, 2]] + cfg.nudge * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    points = np.stack([ring[:, 0], np.full(len(ring), float(agent[1])), ring[:, 1]], axis=1)
+    free = planner.navigable(points)
+    if not free.any():
+        return None
+    stands = points[free]
+    risk = larger_distance(stands[:, [0, 2]], ends)
+    best = int(np.argmin(risk))
+    if risk[best] > here - cfg.nudge_gain:
+        return None
+    path = planner.plan(agent, stands[best], precise=True)
+    if path is None or len(path) == 0:
+        return None
+    if float(larger_distance(path[-1:, [0, 2]], ends)[0]) > here - cfg.nudge_gain:
+        return None
+    if planar_path_length(np.vstack([agent[None], path])) > 2.0 * cfg.nudge:
+        return None
+    return path

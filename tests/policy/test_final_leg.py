@@ -39,6 +39,11 @@ class SofaPlanner(StraightLinePlanner):
     def _plan(self, start: Any, goal: Any, precise: bool) -> Any:
         return np.stack([np.asarray(start, float), self._project(goal)])
 
+    def _navigable(self, points: Any) -> Any:
+        xz = np.asarray(points, float)[:, [0, 2]]
+        lo, hi = SOFA_LO - BODY, SOFA_HI + BODY
+        return ~np.all((xz > lo) & (xz < hi), axis=1)
+
 
 def sofa_occupied(points: np.ndarray) -> np.ndarray:
     """The own map: occupied voxels fill the sofa's box up to 0.9 m, nothing else."""
@@ -176,6 +181,28 @@ def test_no_worst_case_leg_when_it_does_not_help(leg: dict[str, float], why: str
     assert planar(position, SOFA_CENTRE) > 1.5, why
 
 
+def test_nudge_steps_to_lower_the_larger_distance_where_the_leg_says_close_enough() -> None:
+    """With ``distance`` 1.9 the leg judges the stop off the sofa's end (larger distance 1.85 m)
+    close enough; the nudge still takes the one step that lowers that distance most, to a free
+    stand 0.25 m away, then STOPs."""
+    before, plain = worst_case_stop(distance=1.9)
+    after, policy = worst_case_stop(distance=1.9, nudge=0.25)
+    assert "last leg" not in plain.trace.stop_reason
+    assert policy.trace.stop_reason.endswith("after the last leg")
+
+    def larger(position: np.ndarray, p: R2FPolicy) -> float:
+        deep = p.target.deep_centre()
+        assert deep is not None and p.target_point is not None
+        return max(planar(position, p.target_point), planar(position, deep))
+
+    assert larger(after, policy) <= larger(before, plain) - 0.1
+    assert planar(after, before) <= 0.5
+    assert planar(after, SOFA_CENTRE) < planar(before, SOFA_CENTRE)
+    # A gain it cannot reach in one step: no nudge.
+    _, unmoved = worst_case_stop(distance=1.9, nudge=0.25, nudge_gain=0.5)
+    assert "last leg" not in unmoved.trace.stop_reason
+
+
 def test_bend_turns_counts_the_turns_at_a_paths_corners() -> None:
     square = np.array(
         [[0.0, 0.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, -1.0], [1.0, 0.0, -1.0], [1.0, 0.0, 0.0]]
@@ -192,6 +219,7 @@ def test_bend_turns_counts_the_turns_at_a_paths_corners() -> None:
     [
         ("distance", -1), ("min_gain", -1), ("max_path", -1), ("extra_steps", -1),
         ("rule", "nearest"), ("stand_points_per_ring", 0), ("ring_step", 0.0), ("centres", "middle"),
+        ("nudge", -0.25), ("nudge_gain", -1),
     ],
 )  # fmt: skip
 def test_bad_final_leg_settings_are_refused(field: str, value: object) -> None:
