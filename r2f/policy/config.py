@@ -102,7 +102,12 @@ class FinalLegConfig:
     from the success region in 11 of 15 cases (benchmarks/RESULTS.md, session 14): the
     hidden-centre estimate had put the agent within ``distance`` already. The larger distance to
     the two hypotheses bounds the distance to any centre on the segment between them (distance
-    is convex), so the step lowers that bound."""
+    is convex), so the step lowers that bound. Off: with 0.25 on the development set (534
+    episodes; benchmarks/RESULTS.md, session 14) SR +0.2 points [+0.0, +0.6] (one too-far bed
+    fixed), SPL -0.5 [-0.7, -0.2]: the step was taken in 170 episodes, nearly all already
+    successes, and not at four of the five remaining too-far beds of the validation part, where no
+    stand one step away lowered the larger distance by 0.1 m (the hypotheses did not point the way
+    to the true centre)."""
     nudge_gain: float = 0.1
     """``nudge``: the least reduction (m) of the larger distance worth the step."""
 
