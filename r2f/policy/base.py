@@ -189,7 +189,6 @@ class FrontierNavigationPolicy(abc.ABC):
         self._approach_point: NDArray[np.float64] | None = None
         self._final_leg: FinalLeg | None = None
         self._final_leg_tried = False
-        self._final_leg_radius: float | None = None
         self.rejected: list[NDArray[np.float64]] = []
         self.floor_goals_tried: list[NDArray[np.float64]] = []
         self.reached_goals: list[NDArray[np.float64]] = []
@@ -676,9 +675,9 @@ class FrontierNavigationPolicy(abc.ABC):
         at most once per approach), else :meth:`at_target`."""
         if self.config.final_leg.enabled and not self._final_leg_tried and self._final_leg_allowed():
             self._final_leg_tried = True
-            self._final_leg_radius = self.config.precise_goal_radius
-            path = self._final_leg_path(obs, world)
-            if path is not None:
+            leg = self._final_leg_path(obs, world)
+            if leg is not None:
+                path, radius = leg
                 step = self.controller_config.forward_step
                 budget = math.ceil(planar_path_length(path) / step) + self.config.final_leg.extra_steps
                 turns: list[Action] = []
@@ -691,7 +690,7 @@ class FrontierNavigationPolicy(abc.ABC):
                     budget += bend_turns(path, cc.turn_angle_deg)
                 self._final_leg = FinalLeg(reason=reason, budget=budget)
                 self.path = path
-                self.controller.set_path(path, self._final_leg_radius)
+                self.controller.set_path(path, radius)
                 self.stall.reset()
                 log.debug("final leg of %d steps: %s", budget, reason)
                 if turns:
@@ -704,8 +703,11 @@ class FrontierNavigationPolicy(abc.ABC):
         """Whether the current approach ends at the target object (R2F-VLN: not an inspection)."""
         return True
 
-    def _final_leg_path(self, obs: Observation, world: WorldModel) -> NDArray[np.float64] | None:
-        """The last leg's path (N, 3) by :attr:`FinalLegConfig.rule`, or None when none helps."""
+    def _final_leg_path(
+        self, obs: Observation, world: WorldModel
+    ) -> tuple[NDArray[np.float64], float | None] | None:
+        """The last leg by :attr:`FinalLegConfig.rule`: its path (N, 3) and the controller's
+        arrival radius on it; None when none helps."""
         cfg = self.config.final_leg
         if self.target_point is None:
             return None
@@ -715,13 +717,14 @@ class FrontierNavigationPolicy(abc.ABC):
                 self.config.max_planning_candidates,
             )  # fmt: skip
             if path is None and cfg.nudge > 0:
-                path = nudge_leg(self.planner, self.target, world, obs.agent_position, cfg)
+                nudge = nudge_leg(self.planner, self.target, world, obs.agent_position, cfg)
                 # One step: walk on while a forward step still gets nearer the stand.
-                self._final_leg_radius = 0.0 if path is not None else self.config.precise_goal_radius
-            return path
-        return grown_centre_leg(
-            self.planner, self.target, world, obs.agent_position, cfg, self.config.accept_distance
-        )
+                return None if nudge is None else (nudge, 0.0)
+        else:
+            path = grown_centre_leg(
+                self.planner, self.target, world, obs.agent_position, cfg, self.config.accept_distance
+            )
+        return None if path is None else (path, self.config.precise_goal_radius)
 
     def _follow_final_leg(self, obs: Observation, world: WorldModel) -> Action:
         """One step of the last leg; STOP (:meth:`at_target`) at its end, on a stall or past its budget."""

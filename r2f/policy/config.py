@@ -96,9 +96,11 @@ class FinalLegConfig:
     extra_steps: int = 12
     """Steps allowed beyond the leg's length in forward steps (turns) before STOP anyway."""
     nudge: float = 0.0
-    """``worst-case``: when the agent already stands within ``distance`` of both centre
-    hypotheses, still step to the reachable stand this far (m) from it whose larger distance to
-    them is at least ``nudge_gain`` less, then STOP; 0 disables. Too-far stops stood 0.05-0.34 m
+    """``worst-case``: where that rule finds no leg (the agent already stands within ``distance``
+    of both centre hypotheses, or no stand it tries helps) while the agent stands within
+    ``distance`` of the visible centre, still step to the reachable stand this far (m) from it
+    whose larger distance to them is at least ``nudge_gain`` less, then STOP
+    (:func:`r2f.policy.final_leg.nudge_leg`); 0 disables. Too-far stops stood 0.05-0.34 m
     from the success region in 11 of 15 cases (benchmarks/RESULTS.md, session 14): the
     hidden-centre estimate had put the agent within ``distance`` already. The larger distance to
     the two hypotheses bounds the distance to any centre on the segment between them (distance
