@@ -1,4 +1,8 @@
-"""The on-disk text embedding cache returns exactly what the model returns, keyed by model and text."""
+"""The on-disk text embedding cache returns what the model returns, keyed by model and text.
+
+Two model instances (or one model at two times) may differ in the last bits on some CPUs, since
+the kernels' reduction order depends on the machine; such values are compared within 1e-6. A
+cache hit returns the stored float32 bytes, so cache against cache is compared exactly."""
 
 from __future__ import annotations
 
@@ -24,11 +28,11 @@ def test_cache_returns_what_the_model_returns(tmp_path: Path, reference: MiniLMT
     cold = MiniLMTextModel(TextModelConfig(cache_dir=str(tmp_path)))
     first = cold.embed_cached(TEXTS)
     assert cold.model_calls == len(TEXTS)
-    np.testing.assert_array_equal(first, expected)
+    np.testing.assert_allclose(first, expected, rtol=0, atol=1e-6)
     warm = MiniLMTextModel(TextModelConfig(cache_dir=str(tmp_path)))  # a new process, in effect
     second = warm.embed_cached(TEXTS[::-1])
     assert warm.model_calls == 0 and not warm.loaded
-    np.testing.assert_array_equal(second, expected[::-1])
+    np.testing.assert_array_equal(second, first[::-1])  # stored bytes, bit-exact
 
 
 def test_label_encoder_on_a_warm_cache_needs_no_model(tmp_path: Path, reference: MiniLMTextModel) -> None:
@@ -40,11 +44,12 @@ def test_label_encoder_on_a_warm_cache_needs_no_model(tmp_path: Path, reference:
     f_cold = enc_cold.encode_semantic(sem)
     warm_model = MiniLMTextModel(cfg)
     enc_warm = LabelEncoder(category_of=cats, text_model=warm_model)
+    # The warm encoder reads the bytes the cold one stored: bit-exact by construction.
     np.testing.assert_array_equal(enc_warm.encode_text(["sofa", "couch"]), q_cold)
     np.testing.assert_array_equal(enc_warm.encode_semantic(sem), f_cold)
     assert warm_model.model_calls == 0 and not warm_model.loaded
     # What the cold encoder computed is the model's own single-text embedding.
-    np.testing.assert_array_equal(q_cold[1], reference.embed(["couch"])[0])
+    np.testing.assert_allclose(q_cold[1], reference.embed(["couch"])[0], rtol=0, atol=1e-6)
 
 
 def test_cache_key_separates_models_and_rejects_damaged_files(tmp_path: Path) -> None:
@@ -52,7 +57,7 @@ def test_cache_key_separates_models_and_rejects_damaged_files(tmp_path: Path) ->
     b = EmbeddingCache(tmp_path, "model-b", 4)
     a.put("chair", np.arange(4, dtype=np.float32))
     assert b.get("chair") is None
-    np.testing.assert_array_equal(a.get("chair"), np.arange(4, dtype=np.float32))
+    np.testing.assert_array_equal(a.get("chair"), np.arange(4, dtype=np.float32))  # stored bytes
     a._file("chair").write_bytes(b"\x00" * 7)  # truncated write from elsewhere
     assert a.get("chair") is None
     with pytest.raises(ValueError, match="shape"):

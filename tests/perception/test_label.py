@@ -135,7 +135,7 @@ def test_noise_is_seeded_and_unit_norm(text_model: MiniLMTextModel) -> None:
     a = LabelEncoder(CATS, cfg, text_model).encode_image(make_obs(semantic=bathroom())).features
     b = LabelEncoder(CATS, cfg, text_model).encode_image(make_obs(semantic=bathroom())).features
     clean = LabelEncoder(CATS, text_model=text_model).encode_image(make_obs(semantic=bathroom())).features
-    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(a, b)  # exact: one seed, one computation, one machine
     np.testing.assert_allclose(np.linalg.norm(a, axis=-1), 1.0, atol=1e-5)
     cos = np.sum(a * clean, axis=-1)
     assert cos.mean() == pytest.approx(1 / np.sqrt(1 + 0.3**2), abs=0.01)
@@ -169,7 +169,7 @@ def test_text_cache(enc: LabelEncoder, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(enc, "_encode_texts", spy)
     out = enc.encode_text(["bed", "plant", "bed"])
     assert calls == [["plant"]] and out.shape == (3, 384)
-    np.testing.assert_array_equal(out[0], out[2])
+    np.testing.assert_array_equal(out[0], out[2])  # exact: one cached row
     with pytest.raises(TypeError):
         enc.encode_text("bed")  # type: ignore[arg-type]
 
@@ -189,8 +189,9 @@ def test_lookup_table_paths_match_the_bincount_path_and_a_brute_force_mean(
 ) -> None:
     """The patch counts come from one numba pass once every id of a frame is in the lookup
     table; a frame with new ids resolves them first (in increasing id order) and passes again.
-    Both must give exactly what the general bincount path gives (ids outside the table's range)
-    and the per-patch mean of a loop."""
+    Both must give what the general bincount path gives (ids outside the table's range) and the
+    per-patch mean of a loop: exactly on a repeat, within 1e-6 across paths, whose table rows
+    may come in another order and so be summed in another order by BLAS."""
     rng = np.random.default_rng(3)
     cats = {i: name for i, name in enumerate(["Wall", "Floor", "Sofa", "Bed", "ArmChair", "Toilet"])}
     blocks = rng.integers(-1, len(cats) + 2, size=(15, 20))  # includes -1 and unknown ids
@@ -201,12 +202,13 @@ def test_lookup_table_paths_match_the_bincount_path_and_a_brute_force_mean(
     again = enc.encode_semantic(sem)  # every id known: the one-pass kernel only
     np.testing.assert_array_equal(again, first)
     general = LabelEncoder(category_of=cats, config=LabelEncoderConfig(max_lut_id=1), text_model=text_model)
-    np.testing.assert_array_equal(general.encode_semantic(sem), first)  # every id beyond the table
+    # Every id beyond the table.
+    np.testing.assert_allclose(general.encode_semantic(sem), first, rtol=0, atol=1e-6)
     # A frame that brings one new id (the bed, after a frame without it) resolves only that one.
     enc.reset(category_of=cats)
     enc.encode_semantic(np.where(sem == 3, 0, sem))
     assert enc._lut[3 + 1] == -1
-    np.testing.assert_array_equal(enc.encode_semantic(sem), first)
+    np.testing.assert_allclose(enc.encode_semantic(sem), first, rtol=0, atol=1e-6)
     # Brute force: mean of the pixels' embeddings per 16 x 16 patch, renormalised.
     table = {int(i): enc.encode_text([category_text(cats[int(i)])])[0] if int(i) in cats else None
              for i in np.unique(sem)}
@@ -236,6 +238,6 @@ def test_id_image_dtype_and_layout_do_not_change_features(text_model: MiniLMText
     wide = np.zeros((240, 640), dtype=np.int32)
     wide[:, ::2] = sem64
     for sem in (sem64.astype(np.int32), wide[:, ::2], sem64.astype(np.int16)):
-        np.testing.assert_array_equal(enc.encode_semantic(np.asarray(sem)), ref)
+        np.testing.assert_array_equal(enc.encode_semantic(np.asarray(sem)), ref)  # same weights, same product
     after = [(i["filepath"], i["num_threads"]) for i in threadpool_info() if i["user_api"] == "blas"]
     assert after == before

@@ -69,7 +69,7 @@ def test_naradio_end_to_end_on_timm_vit() -> None:
     txt = enc.encode_text(["chair", "a king size bed", "chair"])
     assert txt.shape == (3, 24)
     _assert_unit(txt)
-    np.testing.assert_array_equal(txt[0], txt[2])
+    np.testing.assert_array_equal(txt[0], txt[2])  # exact: one cache entry per text
     assert not np.allclose(txt[0], txt[1])
 
 
@@ -237,5 +237,5 @@ def test_naradio_feature_maps_gain_the_zero_shot_room_channel_in_the_world_model
     fm = world.features
     assert fm is not None and fm.room_ids is not None and fm.room_ids.shape == (6, 8)
     reference = ZeroShotRoomClassifier(enc.encode_text).classify(enc.encode_image(obs).features)
-    np.testing.assert_array_equal(fm.room_ids, reference)
+    np.testing.assert_array_equal(fm.room_ids, reference)  # same computation on the same input
     assert world.ray_frontiers.region_room_weights().shape[0] == len(world.region_ids())

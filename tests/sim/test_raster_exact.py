@@ -221,6 +221,7 @@ def test_final_write_matches_a_numpy_lookup_and_clears_the_z_buffer(
     )
     np.testing.assert_array_equal(rgb, rgb_table[tri_id])
     np.testing.assert_array_equal(sem, sem_table[tri_id])
+    # Exact: one IEEE division and one float32 rounding on both sides, on any x86-64 CPU.
     np.testing.assert_array_equal(depth, want_depth.astype(np.float32))
     assert (iz == 0).all() and (ti == n_tri).all()
 

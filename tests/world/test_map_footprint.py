@@ -98,6 +98,7 @@ def test_no_points_or_no_lookup_gives_no_footprint() -> None:
         t.begin(pts.mean(axis=0), measured=True)
         t.refine(det)
         points.append(t.point)
+    # Exact: without the lookup both estimates run the same arithmetic on the same inputs.
     np.testing.assert_array_equal(points[0], points[1])
 
 

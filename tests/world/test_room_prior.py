@@ -42,6 +42,7 @@ def test_region_prior_equals_the_per_region_reference() -> None:
 
 def test_vector_follows_the_query_forms_and_the_room_order() -> None:
     p = _priors()
+    # Exact: the vector copies the table's stored values.
     np.testing.assert_array_equal(p.vector(["Toilet"], ("Kitchen", "Bathroom")), [0.0, 0.99])
     # The first form the table knows wins; unknown everywhere -> None.
     np.testing.assert_array_equal(p.vector(["stool", "chair"], ("Bedroom", "Kitchen")), [0.4, 0.6])
@@ -163,7 +164,7 @@ def test_label_room_channel_is_the_patch_majority_of_sampled_structure_pixels() 
     plain = LabelEncoder(scene.category_of, text_model=MiniLMTextModel.shared()).encode_image(obs)
     np.testing.assert_array_equal(fm.room_ids, got)
     assert fm.room_types == cfg.room_types and plain.room_ids is None
-    np.testing.assert_array_equal(fm.features, plain.features)
+    np.testing.assert_array_equal(fm.features, plain.features)  # exact: the channel is added beside them
 
 
 # ----------------------------------------------------------------------------- zero-shot channel

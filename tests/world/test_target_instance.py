@@ -75,6 +75,7 @@ def test_the_argmax_on_the_anchored_object_refines_as_before() -> None:
     kept, plain = _approaching_right(keep=True), _approaching_right(keep=False)
     for est in (kept, plain):
         est.refine(_det(RIGHT, np.ones(len(RIGHT)), 4))
+    # Exact: with one instance in view the rule is never consulted, so the arithmetic is the same.
     np.testing.assert_array_equal(kept.anchor, plain.anchor)
     np.testing.assert_array_equal(kept.point, plain.point)
 
