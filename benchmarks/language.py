@@ -8,8 +8,8 @@ cache is cleared before each instruction, so every call embeds its candidates).
     python -m benchmarks.language [--repeat 3] [--threads 1] [--json]
     python -m benchmarks.language --accuracy [--json]
 
-``--accuracy`` instead measures parse accuracy (issue 12: target phrase and landmark set
-both exactly right) on the tuning table and on the held-out untuned table, and lists
+``--accuracy`` instead measures parse accuracy (a row is right when the target phrase and the
+landmark set are both exactly right) on the tuning table and on the held-out untuned table, and lists
 the rows it gets wrong.
 
 Wall-clock and process CPU time are both reported: on a shared, loaded machine

@@ -1,7 +1,7 @@
 """Old against new code of the hot paths in one process: same inputs, same results, time ratio.
 
 The old code is read from a checkout of an older commit (``--old-tree``, e.g. made with
-``git worktree add --detach /tmp/old 5973450``) and loaded under private module names next to
+``git worktree add --detach OLD 5973450``) and loaded under private module names next to
 this tree's; each round alternates which side runs first, so both see the same machine load.
 
 * ``mapping``: :meth:`OccupancyMap.integrate` on the mapping benchmark's frames

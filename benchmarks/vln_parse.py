@@ -4,7 +4,7 @@
 
 Each episode's instruction is parsed; a row is right when the target phrase and the landmark
 set both equal the generator's (``info["target_phrase"]``, ``info["landmark_phrases"]``: the
-phrases as written, without articles), issue 12's criterion
+phrases as written, without articles), the criterion of
 (:func:`r2f.testing.instructions.row_correct`). Episodes without those fields are skipped.
 Wrong rows are listed. With ``--json`` the last line is a JSON object with the numbers.
 """

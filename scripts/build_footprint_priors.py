@@ -6,11 +6,11 @@ categories ("chair", "tv", "plant", ...) pool the object types they stand for
 (:data:`r2f.eval.generate.DEFAULT_CATEGORIES`). Categories with fewer than ``--min-count``
 instances are left out. The shipped table ``r2f/data/footprint_priors.json`` was made with
 
-    python scripts/build_footprint_priors.py /work/dev/houses.jsonl.gz --houses 0:70,100:120 \\
+    python scripts/build_footprint_priors.py dev/houses.jsonl.gz --houses 0:70,100:120 \\
         --out r2f/data/footprint_priors.json
 
-(the development set's tuning houses only; see benchmarks/RESULTS.md for how houses.jsonl.gz
-was assembled).
+(the development set's tuning houses only; benchmarks/RESULTS.md, "Development sets", gives
+the commands that assemble houses.jsonl.gz).
 """
 
 from __future__ import annotations

@@ -7,11 +7,11 @@ one when it holds any of the object types the category stands for,
 :data:`r2f.eval.generate.DEFAULT_CATEGORIES`). The shipped table ``r2f/data/room_priors.json``
 was made with
 
-    python scripts/build_room_priors.py /work/dev/houses.jsonl.gz --houses 0:70,100:120 \\
+    python scripts/build_room_priors.py dev/houses.jsonl.gz --houses 0:70,100:120 \\
         --out r2f/data/room_priors.json
 
-(the development set's tuning houses only; see benchmarks/RESULTS.md for how houses.jsonl.gz
-was assembled).
+(the development set's tuning houses only; benchmarks/RESULTS.md, "Development sets", gives
+the commands that assemble houses.jsonl.gz).
 """
 
 from __future__ import annotations

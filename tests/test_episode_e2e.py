@@ -82,7 +82,7 @@ def _run_one(episode_file: Path, policy: str, preset: str, overrides: list[str],
 def test_room_context_takes_r2f_to_the_bed_on_a_shorter_path_than_nearest_frontier(
     four_room_bed_episode: Path,
 ) -> None:
-    """Issue 11: rays into the bedroom carry "bedroom floor/wall", which scores above plain structure
+    """Rays into the bedroom carry "bedroom floor/wall", which scores above plain structure
     for "bed", so R2F (preset ``ours``) heads for the bedroom while nearest-frontier explores the
     closer rooms first; without room context R2F has no such evidence and wanders. (Relevancy
 scoring, :data:`RELEVANCY`; the default ``ours`` takes evidence only from glimpses of the target.)"""
@@ -103,7 +103,7 @@ scoring, :data:`RELEVANCY`; the default ``ours`` takes evidence only from glimps
 def test_room_prior_takes_r2f_to_the_bed_on_a_shorter_path_than_nearest_frontier(
     five_room_bed_episode: Path,
 ) -> None:
-    """Issue 11: with the room-prior tier (preset ``ours``: ``room_prior.enabled``), R2F heads
+    """With the room-prior tier (preset ``ours``: ``room_prior.enabled``), R2F heads
     for the frontier whose rays land in a bedroom (P(bed | bedroom) 0.97 in the shipped table)
     while nearest-frontier explores the closer rooms first; without the tier R2F explores like
     nearest-frontier (no glimpse of the bed)."""

@@ -241,8 +241,8 @@ class EpisodeGenConfig:
         landmark_exclusion_radius: VLN: (m) a landmark type whose instance lies this close
             (centres, planar) to another instance of the target category does not tell the
             target apart. Larger than ``landmark_radius`` (2.0) so that a pair named "near" is
-            clearly nearer than any pair at another instance: at 2.0 the tuning split had a
-            painting 2.0 m from the target plant and 2.01 m from the distractor.
+            clearly nearer than any pair at another instance (at 2.0 a painting can stand 2.0 m
+            from the target and 2.01 m from the distractor).
         max_instruction_landmarks: VLN: at most this many landmarks are named.
         phrasing: VLN: ``"natural"`` composes people's phrasings (module docstring),
             ``"templates"`` the fixed :data:`INSTRUCTION_TEMPLATES` (the earlier generator).

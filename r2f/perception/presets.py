@@ -18,11 +18,11 @@ NARADIO_THRESHOLDS = EncoderThresholds(
 informative patches lie in [-0.10, 0.15] (paper, caption of the NA-RADIO feature-map figure).
 
 ============  =====  =====================================================================
-threshold     paper  authors' released code (../shared/REFERENCE.md)
+threshold     paper  authors' released code (MIT, linked from lab-rococo-sapienza.github.io/r2f)
 ============  =====  =====================================================================
 tau_g         0.14   0.14 (max patch similarity for 3 frames)
 tau_l         0.11   0.10 (landmark threshold; needs >= ceil(0.6 n) landmarks)
-tau_syn       0.60   unknown: REFERENCE.md records no synonym threshold of the code
+tau_syn       0.60   unknown: no synonym threshold found in the released code
 ============  =====  =====================================================================
 
 The preset follows the paper. Neither the paper nor the code says which RADIO v2.5 size (B, L

@@ -1,7 +1,7 @@
 """Configuration of the built-in simulator: scene building, rendering, navigation, agent.
 
 Every threshold of :mod:`r2f.sim` lives here as a dataclass field whose
-default is the paper's value (``../shared/REFERENCE.md``), unless the field's
+default is the paper's value (R2F paper, Sec. III, Implementation Details), unless the field's
 docstring says otherwise. Named presets reproduce other protocols:
 
 * ``paper``: 640x480, hfov 79, camera 1.25 m, radius 0.18 m, forward 0.25 m,

@@ -28,7 +28,7 @@ Per frame, :func:`rasterize_frame` (one numba kernel, one signature):
    renderer's lookup tables, with ``r_max`` / ``r_min`` applied to depth only,
    and clears the z-buffer behind it for the next frame (:func:`_write_frame`).
 
-The speed-ups of issue 16 (vectorised span test, cull, branch-free final write, folded
+The speed-ups (vectorised span test, cull, branch-free final write, folded
 z-buffer reset) change no pixel: ``benchmarks/side_by_side.py --what raster`` asserts
 identical frames against the older kernel and ``tests/sim/test_raster_exact.py`` checks the
 cull against the unculled fill.

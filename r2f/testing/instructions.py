@@ -138,7 +138,7 @@ INSTRUCTION_TABLE: list[tuple[str, str, list[str]]] = [
     ("the object is a coat rack near the entrance", "coat rack", ["entrance"]),
     ("Find the lamp to the left of the sofa and right of the plant", "lamp", ["sofa", "plant"]),
     ("Go to the office and find the computer on the desk, then stop", "computer", ["office", "desk"]),
-    # issue 12's phrasings (2-4 landmarks, small objects, compounds spaCy splits)
+    # harder phrasings: 2-4 landmarks, small objects, compounds spaCy splits
     ("walk to the chair close to a tv stand, a table top decor and a tv",
      "chair", ["tv stand", "table top decor", "tv"]),
     ("dresser located near the chair and dining table", "dresser", ["chair", "dining table"]),
@@ -213,7 +213,7 @@ INSTRUCTION_TABLE: list[tuple[str, str, list[str]]] = [
     ("potted plant", "potted plant", []),
 ]  # fmt: skip
 
-# The untuned split (issue 12): written in one go before its first measurement, in the
+# The untuned table: written in one go before its first measurement, in the
 # phrasings of unseen VLN instructions (leading verb or none, "located near / close to /
 # next to / by / beside / in front of", relative clauses, a/an/the, comma lists with "and",
 # 1-4 landmarks, small objects, plurals). The parser is never changed to fix these rows;
@@ -406,5 +406,5 @@ UNPARSABLE: list[str] = [
 
 
 def row_correct(parsed_target: str, parsed_landmarks: list[str], target: str, landmarks: list[str]) -> bool:
-    """Issue 12's parse-accuracy criterion: the target phrase and the landmark *set* both exactly right."""
+    """The parse-accuracy criterion: the target phrase and the landmark *set* both exactly right."""
     return parsed_target == target and set(parsed_landmarks) == set(landmarks)

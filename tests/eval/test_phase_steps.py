@@ -1,4 +1,4 @@
-"""Steps per phase in episode records and summaries (issue 12, step economy)."""
+"""Steps per phase in episode records and summaries (where the steps of an episode went)."""
 
 from __future__ import annotations
 

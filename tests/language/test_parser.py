@@ -15,7 +15,7 @@ from r2f.language.parser import (
 from r2f.testing.instructions import INSTRUCTION_TABLE, INSTRUCTION_TABLE_UNTUNED, UNPARSABLE, row_correct
 
 UNTUNED_MIN_ACCURACY = 0.97
-"""Issue 12's target for the untuned split (target and landmark set both exactly right)."""
+"""The accuracy asked of the untuned table (target and landmark set both exactly right)."""
 
 
 def test_table_is_large_and_varied() -> None:
