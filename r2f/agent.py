@@ -35,8 +35,9 @@ class EncoderConfig:
     room_context: bool = False
     """``label`` only: embed structure pixels (floor, ceiling, walls) with their room's type from the
     scene's room annotations ("bathroom floor", "kitchen wall"); objects keep their category text.
-    Off (the default) = each id embeds its category name alone. Issue 11, "context in the label
-    encoder"; :attr:`r2f.perception.label.LabelEncoderConfig.room_context`."""
+    Off (the default) = each id embeds its category name alone: room words did not help with
+    MiniLM (benchmarks/RESULTS.md, "Tried and not adopted");
+    :attr:`r2f.perception.label.LabelEncoderConfig.room_context`."""
 
 
 @dataclass

@@ -138,7 +138,8 @@ def _ours() -> ExperimentConfig:
     # most query-like ray (max pooling) and counts as evidence only where that ray reached the
     # detector's own threshold tau_g (a glimpse of the target beyond depth range; elsewhere R2F
     # explores the nearest frontier), and frontier goals must be reachable in the own map.
-    # Measured on the tuning and untuned splits: benchmarks/RESULTS.md, issue 11.
+    # Each rule below is listed with its measured gain in benchmarks/RESULTS.md, "What the
+    # `ours` preset adds".
     cfg = ExperimentConfig(preset="ours")
     a = cfg.agent
     a.world.ray_frontiers = dataclasses.replace(a.world.ray_frontiers, pooling="max")
@@ -148,30 +149,28 @@ def _ours() -> ExperimentConfig:
     a.state_machine.frontier_validity = dataclasses.replace(a.state_machine.frontier_validity, connected=True)
     # A large object seen by one end is approached at the centre its category's footprint puts
     # behind that end (r2f/data/footprint_priors.json, measured on the tuning houses), where the
-    # detour to it is short; success counts from the centre (benchmarks/RESULTS.md, session 8).
+    # detour to it is short; success counts from the centre.
     a.state_machine.approach_hidden_centre = True
     a.state_machine.target = dataclasses.replace(a.state_machine.target, category_footprint_prior=True)
     # Two instances in view that score alike (dining chairs) do not pull the approach back and
-    # forth: the anchor stays on its object unless another scores strictly higher
-    # (benchmarks/RESULTS.md, session 12).
+    # forth: the anchor stays on its object unless another scores strictly higher.
     a.state_machine.target = dataclasses.replace(a.state_machine.target, keep_instance=True)
     # Before STOP at a large object whose centre may lie out of reach (a long bed seen by its
     # foot), a last leg to where the centre is within reach however deep the object runs behind
-    # what was seen (benchmarks/RESULTS.md, session 11).
+    # what was seen.
     a.state_machine.final_leg = dataclasses.replace(
         a.state_machine.final_leg, enabled=True, rule="worst-case", distance=1.4
     )
-    # A frontier goal given up for stalls is not chosen again when its region regrows
-    # (benchmarks/RESULTS.md, session 12).
+    # A frontier goal given up for stalls is not chosen again when its region regrows.
     a.state_machine.avoid_stalled_goals = True
     # A spot where a forward step bumped is left by the free heading nearest the path, not by
-    # turning between two blocked headings (benchmarks/RESULTS.md, session 12).
+    # turning between two blocked headings.
     a.state_machine.bump_sweep = True
     # Without a glimpse, R2F takes the nearest frontier whose rays landed in a room that usually
     # holds the target (r2f/data/room_priors.json, counted on the tuning houses), before the
-    # nearest frontier (benchmarks/RESULTS.md, session 9).
+    # nearest frontier.
     # Only for categories whose room says where they are (min_lift 2: beds, sofas, toilets,
-    # screens; not plants and chairs, found in most rooms alike; benchmarks/RESULTS.md, session 13).
+    # screens; not plants and chairs, found in most rooms alike).
     a.state_machine.room_prior = dataclasses.replace(a.state_machine.room_prior, enabled=True, min_lift=2.0)
     return cfg
 

@@ -93,10 +93,8 @@ class OccupancyConfig:
     parallel: bool = False
     """``projective``: split the pixel rows and the frustum volume over numba's threads
     (``numba.get_num_threads()``; evaluation workers get ``cores // workers``). The map is
-    the same either way. Off by default: on the shared 2-core development machine (load
-    11-17) two threads took 78-89 ms median per 640x480 frame against 2.3-2.4 ms with one,
-    side by side (OpenMP barriers waiting for a descheduled thread); untested on a quiet
-    multi-core machine (benchmarks/RESULTS.md, issue 16)."""
+    the same either way. Off: on a loaded 2-core machine the threads were 30-37x slower than
+    one (OpenMP barriers wait for a descheduled thread; benchmarks/RESULTS.md)."""
 
     def __post_init__(self) -> None:
         if not (self.voxel_size > 0.0 and math.isfinite(self.voxel_size)):

@@ -92,18 +92,15 @@ class StallEscapeConfig:
     In a doorway the body only just fits, the navigable band can be a few centimetres wide: no
     discrete heading gives a free forward step along the path from where the agent stands, the
     bump sweep turns between blocked headings, and the recovery (turn round, two steps, turn
-    back) returns to the same spot (untuned episode 125-0: 55 steps at one spot, then the goal
-    given up and a second recovery). A breadth-first search over the poses the actions reach
-    finds the way through (there: 17 actions).
+    back) returns to the same spot. A breadth-first search over the poses the actions reach
+    finds the way through.
     """
 
     enabled: bool = False
     """Search on a stall (a goal's or an approach's) and follow the sequence found; the
     recovery sequence (``ControllerConfig.recovery_actions``) when none is found or the goal was
-    given up. Off: on the development set (tuning + validation parts, 534 episodes; 9488b5e,
-    benchmarks/RESULTS.md, session 14) SR -0.2 points [-0.6, +0.0], SPL +0.1 [-0.1, +0.3]; it
-    took 18 episodes off their recoveries and saved 716 steps there, but turned one success at
-    494 of 500 steps into a step-budget run, and the rule fixed beforehand asked for SR >= 0."""
+    given up. Off: it saved steps in the episodes it changed but cost SR on the development set
+    (benchmarks/RESULTS.md)."""
     ahead: float = 0.5
     """The search ends on the path at least this far (m, along it) beyond the agent's own
     projection onto it, or at the path's end when that is nearer: past the gap, two steps on."""
@@ -189,7 +186,8 @@ class ControllerConfig:
     forward, turn back (the released R2F code's recovery). Its first action passes through the
     policy's bump rules like any other (at a spot where a forward step bumped they may turn it
     the other way, so the half turn can end one turn off); emitting the sequence exactly as
-    written measured worse on the development set (benchmarks/RESULTS.md, session 14)."""
+    written measured worse on the development set (benchmarks/RESULTS.md, "Tried and not
+    adopted")."""
 
     stall_escape: StallEscapeConfig = field(default_factory=StallEscapeConfig)
     """Before the recovery sequence, a searched way back onto the path (off by default)."""

@@ -57,10 +57,8 @@ class DetectorConfig:
     min_valid_fraction: float = 0.5
     """Fraction of a patch's pixels that must have finite in-range depth for the patch
     depth to be trusted (ours; the paper does not say). At most half in range, the patch is
-    mostly a target beyond range over a sliver of something nearer, and its median depth
-    would put the target on that sliver: with 0.1, 6 of the 9 wrong-place stops of the glimpse
-    variant on dev_tune were such "measured" targets 4-6 m short of the real one; 0.5 turned
-    them into successes (SR 0.899 -> 0.918, benchmarks/RESULTS.md, issue 11)."""
+    mostly a target beyond range over a sliver of something nearer, and its median depth would
+    put the target on that sliver, metres short of it (wrong-place stops; benchmarks/RESULTS.md)."""
 
     target_min_valid_fraction: float = 0.5
     """Fraction of valid depth pixels a target patch needs to contribute a ``target_points``

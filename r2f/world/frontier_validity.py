@@ -9,9 +9,8 @@ straight floor segment from the navigable projection to the centroid must not cr
 obstacle (an occupied column of the navigability grid, :meth:`OccupancyMap.navigability_2d`)
 and come out on its other side. A window's sill wall, a wall seen past an opening's edge, a
 sofa's back all block it; an open doorway, a corridor's end, the unknown part of a room and a
-centroid right above furniture (the segment ends on the obstacle) do not. Ending on the obstacle
-was first counted as blocked too: on dev_tune that dropped a real frontier above a sideboard and
-turned a nearest-frontier success (10-0) into a never-seen run.
+centroid right above furniture (the segment ends on the obstacle) do not: counting a segment that
+ends on an obstacle as blocked would drop real frontiers above sideboards.
 
 A straight segment is a poor proxy where the projection is the simulator's nearest navigable
 point (possibly in a room the own map has not seen). :func:`connected_to_agent` asks the
@@ -39,11 +38,9 @@ class FrontierValidityConfig:
 
     enabled: bool = False
     """Skip frontier regions whose projection-to-centroid floor segment crosses a mapped obstacle
-    (they stay available to the relaxed last-resort selection before terminating). Off: on
-    prefixes of the tuning split it changed nothing measurable (r2f 59 episodes: SR -1.7 points
-    [-8.5, +3.4]; nearest-frontier 63: SR +1.6 [-3.2, +6.3]), and the two r2f successes it lost
-    were traced to it (26-1: with the inside candidates blocked the agent fell back to the
-    relaxed pass and circled window frontiers). benchmarks/RESULTS.md "Geometry of the failures"."""
+    (they stay available to the relaxed last-resort selection before terminating). Off: no
+    measurable gain, and with the inside candidates blocked the agent can fall back to circling
+    window frontiers (benchmarks/RESULTS.md, "Tried and not adopted")."""
     sample_step: float = 0.05
     """Spacing (m) of the samples along each segment: half the 0.1 m voxel, so a one-voxel wall
     is never stepped over."""
@@ -57,11 +54,8 @@ class FrontierValidityConfig:
     goal at once -- a flat free/unknown boundary at the depth range has no 3D frontier voxels
     (k_u = 3) -- and only then the old last resorts (look around, every region, any floor
     frontier): a room seen through a window may still be reachable by a door not yet mapped.
-    Whole tuning split, R2F glimpse variant: SR 0.899 -> 0.929 (+3.0 points [+0.0, +6.4]), SPL
-    0.484 -> 0.503 (+1.9 [+0.2, +3.5]), step-budget runs 12 -> 8 (benchmarks/RESULTS.md
-    "Step-budget failures"); nearest-frontier SR 0.891 -> 0.925, SPL 0.480 -> 0.502. On in the
-    preset ``ours`` (the default preset, :mod:`r2f.config`); the untuned split's figures are in
-    RESULTS.md."""
+    On in the preset ``ours`` (the default, :mod:`r2f.config`), for every frontier policy
+    (benchmarks/RESULTS.md)."""
     agent_radius: float = 0.5
     """FREE columns within this distance (m) of the agent seed its component: the floor right
     below the camera can be unobserved, so the agent's own column may be UNKNOWN (the body's

@@ -60,9 +60,8 @@ class WorldConfig:
     own channel from the scene's annotations)."""
     canonical_phrases: tuple[str, ...] = ()
     """Region scores as relevancy against these phrases (:meth:`SemanticRayFrontiers.scores`);
-    empty = the paper's plain cosine similarity. Measured with the label encoder on 60 ProcTHOR
-    episodes (benchmarks/RESULTS.md): ("wall", "floor", "ceiling", "door", "nothing") lowered
-    R2F's SPL from 0.528 to 0.510, so it is off by default."""
+    empty = the paper's plain cosine similarity (the default: structure phrases lowered R2F's
+    SPL with the label encoder; benchmarks/RESULTS.md, "Tried and not adopted")."""
 
     def __post_init__(self) -> None:
         rays = self.ray_frontiers

@@ -46,10 +46,8 @@ class RoomPriorConfig:
     room prompts against the patch features; not measured with real weights here)."""
 
     enabled: bool = False
-    """Use the tier. Off here (the paper's two tiers); on in the ``ours`` preset: against the
-    previous defaults SPL +1.6 points [+0.5, +2.8] on the tuning split, +1.0 [-0.6, +2.5] on the
-    validation part, +0.2 [-2.6, +3.0] on the VLN tuning split, SR -0.7 on each (3 losses, 1 win;
-    benchmarks/RESULTS.md, session 9)."""
+    """Use the tier. Off here (the paper's two tiers); on in the ``ours`` preset, where it raised
+    SPL on the tuning houses (benchmarks/RESULTS.md, "What the `ours` preset adds")."""
     rule: Literal["likely-room", "expected-cost"] = "likely-room"
     """``likely-room``: the nearest region whose room qualifies (``min_probability``,
     ``min_lift``). ``expected-cost``: the region with the least path length divided by its
@@ -64,20 +62,16 @@ class RoomPriorConfig:
     """``likely-room``: a region qualifies only when its room makes the target at least this many
     times as likely as a room drawn at random (:meth:`RoomPriors.base_rate`): the tier is for
     categories whose room says where they are (a toilet, a bed), not for those found in most rooms
-    alike (a plant, a chair). 1 = no such condition (the default here); 2 in the ``ours`` preset
-    (benchmarks/RESULTS.md, session 13): on the unseen houses of the untuned split the tier lost
-    two plant searches, and with 2, by a rule fixed before measuring, the tuning and validation
-    parts together gave SR +0.0 points [-0.6, +0.6], SPL -0.3 [-0.8, +0.2], and 60 episodes in 20
-    freshly generated houses SR +1.7 [+0.0, +5.0], SPL +0.9 [-0.3, +3.2] (session 9, on older
-    defaults: SPL +1.4 / +0.8 against +1.6 / +1.0 without the condition)."""
+    alike (a plant, a chair). 1 = no such condition (the default here); 2 in the ``ours`` preset,
+    which keeps the tier for beds, sofas, toilets and screens (measured on a fresh split:
+    benchmarks/RESULTS.md, "ObjectNav")."""
     min_rays: float = 20.0
     """A room type counts for a region once this many of the region's rays (weights) landed in it,
     accumulated over the episode: a sliver of floor through a door gap is not a room seen."""
     with_map_planning: bool = False
-    """Use the tier with ``--planning map`` (the own map) too. Off: on the tuning split with map
-    planning it cost SR -1.9 points [-4.9, +1.1] (5 wins, 10 losses, 9 more runs out of steps
-    with the target seen) for SPL +0.9 [-0.7, +2.6] (benchmarks/RESULTS.md, session 9); with the
-    navmesh it is a gain. The agent turns the tier off under map planning unless this is set."""
+    """Use the tier with ``--planning map`` (the own map) too. Off: with map planning it cost SR
+    (more runs out of steps with the target seen; benchmarks/RESULTS.md, "Tried and not
+    adopted"). The agent turns the tier off under map planning unless this is set."""
     table: str | None = None
     """JSON table (``scripts/build_room_priors.py``); None = the shipped one."""
 

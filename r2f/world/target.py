@@ -57,8 +57,8 @@ class TargetConfig:
     extent_percentile: float = 2.0
     """The visible extent of the target points runs from this percentile to ``100 -`` it, per
     axis; the approach target is its middle. Small: the hidden far side of a large object
-    already makes the visible extent an underestimate (10 stopped beds and sofas 1.5-1.8 m from
-    their centres); not 0, so stray boundary patches do not stretch it."""
+    already makes the visible extent an underestimate; not 0, so stray boundary patches do not
+    stretch it."""
     max_points: int = 4000
     """The refinement keeps at most this many most recent target points."""
     strongest_evidence: float | None = 0.5
@@ -67,13 +67,11 @@ class TargetConfig:
     the approach back along its ray) only when its score is at least
     ``tau_g + f * (best - tau_g)``, ``best`` being the highest score of this approach. A
     half-covered patch of a far target over a near surface scores well below a fully covered
-    one (label encoder: toilet over wall 0.84 at half cover, 1.0 full), so without this rule
-    the near surface it has depth for becomes the "measured" target and the agent stops there,
-    4-6 m short (dev_tune, 6 of 9 wrong-place stops of the glimpse variant). Scaled between
-    the encoder's own ``tau_g`` and the best score, ``f`` is the same for any encoder. None:
-    the latest measured argmax patch anchors the target, whatever its score. 0.5: halfway,
-    so a half-covered patch never outranks a fully covered one; on dev_tune it fixed the one
-    wrong-place stop that ``DetectorConfig.min_valid_fraction`` 0.5 left (266 of 267 ties)."""
+    one, and without this rule the near surface it has depth for becomes the "measured" target,
+    metres short. Scaled between the encoder's own ``tau_g`` and the best score, ``f`` means the
+    same for any encoder. None: the latest measured argmax patch anchors the target, whatever
+    its score. 0.5: halfway, so a half-covered patch never outranks a fully covered one
+    (benchmarks/RESULTS.md)."""
     map_footprint: bool = False
     """Grow the target's extent with the own occupancy map: occupied voxels at the target points'
     heights (above ``footprint_min_height`` over the floor) joined to the cells of the target
@@ -102,11 +100,10 @@ class TargetConfig:
     (:mod:`r2f.world.footprint_prior`, :attr:`TargetEstimate.footprint_prior` set by the policy
     from the query; categories without one keep the square prior): a face narrower than nearly
     every long side of the category is an end, so the long side lies behind it (a bed seen from
-    its foot, a sofa from its arm); a wider face is a long side, and the short side lies behind.
-    The square prior gets both of those wrong: it sends a sofa seen end-on to its end (0.9 m
-    hidden instead of 2.2 m) and a single bed seen from its foot 0.4 m short. A king-size bed
-    (2.1 x 2.4 m) seen from its foot looks like a single bed's side and is still placed short.
-    Off here; on in the ``ours`` preset (measured: :attr:`PolicyConfig.approach_hidden_centre`)."""
+    its foot, a sofa from its arm); a wider face is a long side, and the short side lies behind
+    (the square prior gets both wrong). A king-size bed seen from its foot looks like a single
+    bed's side and is still placed short. Off here; on in the ``ours`` preset
+    (benchmarks/RESULTS.md)."""
     footprint_priors: str | None = None
     """Path of a footprint table (``scripts/build_footprint_priors.py``) for
     ``category_footprint_prior``; None: the table shipped with the package."""
@@ -115,11 +112,9 @@ class TargetConfig:
     """With the own map, :meth:`TargetEstimate.deep_centre` ends the object at the first *wall*
     behind its visible part (:func:`wall_behind`): a column occupied from this far (m) above the
     object's top to ``deep_wall_high`` (a wall; a headboard is lower), on the visible face's middle
-    line or a quarter of its width to either side. None: the category's deep footprint alone.
-    Off: measured only as a diagnostic with 0.8 on the tuning and validation episodes whose outcome
-    the last leg changes (benchmarks/RESULTS.md, session 11, "The leg's false alarms"): legs 12 -> 4
-    and 9 -> 6, SPL loss -0.66 -> -0.03 and -0.28 -> -0.15 (summed over them), one lucky success
-    lost (a leg that ended beside a second bed)."""
+    line or a quarter of its width to either side. None (the default): the category's deep
+    footprint alone; with 0.8 it removed most needless last legs but also a success
+    (benchmarks/RESULTS.md, "Tried and not adopted")."""
     deep_wall_high: float = 1.2
     """Top (m above the object's top) of the band ``deep_wall_low`` starts."""
 
@@ -130,11 +125,9 @@ class TargetConfig:
     on the anchor's own object when one of its patches scores as high as the argmax, and moves
     to the other object only when that one scores strictly higher. Two instances of the category
     in view score alike (the label encoder: exactly alike, and the argmax is the first in raster
-    order), so without this the anchor jumps between them as the view turns: validation episode
-    25-2 circled between two dining chairs 1.2 m apart for 60 steps and gave the approach up
-    beside one of them. False: the latest strong argmax patch anchors the target. Off here; on in
-    the ``ours`` preset (tuning / validation splits: SR unchanged, SPL -0.0 [-0.2, +0.1] and +0.3
-    [+0.1, +0.7] points, 12 wins and 1 loss, all chairs; benchmarks/RESULTS.md, session 12)."""
+    order), so without this the anchor jumps between them as the view turns (two dining chairs).
+    False: the latest strong argmax patch anchors the target. Off here; on in the ``ours``
+    preset (benchmarks/RESULTS.md)."""
 
     def __post_init__(self) -> None:
         for name in ("footprint_min_height", "footprint_clear_above"):
