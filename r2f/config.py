@@ -178,7 +178,7 @@ def _ours() -> ExperimentConfig:
 PRESETS = {"paper": _paper, "authors_code": _authors_code, "habitat": _habitat, "ours": _ours}
 """Named presets, each a composition of the leaf presets of its groups: ``paper`` (the paper's
 values), ``authors_code`` (the authors' released code), ``habitat`` (habitat-lab ObjectNav),
-``ours`` (the paper plus this project's measured change to the semantic prior; the default)."""
+``ours`` (the default: the paper plus the measured changes of :func:`_ours`)."""
 
 DEFAULT_PRESET = "ours"
 """The preset a run starts from when none is named (``--preset paper`` reproduces the paper)."""
