@@ -245,7 +245,7 @@ class EpisodeGenConfig:
             from the target and 2.01 m from the distractor).
         max_instruction_landmarks: VLN: at most this many landmarks are named.
         phrasing: VLN: ``"natural"`` composes people's phrasings (module docstring),
-            ``"templates"`` the fixed :data:`INSTRUCTION_TEMPLATES` (the earlier generator).
+            ``"templates"`` the fixed :data:`INSTRUCTION_TEMPLATES`.
         size_attribute_ratio: VLN: footprint area ratio to all distractors above which
             the target is called "large" (below its inverse, "small").
         min_geodesic_to_euclid_ratio: Habitat's filter of near-straight episodes: a start
