@@ -194,7 +194,11 @@ def evaluate(
         int, typer.Option(help="Parallel worker processes (Ray: actors; 1 means one per cluster CPU).")
     ] = 1,
     max_steps: MaxStepsOption = None,
-    limit: Annotated[int | None, typer.Option(help="Only the first N episodes.")] = None,
+    limit: Annotated[int | None, typer.Option(help="Only the first N episodes (run.limit).")] = None,
+    episode_ids: Annotated[
+        str | None,
+        typer.Option(help="Only these episodes, comma-separated ids (run.episode_ids), e.g. 0-0,3-1."),
+    ] = None,
     seed: Annotated[int | None, typer.Option(help="Agent seed (agent.seed; 0).")] = None,
     retry_errors: Annotated[bool, typer.Option(help="Rerun the episodes recorded with an error.")] = False,
     backend: Annotated[str, typer.Option(help="local (process pool) or ray.")] = "local",
@@ -220,9 +224,10 @@ def evaluate(
     """
     from r2f.agent import PLANNING_MODES
     from r2f.config import save_config, to_yaml
+    from r2f.eval.episodes import select_episodes
     from r2f.eval.identity import run_identity
     from r2f.eval.runner import BACKENDS, EvaluationInterrupted, PerProcess, run_evaluation
-    from r2f.eval.validation import check_episodes_preflight
+    from r2f.eval.validation import check_episodes_preflight, check_view_points
     from r2f.perception.registry import ENCODER_NAMES
     from r2f.policy.registry import policy_names
 
@@ -254,17 +259,25 @@ def evaluate(
         planning=planning,
         max_steps=max_steps,
         seed=seed,
+        limit=limit,
+        episode_ids=None if episode_ids is None else [i.strip() for i in episode_ids.split(",") if i.strip()],
     )
     episodes_file = _episodes_file(cfg)
     all_eps = _load_episodes(episodes_file)
     if not all_eps:
         _fail(f"{episodes_file} holds no episodes")
-    eps = all_eps[:limit] if limit is not None else all_eps
+    try:
+        eps = select_episodes(all_eps, cfg.run.episode_ids, cfg.run.limit)
+    except ValueError as e:
+        _fail(f"{episodes_file}: {e}")
+    if not eps:
+        _fail(f"{episodes_file}: run.episode_ids selects no episode")
     is_vln = any(e.instruction_text for e in eps)
     file_task = "vln" if is_vln else "objectnav"
     if task is not None and task != file_task:
         _fail(f"--task {task} but {episodes_file} holds {file_task} episodes")
     task = file_task
+    _check(lambda: check_view_points(eps, cfg.metrics.success_mode, episodes_file))
     factory = _runner_factory(cfg)
     check_episodes_preflight(eps, str(episodes_file), cfg.run.scenes_dir, cfg.run.plausibility)
     runner: Any = factory
@@ -278,6 +291,7 @@ def evaluate(
         save_config(cfg, saved)
     elif saved.read_text() != to_yaml(cfg):
         log.info("%s differs from this run's configuration; the resume check decides", saved)
+    resumed_differently = saved.read_text() != to_yaml(cfg)
     try:
         summary = run_evaluation(
             eps,
@@ -292,6 +306,8 @@ def evaluate(
             backend=backend,
             ray_address=address,
         )
+        if resumed_differently:  # the resume was accepted: only the selection of episodes differed
+            save_config(cfg, saved)
     except EvaluationInterrupted as e:
         typer.secho(
             f"stopped by {e.signal_name}: {e.finished} of {e.total} episodes are recorded in "
@@ -331,6 +347,7 @@ def replay(
     """Run one episode of a file and draw its top-down replay."""
     from r2f.agent import PLANNING_MODES
     from r2f.demo import run_with_replay
+    from r2f.eval.validation import check_view_points
     from r2f.policy.registry import policy_names
 
     _check(
@@ -354,6 +371,7 @@ def replay(
     eps = [e for e in _load_episodes(_episodes_file(cfg)) if str(e.episode_id) == episode_id]
     if not eps:
         _fail(f"no episode {episode_id!r} in {cfg.run.episodes}")
+    _check(lambda: check_view_points(eps, cfg.metrics.success_mode, cfg.run.episodes))
     factory = _runner_factory(cfg)
     r = run_with_replay(factory, eps[0], out, gif=gif, rerun=rerun)
     typer.echo(
@@ -414,6 +432,35 @@ def episodes_make(
     except (OSError, ValueError) as e:
         _fail(str(e))
     typer.echo(f"wrote {len(eps)} {task} episodes to {out}")
+
+
+@episodes_app.command("view-points")
+def episodes_view_points(
+    episodes: Annotated[Path, typer.Argument(help="Episode file (.json.gz / .json) or folder.")],
+    out: Annotated[Path, typer.Option(help="Output episode file (.json.gz) with view points.")],
+    scenes_dir: ScenesDirOption = None,
+) -> None:
+    """Add Habitat view points to every goal of an episode file (goals named by object id), for
+    the presets that score success by view points (habitat, authors_code)."""
+    from r2f.eval.episodes import rebase_scene_ids, save_episodes
+    from r2f.eval.view_points import add_view_points
+
+    _check(
+        lambda: _check_episodes_path(episodes, "EPISODES"),
+        lambda: check_output_file(out, "--out", (".json.gz", ".json")),
+        lambda: _check_dir(scenes_dir, "--scenes-dir"),
+    )
+    eps = _load_episodes(episodes)
+    source = episodes if episodes.is_file() else episodes / "_"
+    try:
+        with_vps = add_view_points(eps, source, scenes_dir)
+    except (OSError, ValueError) as e:
+        _fail(str(e))
+    if scenes_dir is None:  # scene ids are relative to the episode file: keep them pointing there
+        with_vps = rebase_scene_ids(with_vps, source, out)
+    save_episodes(with_vps, out)
+    n = sum(len(getattr(g, "view_points", [])) for e in with_vps for g in e.goals)
+    typer.echo(f"wrote {len(with_vps)} episodes with {n} view points to {out}")
 
 
 @scene_app.command("show")
@@ -736,6 +783,12 @@ def _runner_factory(config: ExperimentConfig) -> EpisodeRunnerFactory:
     except ValueError as e:
         _fail(str(e))
     return factory
+
+
+def _check_episodes_path(path: Path, flag: str) -> None:
+    """An episode file, or a folder of them (Habitat's ``content/``)."""
+    if not path.is_dir():
+        check_input_file(path, flag, (".json.gz", ".json"))
 
 
 def _check_optional_file(path: Path | None, flag: str, suffixes: tuple[str, ...]) -> None:

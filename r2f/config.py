@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -70,9 +71,14 @@ class RunConfig:
     """Step budget per episode (T_max). The paper's is 1000; the project's evaluations, like
     habitat-lab's ObjectNav, use 500. The one default of the step budget."""
     episodes: str | None = None
-    """Episode file (Habitat objectnav / VLN json.gz) of ``r2f eval`` and ``r2f replay``."""
+    """Episode file (Habitat objectnav / VLN json.gz) of ``r2f eval`` and ``r2f replay``. Stored
+    absolute; a relative path in a YAML file is relative to that file's folder."""
     scenes_dir: str | None = None
     """Folder the episodes' scene ids are relative to; None: the episode file's folder."""
+    episode_ids: list[str] | None = None
+    """Evaluate only these episodes of the file (in the file's order); None: all of them."""
+    limit: int | None = None
+    """Evaluate only the first N episodes (after ``episode_ids``); None: all of them."""
     plausibility: PlausibilityConfig = field(default_factory=PlausibilityConfig)
     """Bounds on houses and episodes, checked when a scene loads and before an episode's first step."""
 
@@ -213,8 +219,8 @@ def compose(
     if base_name is None and file_layer is not None and "preset" in file_layer:
         base_name = str(file_layer["preset"])
     cfg = preset(base_name or DEFAULT_PRESET)
-    if file_layer is not None:
-        cfg = _merge(cfg, str(config_file), file_layer)
+    if file_layer is not None and config_file is not None:
+        cfg = _merge(cfg, str(config_file), _paths_from(file_layer, Path(config_file).parent))
     unknown = sorted(set(shortcuts or {}) - set(SHORTCUTS))
     if unknown:
         raise TypeError(f"unknown option(s) {', '.join(unknown)}; known: {', '.join(SHORTCUTS)}")
@@ -223,6 +229,10 @@ def compose(
             cfg = _set_path(cfg, SHORTCUTS[name].split("."), str(value) if isinstance(value, Path) else value)
     if overrides:
         cfg = _merge(cfg, "--set", _dotlist(overrides))
+    for key in RUN_PATHS:  # absolute, so that a saved config.yaml runs from any folder
+        value = getattr(cfg.run, key)
+        if value is not None:
+            setattr(cfg.run, key, os.path.abspath(value))
     try:
         return _validated(cfg.resolved())
     except ValueError as e:
@@ -247,6 +257,26 @@ def _merge(base: ExperimentConfig, where: str, layer: DictConfig) -> ExperimentC
     return resolved
 
 
+RUN_PATHS = ("episodes", "scenes_dir")
+"""The path keys of :class:`RunConfig`."""
+
+
+def _paths_from(layer: DictConfig, folder: Path) -> DictConfig:
+    """``layer`` with its relative run paths taken relative to ``folder`` (the YAML file's),
+    where that path exists (a path that exists only from the working directory is kept:
+    configs saved before paths were stored absolute)."""
+    run = layer.get("run")
+    if not isinstance(run, DictConfig):
+        return layer
+    for key in RUN_PATHS:
+        value = run.get(key)
+        if isinstance(value, str) and not os.path.isabs(value):
+            candidate = folder / value
+            if candidate.exists() or not os.path.exists(value):
+                run[key] = str(candidate)
+    return layer
+
+
 def _validated(cfg: ExperimentConfig) -> ExperimentConfig:
     """Names the dataclasses cannot check on their own (short options bypass ``__post_init__``)."""
     try:
@@ -255,6 +285,8 @@ def _validated(cfg: ExperimentConfig) -> ExperimentConfig:
         raise ConfigError(str(e)) from None
     if cfg.run.max_steps < 1:
         raise ConfigError(f"run.max_steps must be >= 1, got {cfg.run.max_steps}")
+    if cfg.run.limit is not None and cfg.run.limit < 1:
+        raise ConfigError(f"run.limit must be >= 1 (or null for every episode), got {cfg.run.limit}")
     return cfg
 
 
@@ -375,6 +407,8 @@ SHORTCUTS: dict[str, str] = {
     "max_steps": "run.max_steps",
     "episodes": "run.episodes",
     "scenes_dir": "run.scenes_dir",
+    "limit": "run.limit",
+    "episode_ids": "run.episode_ids",
 }
 """The command line's short options and the keys they set (``--policy X`` = ``--set agent.policy=X``)."""
 

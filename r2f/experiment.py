@@ -112,7 +112,7 @@ class EpisodeRunner:
         def check(ep: Episode, optimal_path_length: float) -> None:
             # A stale or foreign episode (stored L* far from the simulator's) would otherwise run
             # as an ordinary failure.
-            check_episode_geodesic(ep, optimal_path_length, self.plausibility)
+            check_episode_geodesic(ep, optimal_path_length, self.plausibility, self.metrics.success_mode)
 
         return run_episode(self.sim, self.agent, episode, self.metrics, on_step=on_step, check_start=check)
 

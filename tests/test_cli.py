@@ -62,3 +62,36 @@ def test_eval_saves_its_config_and_reruns_from_it(tmp_path: Path) -> None:
     assert steps(again) == steps(first) and steps(first)[0][1] <= 12
     bad = runner.invoke(app, [*args, "--out", str(tmp_path / "bad"), "--set", "agent.world.detector.r_max=9"])
     assert bad.exit_code == 2 and "derived from sim.render.r_max" in bad.output
+
+
+def test_a_run_reproduces_from_its_config_in_another_folder(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    data = tmp_path / "data"
+    houses = write_houses(data / "houses.jsonl.gz", [4], n_rooms=3)
+    make_objectnav_episodes(houses, data / "episodes.json.gz", 3, 4)
+    runner = CliRunner()
+    monkeypatch.chdir(tmp_path)  # relative paths, as a user types them
+    sets = ["--set", "run.max_steps=8", "--set", "sim.render.width=160", "--set", "sim.render.height=120"]
+    for name, select in (("limited", ["--limit", "1"]), ("chosen", ["--episode-ids", "0-2,0-1"])):
+        args = ["eval", "--episodes", "data/episodes.json.gz", "--out", f"runs/{name}", "--policy", "random"]
+        res = runner.invoke(app, args + select + sets)
+        assert res.exit_code == 0, res.output
+        elsewhere = tmp_path / "elsewhere" / name
+        elsewhere.mkdir(parents=True)
+        monkeypatch.chdir(elsewhere)
+        res = runner.invoke(
+            app, ["eval", "--config", str(tmp_path / "runs" / name / "config.yaml"), "--out", "again"]
+        )
+        monkeypatch.chdir(tmp_path)
+        assert res.exit_code == 0, res.output
+
+        def records(folder: Path) -> list[tuple[str, int, float]]:
+            lines = (folder / "episodes.jsonl").read_text().splitlines()
+            return [(r["episode_id"], r["steps"], r["path_length"]) for r in map(json.loads, lines)]
+
+        first = records(tmp_path / "runs" / name)
+        assert records(elsewhere / "again") == first
+        assert [r[0] for r in first] == (["0-0"] if name == "limited" else ["0-1", "0-2"])
+    bad = runner.invoke(
+        app, ["eval", "--episodes", "data/episodes.json.gz", "--out", "runs/bad", "--episode-ids", "nope"]
+    )
+    assert bad.exit_code == 2 and "no episode 'nope'" in bad.output

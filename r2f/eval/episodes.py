@@ -8,7 +8,16 @@ ObjectNav (Habitat ``objectnav_hm3d_v1``)::
                             "closest_goal_object_id"}}],
      "goals_by_category": {"<basename(scene_id)>_<category>":
                            [{"object_id", "object_name", "object_category",
-                             "position": [x, y, z], "view_points": [...]}]}}
+                             "position": [x, y, z],
+                             "view_points": [{"agent_state": {"position": [x, y, z],
+                                                              "rotation": [x, y, z, w]},
+                                              "iou": share of the image}]}]},
+     "category_to_task_category_id": {"<category>": int},
+     "category_to_scene_annotation_category_id": {"<category>": int}}
+
+``object_name`` may be ``null`` (habitat-lab declares it optional). The category maps are
+written (ids index the generator's category list: ProcTHOR houses have no numeric category
+annotation of their own) and not needed for reading.
 
 VLN (VLN-Game ``vlobjectnav_hm3d_v4``) adds ``instruction_text`` per episode and
 keys the goals of each episode by ``<scene_id>_<episode_id>`` (one goal
@@ -52,8 +61,10 @@ __all__ = [
     "goal_key",
     "load_episodes",
     "parse_episodes",
+    "rebase_scene_ids",
     "resolve_scene_ref",
     "save_episodes",
+    "select_episodes",
 ]
 
 
@@ -155,6 +166,25 @@ def resolve_scene_ref(
     return f"{p}#{index}" if sep else str(p)
 
 
+def rebase_scene_ids(
+    episodes: Sequence[Episode], from_file: str | os.PathLike[str], to_file: str | os.PathLike[str]
+) -> list[Episode]:
+    """``episodes`` of ``from_file`` with relative scene paths rewritten relative to
+    ``to_file``'s folder, so that the same houses load from a file written elsewhere."""
+    from dataclasses import replace
+
+    out: list[Episode] = []
+    for e in episodes:
+        path, sep, index = e.scene_id.rpartition("#") if "#" in e.scene_id else (e.scene_id, "", "")
+        if Path(path).is_absolute():
+            out.append(e)
+            continue
+        target = (Path(from_file).parent / path).resolve()
+        rel = Path(os.path.relpath(target, Path(to_file).resolve().parent)).as_posix()
+        out.append(replace(e, scene_id=f"{rel}{sep}{index}"))
+    return out
+
+
 def _scene_basename(scene_id: str) -> str:
     return os.path.basename(scene_id)
 
@@ -232,7 +262,9 @@ def _parse_goal(g: Any, ctx: _Ctx, fld: str, default_category: str) -> Goal:
     object_id = _string(_get(g, "object_id", ctx, fld + "."), ctx, fld + ".object_id", allow_int=True)
     position = _vector(_get(g, "position", ctx, fld + "."), 3, ctx, fld + ".position")
     category = _string(g.get("object_category", default_category), ctx, fld + ".object_category")
-    name = g.get("object_name", "")
+    name = g.get("object_name")
+    if name is None:
+        name = ""
     if not isinstance(name, str):
         raise ctx.error(fld + ".object_name", f"expected a string, got {type(name).__name__}")
     vps_raw = g.get("view_points")
@@ -374,6 +406,26 @@ def load_episodes(path: str | os.PathLike[str]) -> list[Episode]:
     return episodes
 
 
+def select_episodes(
+    episodes: Sequence[Episode], episode_ids: Sequence[str] | None = None, limit: int | None = None
+) -> list[Episode]:
+    """The episodes named by ``episode_ids`` (all when ``None``), in the file's order, then the
+    first ``limit`` of them (all when ``None``).
+
+    Raises:
+        ValueError: naming an id the episodes lack.
+    """
+    chosen = list(episodes)
+    if episode_ids is not None:
+        wanted = {str(i) for i in episode_ids}
+        missing = sorted(wanted - {str(e.episode_id) for e in chosen})
+        if missing:
+            shown = ", ".join(map(repr, missing[:3])) + (" ..." if len(missing) > 3 else "")
+            raise ValueError(f"no episode {shown} in the file ({len(missing)} of {len(wanted)} ids missing)")
+        chosen = [e for e in chosen if str(e.episode_id) in wanted]
+    return chosen[:limit] if limit is not None else chosen
+
+
 # --------------------------------------------------------------------------- writing
 
 
@@ -411,12 +463,16 @@ def _jsonable(v: Any) -> Any:
     return v
 
 
-def episodes_to_dict(episodes: Sequence[Episode], task: Task | None = None) -> dict[str, Any]:
+def episodes_to_dict(
+    episodes: Sequence[Episode], task: Task | None = None, categories: Sequence[str] | None = None
+) -> dict[str, Any]:
     """The episode-file dict of ``episodes``.
 
     ``task`` defaults to ``"vln"`` when every episode has an instruction, else
     ``"objectnav"``. ObjectNav episodes of one scene and category must share
-    the same goals (they share one ``goals_by_category`` entry).
+    the same goals (they share one ``goals_by_category`` entry). ``categories`` orders the
+    category maps' ids (default: the episodes' categories, sorted); categories of the
+    episodes missing from it are appended.
 
     Raises:
         ValueError: for mixed tasks, duplicate episode ids, or conflicting goal lists.
@@ -452,18 +508,30 @@ def episodes_to_dict(episodes: Sequence[Episode], task: Task | None = None) -> d
                 f"episode {i} ({e.episode_id}): goals differ from an earlier episode sharing key {key!r}"
             )
         gbc[key] = goals
-    return {"episodes": out_eps, "goals_by_category": gbc}
+    names = list(dict.fromkeys(categories or ()))
+    names += sorted({e.object_category for e in episodes} - set(names))
+    ids = {c: i for i, c in enumerate(names)}
+    return {
+        "episodes": out_eps,
+        "goals_by_category": gbc,
+        "category_to_task_category_id": ids,
+        "category_to_scene_annotation_category_id": dict(ids),
+    }
 
 
 def save_episodes(
-    episodes: Sequence[Episode], path: str | os.PathLike[str], task: Task | None = None
+    episodes: Sequence[Episode],
+    path: str | os.PathLike[str],
+    task: Task | None = None,
+    categories: Sequence[str] | None = None,
 ) -> Path:
     """Write ``episodes`` to ``path`` (gzip when the name ends in ``.gz``); atomically.
+    ``categories``: see :func:`episodes_to_dict`.
 
     Returns the path written.
     """
     p = Path(path)
-    data = episodes_to_dict(episodes, task)
+    data = episodes_to_dict(episodes, task, categories)
     text = json.dumps(data, allow_nan=False).encode("utf-8")
     if p.name.endswith(".gz"):
         text = gzip.compress(text, mtime=0)

@@ -39,8 +39,14 @@ from typing import Any, Literal, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from r2f.eval.episodes import save_episodes
-from r2f.eval.metrics import GridOracle, NavigationOracle, geodesic_distance_to_points, success_points
+from r2f.eval.episodes import GoalWithViewPoints, ViewPoint, save_episodes
+from r2f.eval.metrics import (
+    GridOracle,
+    NavigationOracle,
+    geodesic_distance_to_points,
+    success_points,
+    view_point_positions,
+)
 from r2f.geometry import yaw_to_quaternion
 from r2f.types import Episode, Goal
 
@@ -300,12 +306,15 @@ class GenerationWorld:
         nav: navigation oracle (geodesic distance, navigability, snapping).
         sample_start: draws a navigable start (3,) on the largest navigable
             component from the generator it is given.
+        view_points: Habitat view points of the object with a given id
+            (:mod:`r2f.eval.view_points`); ``None`` writes goals without them.
     """
 
     objects: Sequence[ObjectLike]
     rooms: Mapping[str, str]
     nav: NavigationOracle
     sample_start: Callable[[np.random.Generator], NDArray[np.float64]]
+    view_points: Callable[[str], list[ViewPoint]] | None = None
 
 
 WorldLoader = Callable[[str], GenerationWorld]
@@ -313,6 +322,7 @@ WorldLoader = Callable[[str], GenerationWorld]
 
 def builtin_world(scene_ref: str) -> GenerationWorld:
     """:class:`GenerationWorld` of a house (scene ref) on the built-in navigable grid."""
+    from r2f.eval.view_points import ViewPointFinder
     from r2f.scene.procthor import load_scene
     from r2f.sim.navigation import NavGrid
 
@@ -324,6 +334,7 @@ def builtin_world(scene_ref: str) -> GenerationWorld:
         rooms={r.room_id: r.room_type for r in scene.rooms},
         nav=oracle,
         sample_start=oracle.sample_largest_component,
+        view_points=ViewPointFinder(scene, navgrid=grid),
     )
 
 
@@ -334,8 +345,12 @@ def _planar(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
     return float(math.hypot(a[0] - b[0], a[2] - b[2]))
 
 
-def _goal(o: ObjectLike, category: str) -> Goal:
-    return Goal(str(o.object_id), str(o.asset_id), category, np.asarray(o.center, dtype=np.float64).copy())
+def _goal(o: ObjectLike, category: str, world: GenerationWorld) -> Goal:
+    centre = np.asarray(o.center, dtype=np.float64).copy()
+    if world.view_points is None:
+        return Goal(str(o.object_id), str(o.asset_id), category, centre)
+    vps = world.view_points(str(o.object_id))
+    return GoalWithViewPoints(str(o.object_id), str(o.asset_id), category, centre, vps)
 
 
 @dataclass
@@ -376,6 +391,9 @@ def _sample_start(
             "euclidean_distance": float(min(np.linalg.norm(g.position - start) for g in target.goals)),
             "closest_goal_object_id": closest.object_id,
         }
+        vps = view_point_positions(target.goals)
+        if len(vps):  # Habitat's L* (to the nearest view point), for success by view points
+            info["view_point_geodesic_distance"] = geodesic_distance_to_points(world.nav, start, vps)
         return start, info
     return None
 
@@ -427,7 +445,7 @@ def objectnav_episodes_for_world(
     cfg = config or EpisodeGenConfig()
     targets: dict[str, _Target] = {}
     for cat in cfg.categories:
-        goals = [_goal(o, cat) for o in world.objects if cfg.category_of(o.category) == cat]
+        goals = [_goal(o, cat, world) for o in world.objects if cfg.category_of(o.category) == cat]
         if not goals:
             continue
         t = _target(world, goals, cfg)
@@ -659,7 +677,7 @@ def vln_episodes_for_world(
     while len(episodes) < n and order:
         ci = int(order[k % len(order)])
         o, cat, distractors, distinctive, counts = candidates[ci]
-        goal = _goal(o, cat)
+        goal = _goal(o, cat, world)
         t = _target(world, [goal], cfg)
         got = _sample_start(world, t, rng, cfg) if t is not None else None
         if got is None:
@@ -732,7 +750,7 @@ def _make(
         episodes.extend(eps)
     if not episodes:
         raise ValueError(f"no {task} episode could be generated from {hf}")
-    save_episodes(episodes, of, task=task)
+    save_episodes(episodes, of, task=task, categories=list(config.categories))
     return episodes
 
 

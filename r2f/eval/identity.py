@@ -91,6 +91,8 @@ def run_identity(
     """
     tree = dataclasses.asdict(config)
     run = dict(tree["run"])
+    for k in ("limit", "episode_ids"):  # which episodes run now; each record is checked on its own
+        run.pop(k, None)
     for k in ("episodes", "scenes_dir"):  # the same files under another spelling are the same run
         if run.get(k) is not None:
             run[k] = str(Path(run[k]).resolve())

@@ -11,7 +11,8 @@ Definitions (paper, Sections III-A and IV):
   goal view point, geodesic when a simulator is given, with a strict ``<``.
 * **SPL**: ``S * L* / max(L, L*)`` with ``L`` the executed planar path length
   and ``L*`` the geodesic distance from the start to the nearest navigable
-  point within ``delta`` (planar) of a goal centre (:func:`optimal_path_length`).
+  point within ``delta`` (planar) of a goal centre (:func:`optimal_path_length`);
+  with ``success_mode="view_points"``, Habitat's: to the nearest view point.
 """
 
 from __future__ import annotations
@@ -484,7 +485,10 @@ class EpisodeMetrics:
             else np.zeros((0, 3))
         )
         if config.success_mode == "view_points" and len(self._view_points) == 0:
-            raise ValueError("success_mode='view_points' needs goals with view points")
+            raise ValueError(
+                "success_mode='view_points' needs goals with view points (add them with "
+                "r2f.eval.view_points.add_view_points or 'r2f episodes view-points')"
+            )
         self._distractors = None if distractors is None else goal_positions(distractors)
         self._success_pts: NDArray[np.float64] | None = None
         self._oracle: NavigationOracle | None = None
@@ -554,6 +558,9 @@ class EpisodeMetrics:
         self._success_pts = None
         if optimal_path_length is not None:
             self._optimal = float(optimal_path_length)
+        elif self.sim is not None and self.config.success_mode == "view_points":
+            # Habitat's L*: the geodesic distance to the nearest view point.
+            self._optimal = geodesic_distance_to_points(self._nav(), p, self._view_points)
         elif self.sim is not None:
             r = self.config.success_radius
             if planar_distance_to_goals(p, self._centres) <= r:

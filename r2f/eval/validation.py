@@ -41,6 +41,8 @@ __all__ = [
     "check_output_file",
     "check_range",
     "check_scene_ref",
+    "check_view_points",
+    "house_object_ids",
     "house_object_types",
     "load_plausible_scene",
     "parse_index_ranges",
@@ -253,6 +255,19 @@ def check_house_bounds(house: dict[str, Any], where: str, config: PlausibilityCo
             )
 
 
+def house_object_ids(house: dict[str, Any]) -> set[str]:
+    """The ``id`` of every object of a house, children included."""
+    out: set[str] = set()
+    stack = list(house.get("objects", []) or [])
+    while stack:
+        o = stack.pop()
+        if isinstance(o, dict):
+            if o.get("id") is not None:
+                out.add(str(o["id"]))
+            stack += list(o.get("children", []) or [])
+    return out
+
+
 def house_object_types(house: dict[str, Any]) -> set[str]:
     """Object type of every object of a house, children included: the asset database's type of
     its ``assetId`` (as the scene loader reads it), else its own ``objectType``."""
@@ -312,6 +327,7 @@ def check_episodes_preflight(
 
     cfg = config or PlausibilityConfig()
     types_of: dict[str, set[str]] = {}
+    ids_of: dict[str, set[str]] = {}
     for e in episodes:
         what = f"episode {e.episode_id!r} (scene {e.scene_id!r})"
         points = [("start_position", e.start_position)] + [
@@ -329,26 +345,66 @@ def check_episodes_preflight(
                 house, source = read_house(ref)
                 check_house_bounds(house, source, config)
                 types_of[ref] = house_object_types(house)
+                ids_of[ref] = house_object_ids(house)
         except ValueError as err:
             raise ValueError(f"{what}: {err}") from None
-        if e.instruction_text is None and not _category_present(e.object_category, types_of[ref]):
-            raise ValueError(f"{what}: its category {e.object_category!r} is not in the house")
-        if e.instruction_text is not None:
-            goal_types = {g.object_category for g in e.goals}
-            if not any(_category_present(c, types_of[ref]) for c in goal_types | {e.object_category}):
-                raise ValueError(f"{what}: its target category {e.object_category!r} is not in the house")
+        named = [str(g.object_id) for g in e.goals if g.object_id not in (None, "")]
+        if named:  # open vocabulary: goals named by the house's object ids need no category list
+            absent = [i for i in named if i not in ids_of[ref]]
+            if absent:
+                raise ValueError(f"{what}: its goal object {absent[0]!r} is not an object of the house")
+            continue
+        kind = "target category" if e.instruction_text is not None else "category"
+        goal_types = {e.object_category}
+        if e.instruction_text is not None:  # a VLN target may be named by its goal's category
+            goal_types |= {g.object_category for g in e.goals}
+        if not any(_category_present(c, types_of[ref]) for c in goal_types):
+            raise ValueError(f"{what}: its {kind} {e.object_category!r} is not in the house")
+
+
+def check_view_points(
+    episodes: Sequence[Episode], success_mode: str, episodes_file: str | os.PathLike[str] | None
+) -> None:
+    """Success by view points (``metrics.success_mode='view_points'``: the presets ``habitat`` and
+    ``authors_code``) needs view points on every episode's goals: checked before the first one.
+
+    Raises:
+        UsageError: naming how many episodes lack them and the two fixes.
+    """
+    if success_mode != "view_points":
+        return
+    lacking = [e for e in episodes if not any(getattr(g, "view_points", None) for g in e.goals)]
+    if lacking:
+        name = episodes_file if episodes_file is not None else "FILE"
+        raise UsageError(
+            f"{name}: {len(lacking)} of {len(episodes)} episodes (first: {lacking[0].episode_id!r}) "
+            "have goals without view points, which metrics.success_mode=view_points needs; add them "
+            f"with 'r2f episodes view-points {name} --out NEW.json.gz' (or score by goal centres: "
+            "--set metrics.success_mode=planar)"
+        )
 
 
 def check_episode_geodesic(
-    episode: Episode, optimal_path_length: float, config: PlausibilityConfig | None = None
+    episode: Episode,
+    optimal_path_length: float,
+    config: PlausibilityConfig | None = None,
+    success_mode: str = "planar",
 ) -> None:
     """The episode's stored ``info["geodesic_distance"]`` (if any) matches the simulator's L*.
+
+    With ``success_mode="view_points"`` L* is the distance to the nearest view point: it is
+    compared with ``info["view_point_geodesic_distance"]`` when the file has it (the project's
+    generator stores both), else with ``geodesic_distance`` (Habitat's files store that one).
 
     Raises:
         ValueError: when they differ by more than the tolerance of :class:`PlausibilityConfig`.
     """
     cfg = config or PlausibilityConfig()
-    stored = episode.info.get("geodesic_distance") if isinstance(episode.info, dict) else None
+    info = episode.info if isinstance(episode.info, dict) else {}
+    key = "geodesic_distance"
+    if success_mode == "view_points" and "view_point_geodesic_distance" in info:
+        key = "view_point_geodesic_distance"
+    stored = info.get(key)
     if stored is None:
         return
     stored = float(stored)

@@ -27,9 +27,16 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     first = data["episodes"][0]
     goals = data["goals_by_category"][f"houses.jsonl.gz#0_{first['object_category']}"]
     first["object_category"] = "toilet_that_is_not_there"
-    data["goals_by_category"]["houses.jsonl.gz#0_toilet_that_is_not_there"] = goals
+    # Goals not named by object id: the category decides; named by an id the house lacks: refused.
+    unnamed = [{**g, "object_id": ""} for g in goals]
+    data["goals_by_category"]["houses.jsonl.gz#0_toilet_that_is_not_there"] = unnamed
     absent = d / "absent.json.gz"
     absent.write_bytes(gzip.compress(json.dumps(data).encode()))
+    data["goals_by_category"]["houses.jsonl.gz#0_toilet_that_is_not_there"] = [
+        {**g, "object_id": "no-such-object"} for g in goals
+    ]
+    unknown_id = d / "unknown_id.json.gz"
+    unknown_id.write_bytes(gzip.compress(json.dumps(data).encode()))
     far = generate_house(0, n_rooms=3)
     far["objects"][0]["position"]["x"] = 1e9
     huge = d / "huge.jsonl.gz"
@@ -45,7 +52,7 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     (mismatch / "episodes.jsonl").write_text(json.dumps({"episode_id": "0-0", "scene_id": "x#0"}) + "\n")
     return {
         "d": d, "houses": houses, "episodes": episodes, "empty": empty, "absent": absent,
-        "huge": huge, "file": a_file, "locked": locked, "mismatch": mismatch,
+        "unknown_id": unknown_id, "huge": huge, "file": a_file, "locked": locked, "mismatch": mismatch,
     }  # fmt: skip
 
 
@@ -81,6 +88,10 @@ BAD_INPUTS: list[tuple[str, str]] = [
     ("eval --episodes {episodes} --out /proc/r2f-test", "cannot write in /proc"),
     ("eval --episodes {empty} --out {d}/o", "holds no episodes"),
     ("eval --episodes {absent} --out {d}/o", "'toilet_that_is_not_there' is not in the house"),
+    (
+        "eval --episodes {unknown_id} --out {d}/o",
+        "goal object 'no-such-object' is not an object of the house",
+    ),
     ("eval --episodes {episodes} --out {locked}", "locked by PID 1 on host 'another-host'"),
     ("eval --episodes {episodes} --out {mismatch}", "holds results of another run"),
     ("demo --rooms 2", "--rooms must be between 3 and 10, got 2"),
