@@ -21,7 +21,13 @@ from r2f.agent import Agent
 from r2f.config import ExperimentConfig
 from r2f.eval.episodes import resolve_scene_ref
 from r2f.eval.metrics import EpisodeMetrics, MetricsConfig, phase_steps
-from r2f.eval.outcomes import GoalVisibility, classify_outcome, goal_semantic_ids, recent_travel
+from r2f.eval.outcomes import (
+    GoalVisibility,
+    classify_outcome,
+    goal_semantic_ids,
+    recent_travel,
+    stop_target,
+)
 from r2f.eval.report import STEP_PHASES, STEP_TOTALS
 from r2f.eval.validation import PlausibilityConfig, check_episode_geodesic, load_plausible_scene
 from r2f.perception.base import DenseEncoder
@@ -136,7 +142,9 @@ def run_episode(
     median per-phase step times (``step_ms``), the policy's stop reason, and the evaluation-only
     fields of the outcome (:mod:`r2f.eval.outcomes`): ``first_goal_seen_step`` and ``goal_seen``
     (from the ground-truth semantic image, which the agent never reads), ``recent_travel_m`` and
-    ``outcome``; from the policy's trace the phase step counts, the goal counts, ``goal_switches``
+    ``outcome`` with ``stop_target`` and ``stop_target_category`` (what the policy stopped for,
+    :func:`r2f.eval.outcomes.stop_target`); from the policy's trace the phase step counts, the
+    goal counts, ``goal_switches``
     ``stall_recoveries`` and ``stall_escapes``.
     """
     t_start = time.perf_counter()
@@ -207,10 +215,27 @@ def run_episode(
         stall_recoveries=getattr(trace, "stall_recoveries", 0),
         stall_escapes=getattr(trace, "stall_escapes", 0),
     )
+    kind, category = stop_target(_scene_objects(sim), episode, _stop_point(agent) if stopped else None,
+                                 outcome_cfg.stop_match_m)  # fmt: skip
+    record.update(stop_target=kind, stop_target_category=category)
     record["outcome"] = classify_outcome(record, metrics_config.success_radius, outcome_cfg)
     if not math.isfinite(record.get("episode_s") or 0.0):
         record["episode_s"] = None
     return record
+
+
+def _stop_point(agent: Agent) -> Any:
+    """The policy's approach target (3,) when it issued STOP, or None."""
+    point = getattr(agent.policy, "target_point", None)
+    return point if point is not None else getattr(agent.policy.trace, "target_point", None)
+
+
+def _scene_objects(sim: Simulator) -> Any:
+    """The loaded scene's objects (ground truth for the outcome only), or None."""
+    try:
+        return getattr(getattr(sim, "scene", None), "objects", None)
+    except RuntimeError:  # no scene loaded
+        return None
 
 
 def _step_ms(phases: dict[str, list[float]]) -> dict[str, float]:

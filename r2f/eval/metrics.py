@@ -26,7 +26,7 @@ from typing import Any, Literal, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from r2f.eval.outcomes import OutcomeConfig
+from r2f.eval.outcomes import OutcomeConfig, category_key, target_category_keys
 from r2f.geometry import planar_path_length as path_length
 from r2f.types import Action, Episode, Goal
 
@@ -304,11 +304,6 @@ class InstanceLike(Protocol):
     center: NDArray[np.float64]
 
 
-def _category_key(name: str) -> str:
-    """Case- and separator-free category name: "TV stand", "TVStand", "tv_stand" -> "tvstand"."""
-    return "".join(c for c in name.lower() if c.isalnum())
-
-
 def scene_distractors(objects: Sequence[InstanceLike], episode: Episode) -> NDArray[np.float64]:
     """Centres (N, 3) of the scene's non-goal instances of the episode's target category.
 
@@ -319,14 +314,11 @@ def scene_distractors(objects: Sequence[InstanceLike], episode: Episode) -> NDAr
     ``object_id``; it is a distractor when its ``object_id`` is no goal's.
     """
     goal_ids = {str(g.object_id) for g in episode.goals}
-    keys = {_category_key(episode.object_category)}
-    keys |= {_category_key(g.object_category) for g in episode.goals}
-    keys |= {_category_key(o.category) for o in objects if str(o.object_id) in goal_ids}
-    keys.discard("")
+    keys = target_category_keys(objects, episode)
     centres = [
         np.asarray(o.center, dtype=np.float64).reshape(3)
         for o in objects
-        if str(o.object_id) not in goal_ids and _category_key(o.category) in keys
+        if str(o.object_id) not in goal_ids and category_key(o.category) in keys
     ]
     return np.stack(centres) if centres else np.zeros((0, 3))
 

@@ -5,17 +5,28 @@ the first rule that applies, in this order:
 
 1. ``error``: the episode raised (the runner's error record).
 2. ``success``: the metrics' success.
-3. ``stopped_too_far``: STOP issued within ``too_far_factor`` x the success radius of a goal
+3. ``wrong_instance``: STOP at a same-category instance other than the described one (VLN's
+   distractors): within a success radius of one (the record's ``false_positive_stop``), or the
+   policy's target at STOP lies on one (``stop_target`` ``"distractor"``).
+4. ``stopped_too_far``: STOP issued within ``too_far_factor`` x the success radius of a goal
    (planar distance to the nearest goal centre, ``distance_to_goal``), but not a success.
-4. ``stopped_wrong_place``: STOP issued anywhere else.
-5. ``stuck``: no STOP; over the last ``stuck_window`` steps the agent never got more than
+5. ``false_positive_stop``: STOP for something that is no instance of the target's category: the
+   policy's target at STOP lies on an object of another category (a look-alike) or on none (a
+   hallucination on structure): ``stop_target`` ``"other_object"`` or ``"nothing"``.
+6. ``stopped_wrong_place``: STOP issued anywhere else (the target was real, the stop was not at it).
+7. ``stuck``: no STOP; over the last ``stuck_window`` steps the agent never got more than
    ``stuck_distance`` from where it was at the start of that window (``recent_travel_m``).
    Checked before the two below because a stuck agent neither explores nor approaches: the
    cause to look at first is the motion, not the perception.
-6. ``never_seen``: no STOP and no goal-instance pixel ever appeared in a frame
+8. ``never_seen``: no STOP and no goal-instance pixel ever appeared in a frame
    (``goal_seen`` false).
-7. ``seen_not_reached``: no STOP, the goal was seen (or the simulator could not tell,
+9. ``seen_not_reached``: no STOP, the goal was seen (or the simulator could not tell,
    ``goal_seen`` null), and the step budget ran out.
+
+What the policy stopped for (:func:`stop_target`) is the scene object at its approach target when
+it issued STOP: within ``stop_match_m`` of the object's footprint and height. A goal instance,
+then a distractor, is preferred when several objects are that close, so a stop counts as a false
+positive only when no instance of the category is near its target.
 
 Whether a goal was seen comes from the simulator's ground-truth semantic image and the goal
 instances' semantic ids (:class:`GoalVisibility`), recorded for evaluation only: the agent never
@@ -44,11 +55,15 @@ __all__ = [
     "goal_semantic_ids",
     "recent_travel",
     "record_outcome",
+    "stop_target",
+    "target_category_keys",
 ]
 
 OUTCOMES = (
     "success",
+    "wrong_instance",
     "stopped_too_far",
+    "false_positive_stop",
     "stopped_wrong_place",
     "stuck",
     "never_seen",
@@ -71,6 +86,9 @@ class OutcomeConfig:
     made no progress (forward steps are 0.25 m, so this is two steps' worth)."""
     min_goal_pixels: int = 1
     """Goal-instance pixels a frame needs for the goal to count as seen."""
+    stop_match_m: float = 0.5
+    """Metres: the policy's target at STOP is on an object when it lies this close to the object's
+    footprint (planar) and height range (:func:`stop_target`)."""
 
     def __post_init__(self) -> None:
         if not self.too_far_factor >= 1.0:
@@ -81,6 +99,8 @@ class OutcomeConfig:
             raise ValueError(f"stuck_distance must be positive, got {self.stuck_distance}")
         if self.min_goal_pixels < 1:
             raise ValueError(f"min_goal_pixels must be >= 1, got {self.min_goal_pixels}")
+        if not self.stop_match_m >= 0:
+            raise ValueError(f"stop_match_m must be >= 0, got {self.stop_match_m}")
 
 
 def goal_semantic_ids(sim: Any, episode: Episode) -> NDArray[np.int64] | None:
@@ -97,6 +117,58 @@ def goal_semantic_ids(sim: Any, episode: Episode) -> NDArray[np.int64] | None:
     wanted = {str(g.object_id) for g in episode.goals}
     ids = [int(o.semantic_id) for o in objects if str(o.object_id) in wanted]
     return np.asarray(sorted(ids), dtype=np.int64) if ids else None
+
+
+def category_key(name: str) -> str:
+    """Case- and separator-free category name: "TV stand", "TVStand", "tv_stand" -> "tvstand"."""
+    return "".join(c for c in name.lower() if c.isalnum())
+
+
+def target_category_keys(objects: Sequence[Any], episode: Episode) -> set[str]:
+    """Category keys (:func:`category_key`) of the episode's target: its ``object_category``, its
+    goals' ``object_category`` and the types of the goal instances found in the scene by
+    ``object_id`` (read from the house alone, never from fields only this project's generator
+    writes)."""
+    goal_ids = {str(g.object_id) for g in episode.goals}
+    keys = {category_key(episode.object_category)}
+    keys |= {category_key(g.object_category) for g in episode.goals}
+    keys |= {category_key(o.category) for o in objects if str(o.object_id) in goal_ids}
+    keys.discard("")
+    return keys
+
+
+def stop_target(
+    objects: Sequence[Any] | None, episode: Episode, point: ArrayLike | None, match_m: float
+) -> tuple[str | None, str | None]:
+    """(kind, object type) of what the policy stopped for, its approach target ``point`` (3,):
+    ``"goal"``, ``"distractor"`` (a non-goal instance of the target's category), ``"other_object"``
+    or ``"nothing"`` (no object within ``match_m``); (None, None) without a point or a scene.
+    ``objects`` are the scene's (:class:`r2f.scene.model.SceneObject`: ``object_id``,
+    ``category``, ``distance_xz``, ``y_range``)."""
+    if point is None or not objects:
+        return None, None
+    p = np.asarray(point, dtype=np.float64).reshape(3)
+    if not np.all(np.isfinite(p)):
+        return None, None
+    near: list[tuple[float, Any]] = []
+    for o in objects:
+        d = float(o.distance_xz(p[[0, 2]])[0])
+        y0, y1 = o.y_range
+        if d <= match_m and y0 - match_m <= p[1] <= y1 + match_m:
+            near.append((d, o))
+    if not near:
+        return "nothing", None
+    goal_ids = {str(g.object_id) for g in episode.goals}
+    keys = target_category_keys(objects, episode)
+    near.sort(key=lambda t: t[0])
+    for kind, hit in (
+        ("goal", lambda o: str(o.object_id) in goal_ids),
+        ("distractor", lambda o: category_key(o.category) in keys),
+    ):
+        found = [o for _, o in near if hit(o)]
+        if found:
+            return kind, str(found[0].category)
+    return "other_object", str(near[0][1].category)
 
 
 class GoalVisibility:
@@ -170,17 +242,23 @@ def classify_outcome(
 ) -> str:
     """The outcome class of a record (rules and precedence in the module docstring).
 
-    Reads ``error``, ``success``, ``stopped``, ``distance_to_goal``, ``recent_travel_m`` and
-    ``goal_seen``; a missing field counts as unknown (never as evidence for a class).
+    Reads ``error``, ``success``, ``stopped``, ``false_positive_stop``, ``stop_target``,
+    ``distance_to_goal``, ``recent_travel_m`` and ``goal_seen``; a missing field counts as unknown
+    (never as evidence for a class).
     """
     if record.get("error"):
         return "error"
     if record.get("success"):
         return "success"
     if record.get("stopped"):
+        target = record.get("stop_target")
+        if record.get("false_positive_stop") or target == "distractor":
+            return "wrong_instance"
         d = finite_number(record.get("distance_to_goal"))
         if d is not None and d <= config.too_far_factor * success_radius:
             return "stopped_too_far"
+        if target in ("other_object", "nothing"):
+            return "false_positive_stop"
         return "stopped_wrong_place"
     travel = finite_number(record.get("recent_travel_m"))
     if travel is not None and travel < config.stuck_distance:

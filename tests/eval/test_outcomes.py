@@ -16,12 +16,13 @@ from r2f.config import experiment_config
 from r2f.eval.episodes import load_episodes
 from r2f.eval.generate import make_objectnav_episodes
 from r2f.eval.metrics import MetricsConfig, navigation_oracle, planar_distance_to_goals, success_points
-from r2f.eval.outcomes import GoalVisibility, OutcomeConfig, classify_outcome, recent_travel
+from r2f.eval.outcomes import GoalVisibility, OutcomeConfig, classify_outcome, recent_travel, stop_target
 from r2f.eval.report import print_table, summarize
 from r2f.eval.runner import run_evaluation
 from r2f.experiment import EpisodeRunnerFactory, run_episode
 from r2f.housegen.house import write_houses
-from r2f.types import Action, Episode
+from r2f.scene.model import SceneObject
+from r2f.types import Action, Episode, Goal
 
 R = 1.5  # success radius of the constructed records
 
@@ -51,6 +52,55 @@ def test_each_class_on_constructed_records() -> None:
     assert (
         classify_outcome(rec(stopped=True, recent_travel_m=0.0, goal_seen=False), R) == "stopped_wrong_place"
     )
+
+
+def test_wrong_instance_and_false_positive_stops_on_constructed_records() -> None:
+    # A distractor stop (within a success radius of a same-category instance, or the target on one)
+    # is a wrong instance, even near the goal.
+    assert classify_outcome(rec(stopped=True, false_positive_stop=True), R) == "wrong_instance"
+    assert classify_outcome(rec(stopped=True, stop_target="distractor"), R) == "wrong_instance"
+    assert classify_outcome(rec(stopped=True, distance_to_goal=2.0, stop_target="distractor"), R) == (
+        "wrong_instance"
+    )
+    # A stop for something of another category, or for nothing, far from the goal: a false positive.
+    for target in ("other_object", "nothing"):
+        assert classify_outcome(rec(stopped=True, stop_target=target), R) == "false_positive_stop"
+        assert classify_outcome(rec(stopped=True, distance_to_goal=2.0, stop_target=target), R) == (
+            "stopped_too_far"
+        )
+    # The target was real (or unknown): the stop missed it.
+    assert classify_outcome(rec(stopped=True, stop_target="goal"), R) == "stopped_wrong_place"
+    assert classify_outcome(rec(stopped=True, stop_target=None), R) == "stopped_wrong_place"
+    # A success stays a success whatever it stopped for.
+    assert classify_outcome(rec(success=True, stopped=True, stop_target="nothing"), R) == "success"
+
+
+def box(object_id: str, category: str, x: float, z: float, size: float = 1.0) -> SceneObject:
+    return SceneObject(
+        semantic_id=len(object_id),
+        object_id=object_id,
+        category=category,
+        asset_id="a",
+        center=np.array([x, 0.5, z]),
+        size=np.array([size, 1.0, size]),
+        yaw=0.0,
+        is_floor_obstacle=True,
+    )
+
+
+def test_stop_target_prefers_a_goal_then_a_distractor_among_near_objects() -> None:
+    objects = [box("g", "Bed", 0.0, 0.0), box("d", "Bed", 5.0, 0.0), box("s", "Sofa", 0.0, 1.0)]
+    ep = Episode(
+        "e", "s#0", np.zeros(3), np.array([0, 0, 0, 1.0]), "bed", [Goal("g", "bed", "bed", np.zeros(3))]
+    )
+    # Inside the goal's footprint and 0.5 m from the sofa's: the goal wins.
+    assert stop_target(objects, ep, [0.2, 0.5, 0.3], 0.5) == ("goal", "Bed")
+    assert stop_target(objects, ep, [5.1, 0.9, 0.0], 0.5) == ("distractor", "Bed")
+    assert stop_target(objects, ep, [0.0, 0.5, 1.8], 0.5) == ("other_object", "Sofa")
+    assert stop_target(objects, ep, [0.0, 0.5, 1.8], 0.2) == ("nothing", None)
+    assert stop_target(objects, ep, [0.0, 3.0, 0.0], 0.5) == ("nothing", None)  # above the bed
+    assert stop_target(objects, ep, None, 0.5) == (None, None)
+    assert stop_target([], ep, [0.0, 0.5, 0.0], 0.5) == (None, None)
 
 
 def test_thresholds_come_from_the_config() -> None:
@@ -129,7 +179,7 @@ def test_runner_error_record_has_error_outcome(tmp_path: Path) -> None:
 class ScriptedAgent:
     """Plays a fixed action list (the last action repeats); the minimum ``run_episode`` needs."""
 
-    def __init__(self, actions: list[Action]) -> None:
+    def __init__(self, actions: list[Action], target_point: np.ndarray | None = None) -> None:
         self.actions = actions
         self.i = 0
         self.config = SimpleNamespace(policy="scripted")
@@ -139,12 +189,12 @@ class ScriptedAgent:
             timings=SimpleNamespace(encode=0.0, integrate=0.0, frontiers=0.0, ray_frontiers=0.0, detect=0.0)
         )
         self.last_policy_s = 0.0
-        self.policy = SimpleNamespace(trace=SimpleNamespace(stop_reason=""))
+        self.policy = SimpleNamespace(trace=SimpleNamespace(stop_reason=""), target_point=target_point)
 
     def understand(self, query: str, instruction: bool = False) -> str:
         return query
 
-    def reset(self, query: str, obs: Any) -> None:
+    def reset(self, query: str, obs: Any, episode_key: int = 0) -> None:
         self.i = 0
 
     def act(self, obs: Any) -> Action:
@@ -168,9 +218,16 @@ def world(tmp_path_factory: pytest.TempPathFactory) -> tuple[Any, list[Episode]]
     return runner.sim, load_episodes(folder / "objnav.json.gz")
 
 
-def _run(sim: Any, ep: Episode, actions: list[Action], max_steps: int, window: int = 1000) -> dict[str, Any]:
+def _run(
+    sim: Any,
+    ep: Episode,
+    actions: list[Action],
+    max_steps: int,
+    window: int = 1000,
+    target_point: np.ndarray | None = None,
+) -> dict[str, Any]:
     metrics = MetricsConfig(max_steps=max_steps, outcomes=OutcomeConfig(stuck_window=window))
-    return run_episode(sim, ScriptedAgent(actions), ep, metrics)  # type: ignore[arg-type]
+    return run_episode(sim, ScriptedAgent(actions, target_point), ep, metrics)  # type: ignore[arg-type]
 
 
 def _start_at(sim: Any, ep: Episode, low: float, high: float) -> Episode | None:
@@ -196,6 +253,29 @@ def test_scripted_stop_far_away_is_wrong_place(world: tuple[Any, list[Episode]])
     ep = next(e for e in episodes if planar_distance_to_goals(e.start_position, e.goals) > 3.5)
     r = _run(sim, ep, [Action.MOVE_FORWARD, Action.STOP], 10)
     assert r["outcome"] == "stopped_wrong_place" and r["distance_to_goal"] > 3.0
+
+
+def test_scripted_stop_for_a_look_alike_or_nothing_is_a_false_positive(
+    world: tuple[Any, list[Episode]],
+) -> None:
+    """STOP far from the goal: what the policy was approaching decides between a real target
+    reached badly (wrong place) and a false positive (another object, or no object at all)."""
+    sim, episodes = world
+    ep = next(e for e in episodes if planar_distance_to_goals(e.start_position, e.goals) > 3.5)
+    sim.reset(ep)
+    goal_ids = {g.object_id for g in ep.goals}
+    goal = next(o for o in sim.scene.objects if o.object_id in goal_ids)
+    other = next(o for o in sim.scene.objects if o.category != goal.category)
+    on_goal = _run(sim, ep, [Action.STOP], 5, target_point=goal.center)
+    assert on_goal["stop_target"] == "goal" and on_goal["outcome"] == "stopped_wrong_place"
+    on_other = _run(sim, ep, [Action.STOP], 5, target_point=other.center)
+    assert on_other["stop_target"] == "other_object" and on_other["stop_target_category"] == other.category
+    assert on_other["outcome"] == "false_positive_stop"
+    in_the_air = np.array([goal.center[0], 50.0, goal.center[2]])
+    nothing = _run(sim, ep, [Action.STOP], 5, target_point=in_the_air)
+    assert nothing["stop_target"] == "nothing" and nothing["outcome"] == "false_positive_stop"
+    no_point = _run(sim, ep, [Action.STOP], 5)
+    assert no_point["stop_target"] is None and no_point["outcome"] == "stopped_wrong_place"
 
 
 def test_scripted_turning_in_place_is_stuck(world: tuple[Any, list[Episode]]) -> None:
