@@ -15,7 +15,9 @@ Aggregation rules (:func:`summarize`):
 * ``outcomes``: episodes per outcome class (:mod:`r2f.eval.outcomes`; a record without an
   ``outcome`` field is classified by :func:`r2f.eval.outcomes.record_outcome`).
 * ``false_positive_stops`` (VLN): number of records with
-  ``false_positive_stop`` true; ``false_positive_stop_rate`` the fraction.
+  ``false_positive_stop`` true (STOP within a success radius of a distractor, one of the
+  ``wrong_instance`` rules; not the ``false_positive_stop`` outcome, a STOP for something of
+  no target category); ``false_positive_stop_rate`` the fraction.
 """
 
 from __future__ import annotations

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from r2f.eval.outcomes import count_outcomes
 from r2f.report.html import RunData, load_run, replay_command
 from r2f.report.stats import (
     BootstrapConfig,
@@ -145,7 +146,8 @@ def compare_folders(
     """The comparison of two evaluation folders, pooled with ``more_pairs`` (A, B) of folders
     when given, as a JSON-ready dict.
 
-    Keys: ``a`` and ``b`` (folder, folders, episodes, success_rate, spl, over all pairs),
+    Keys: ``a`` and ``b`` (folder, folders, episodes, success_rate, spl, outcomes (episodes per
+    outcome class, :mod:`r2f.eval.outcomes`), over all pairs),
     ``difference`` (B - A: the :meth:`PairedComparison.as_dict` fields, intervals included),
     ``pairs`` (per pair of folders: folders, episodes, SR and SPL of each side), ``top_episodes``.
 
@@ -162,6 +164,7 @@ def compare_folders(
             "episodes": len(records),
             "success_rate": float(np.mean([record_success(r) for r in records])),
             "spl": float(np.mean([record_spl(r) for r in records])),
+            "outcomes": count_outcomes(outcome_of(r) for r in records),
         }
 
     def side(runs: list[RunData], records: list[dict[str, Any]]) -> dict[str, Any]:
@@ -216,6 +219,11 @@ def format_comparison(result: dict[str, Any]) -> str:
             f"  {name:<3} {pct(iv['estimate'])} points  [{pct(iv['low'])}, {pct(iv['high'])}]"
             f"  wins {m['wins']}  losses {m['losses']}  ties {m['ties']}"
         )
+    lines.append("outcomes (episodes, A / B):")
+    oa, ob = a.get("outcomes", {}), b.get("outcomes", {})
+    for label in dict.fromkeys([*oa, *ob]):
+        if oa.get(label, 0) or ob.get(label, 0):
+            lines.append(f"  {label:<20} {oa.get(label, 0):>5} / {ob.get(label, 0)}")
     lines.append("outcome transitions (A -> B: episodes):")
     for oa, ob, n in sorted(d["transitions"], key=lambda t: (-t[2], t[0], t[1])):
         lines.append(f"  {oa:<20} -> {ob:<20} {n}")

@@ -114,6 +114,19 @@ def test_cli_text_and_json(runs: tuple[Path, Path, np.ndarray, np.ndarray]) -> N
     assert "wins 10  losses 1" in r.output and "never_seen" in r.output and "r2f replay --config" in r.output
 
 
+def test_each_side_counts_its_outcomes_false_positive_stops_included(tmp_path: Path) -> None:
+    outcomes_a = ["success", "false_positive_stop", "wrong_instance", "never_seen"]
+    outcomes_b = ["success", "success", "false_positive_stop", "never_seen"]
+    a = _write(tmp_path / "a", _records([0.5, 0.0, 0.0, 0.0], outcomes_a))
+    b = _write(tmp_path / "b", _records([0.5, 0.4, 0.0, 0.0], outcomes_b))
+    res = compare_folders(a, b, CompareConfig(bootstrap=BootstrapConfig(n_resamples=200, seed=SEED)))
+    assert res["a"]["outcomes"]["false_positive_stop"] == 1 and res["a"]["outcomes"]["wrong_instance"] == 1
+    assert res["b"]["outcomes"]["success"] == 2 and res["b"]["outcomes"]["wrong_instance"] == 0
+    text = CliRunner().invoke(app, ["compare", str(a), str(b), "--resamples", "200"]).output
+    assert "false_positive_stop      1 / 1" in text and "wrong_instance           1 / 0" in text
+    assert "stuck" not in text.split("outcome transitions")[0]  # classes with no episode are left out
+
+
 def test_mismatched_episode_sets_are_refused(tmp_path: Path) -> None:
     spl = [0.5] * 8
     outs = ["success"] * 8
