@@ -1,7 +1,7 @@
 """Mapping benchmark: r2f's occupancy map against OctoMap on the same depth stream.
 
 One generated house (:func:`r2f.housegen.house.generate_house`, seed 2, 10 rooms,
-about 130 m^2 with the generator of this writing), a real trajectory
+about 127 m^2; the area is reported with the figures), a real trajectory
 through it (the start, then every room's centre in nearest-first order along the
 simulator's shortest paths, 0.25 m steps facing the direction of travel, a
 45-degree-step spin in each room), ``frames`` poses picked evenly along it and
