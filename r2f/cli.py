@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import os
+import sys
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, NoReturn
@@ -32,6 +34,8 @@ EXIT_EPISODE_ERRORS = 1
 """Exit code of ``r2f eval`` when some episodes errored (and of an unexpected internal error)."""
 EXIT_USAGE = 2
 """Exit code of a bad argument or input file, a refused resume or a locked output folder."""
+EXIT_BROKEN_PIPE = 128 + 13
+"""Exit code when the reader of the output closed it (as if killed by SIGPIPE, 13)."""
 
 
 class _OneLineErrors(TyperGroup):
@@ -41,6 +45,11 @@ class _OneLineErrors(TyperGroup):
     def invoke(self, ctx: Any) -> Any:
         try:
             return super().invoke(ctx)
+        except BrokenPipeError:
+            # The reader went away (``r2f eval --help | head``): end quietly, as a Unix tool does.
+            # Output still buffered would fail again at exit: stdout goes to /dev/null instead.
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            raise typer.Exit(EXIT_BROKEN_PIPE) from None
         except Exception as e:
             # typer's own exits, aborts and usage errors keep their messages and codes.
             if type(e).__module__.split(".")[0] in ("typer", "click") or ctx.params.get("debug"):
@@ -129,6 +138,9 @@ def main(
     debug: Annotated[bool, typer.Option("--debug", help="Show Python tracebacks of errors.")] = False,
 ) -> None:
     _setup_logging(verbose)
+    # Hugging Face's download and "Loading weights" bars (read when those libraries are imported,
+    # here and in worker processes) would interleave with r2f's own progress and flood logs.
+    os.environ.setdefault("HF_HUB_DISABLE_PROGRESS_BARS", "1")
 
 
 def _check(*checks: Any) -> None:

@@ -10,12 +10,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from r2f.agent import Agent
 from r2f.config import ExperimentConfig, experiment_config
 from r2f.eval.episodes import load_episodes
 from r2f.eval.generate import make_objectnav_episodes
+from r2f.eval.progress import Progress
 from r2f.experiment import EpisodeRunnerFactory
 from r2f.housegen.house import write_houses
 from r2f.sim.builtin import BuiltinSimulator
@@ -28,7 +28,7 @@ log = logging.getLogger(__name__)
 class ReplayHook:
     """Per-step callback that records what a replay shows (cheap except every ``map_every`` steps)."""
 
-    def __init__(self, recorder: EpisodeRecorder, progress: tqdm | None = None) -> None:
+    def __init__(self, recorder: EpisodeRecorder, progress: Progress | None = None) -> None:
         self.recorder = recorder
         self.progress = progress
 
@@ -62,8 +62,7 @@ class ReplayHook:
             )
         rec.record(step, obs.agent_position, obs.agent_yaw, goal=goal, detections=dets, **kwargs)
         if self.progress is not None:
-            self.progress.update(1)
-            self.progress.set_postfix(mode=policy.mode.value, regions=len(world.region_ids()))
+            self.progress.update(1, mode=policy.mode.value, regions=len(world.region_ids()))
 
 
 def run_demo(
@@ -109,11 +108,11 @@ def run_with_replay(
     recorder.set_goal_objects(
         np.stack([g.position for g in episode.goals]), [g.object_category for g in episode.goals]
     )
-    bar = tqdm(
-        total=factory.config.run.max_steps,
-        desc=f"{factory.config.agent.policy}: find {episode.query!r}",
-        unit="step",
-        disable=not progress,
+    bar = Progress(
+        factory.config.run.max_steps,
+        f"{factory.config.agent.policy}: find {episode.query!r}",
+        "step",
+        enabled=progress,
         leave=False,
     )
     hook: Any = ReplayHook(recorder, bar)

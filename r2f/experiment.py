@@ -114,6 +114,19 @@ class EpisodeRunner:
     metrics: MetricsConfig
     plausibility: PlausibilityConfig = field(default_factory=PlausibilityConfig)
 
+    def warm_up(self, episode: Episode) -> float:
+        """Load what the first episode would otherwise load on its clock (the instruction parser,
+        the text model, the image encoder's first frame) by understanding ``episode``'s query and
+        encoding its start frame; returns the seconds it took. The results are those the episode
+        computes again (texts are embedded as the world model embeds them, and cached), so
+        records do not change."""
+        t0 = time.perf_counter()
+        agent = self.agent
+        query = agent.understand(episode.query, instruction=episode.instruction_text is not None)
+        agent.encoder.encode_text(list(query.forms))
+        agent.encoder.encode_image(self.sim.reset(episode))
+        return time.perf_counter() - t0
+
     def __call__(self, episode: Episode, on_step: StepCallback | None = None) -> dict[str, Any]:
         def check(ep: Episode, optimal_path_length: float) -> None:
             # A stale or foreign episode (stored L* far from the simulator's) would otherwise run

@@ -27,6 +27,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 from rich.console import Console
+from rich.measure import Measurement
 from rich.table import Table
 
 from r2f.eval.outcomes import OUTCOMES, count_outcomes, record_outcome
@@ -109,13 +110,17 @@ def summarize(
     Keys: ``task``, ``policy``, ``encoder``, ``episodes``, ``success_rate``,
     ``spl``, ``mean_steps``, ``mean_episode_s``, ``mean_step_ms``, ``errors``,
     ``mean_distance_to_goal`` (when known), ``outcomes``, VLN: ``false_positive_stops`` and
-    ``false_positive_stop_rate``; ``per_category``: the same aggregates per
-    ``object_category``; plus ``extra``.
+    ``false_positive_stop_rate``; ``warmup_s`` (the processes' one-time loads before their first
+    episode, when recorded); ``per_category``: the same aggregates per ``object_category``; plus
+    ``extra``.
     """
     recs = list(records)
     vln = task == "vln"
     summary: dict[str, Any] = {"task": task, "policy": policy, "encoder": encoder}
     summary.update(_aggregate(recs, vln))
+    warm = [float(r["warmup_s"]) for r in recs if r.get("warmup_s") is not None]
+    if warm:  # one-time loads, kept out of the episode and step times
+        summary["warmup_s"] = sum(warm)
     by_cat: dict[str, list[Mapping[str, Any]]] = {}
     for r in recs:
         by_cat.setdefault(str(r.get("object_category", "?")), []).append(r)
@@ -180,7 +185,13 @@ def format_outcome_table(summary: Mapping[str, Any]) -> Table:
 def print_table(summary: Mapping[str, Any], console: Console | None = None) -> None:
     """Print :func:`format_table` of ``summary``, then its outcome table when it has outcomes, to
     ``console`` (stdout by default)."""
-    out = console or Console()
-    out.print(format_table(summary))
+    tables = [format_table(summary)]
     if summary.get("outcomes"):
-        out.print(format_outcome_table(summary))
+        tables.append(format_outcome_table(summary))
+    out = console or Console()
+    if console is None and not out.is_terminal:  # a file or pipe: as wide as the tables need
+        wide = Console(width=10_000)
+        need = max(Measurement.get(wide, wide.options, t).maximum for t in tables)
+        out = Console(width=need)
+    for t in tables:
+        out.print(t)

@@ -58,6 +58,7 @@ from tqdm import tqdm
 
 from r2f.eval.identity import code_version, episode_fingerprint
 from r2f.eval.lock import RunLock
+from r2f.eval.progress import Progress
 from r2f.eval.report import print_table, summarize
 from r2f.eval.threads import limit_threads, threads_per_worker
 from r2f.types import Episode
@@ -164,9 +165,15 @@ class PerProcess:
         self._fn: RunEpisode | None = None
 
     def __call__(self, episode: Episode) -> Mapping[str, Any]:
+        warmup_s = None
         if self._fn is None:
             self._fn = self.factory()
-        return self._fn(episode)
+            warm_up = getattr(self._fn, "warm_up", None)
+            if callable(warm_up):  # one-time loads stay off the first episode's clock
+                warmup_s = float(warm_up(episode))
+                log.info("warm-up before the first episode of this process: %.1f s", warmup_s)
+        record = self._fn(episode)
+        return record if warmup_s is None else {**record, "warmup_s": warmup_s}
 
     def __getstate__(self) -> dict[str, Any]:
         return {"factory": self.factory, "_fn": None}
@@ -588,7 +595,7 @@ def run_evaluation(
             process pool. Ray backend: the number of actors (default: one per
             cluster CPU when ``workers`` is 1).
         task, policy, encoder: recorded in ``run.json`` and the summary.
-        progress: show a tqdm progress bar.
+        progress: show progress (a bar on a terminal, else a log line every 10 % or 30 s).
         show_table: print the per-category table at the end.
         extra_summary: extra keys for ``summary.json``.
         run_info: more settings that define the run (for the CLI
@@ -690,9 +697,7 @@ def _run_locked(
     todo = [e for e, k in zip(episodes, keys, strict=True) if k not in done]
     if done:
         log.info("resuming: %d of %d episodes already done in %s", len(done), len(episodes), jsonl)
-    bar = tqdm(
-        total=len(episodes), initial=len(done), disable=not progress, desc=f"{task}/{policy}", unit="ep"
-    )
+    bar = Progress(len(episodes), f"{task}/{policy}", "episodes", initial=len(done), enabled=progress)
     n_success = sum(1 for r in done.values() if r.get("success") and not r.get("error"))
 
     def summary_now(complete: bool) -> dict[str, Any]:
@@ -724,8 +729,7 @@ def _run_locked(
                     StopRequest.defer = deferring
                 if not deferring:
                     StopRequest.raise_if_requested()
-                bar.update(1)
-                bar.set_postfix(SR=f"{n_success / len(done):.2f}")
+                bar.update(1, SR=f"{n_success / len(done):.2f}")
 
             try:
                 if backend == "ray":
