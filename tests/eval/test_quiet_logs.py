@@ -14,8 +14,8 @@ import pytest
 
 from r2f.config import load_config
 from r2f.eval.generate import make_objectnav_episodes
-from r2f.experiment import EpisodeRunnerFactory
 from r2f.eval.progress import Progress, ProgressConfig
+from r2f.experiment import EpisodeRunnerFactory
 from r2f.housegen.house import write_houses
 
 ROOT = Path(__file__).resolve().parents[2]
