@@ -8,11 +8,11 @@ not seen before):
 
 * ``label``: a synthetic 640x480 semantic frame with ~40 instance ids
   (walls, floor, furniture blocks), 16 px patches -> (30, 40, 384).
-* ``naradio-b``: NA-RADIO on RADIO v2.5-B's published shape
-  (:data:`r2f.testing.RADIO_V25_B`: timm ``VisionTransformer`` ViT-B/16, 8
-  prefix tokens, last block with neighbourhood attention, the 768 -> 1152
-  SigLIP head on every patch) at the frame's own 480x640 (30x40 patches, aspect
-  kept: the paper's input).
+* ``naradio-b``: NA-RADIO on a seeded RADIO v2.5-B checkpoint in the published
+  layout (:func:`r2f.testing.radio.write_radio_checkpoint`, read by r2f's
+  loader: timm ViT-B/16 blocks, 8 prefix tokens, last block with neighbourhood
+  attention, the 768 -> 1152 SigLIP head on every patch) at the frame's own
+  480x640 (30x40 patches, aspect kept: the paper's input).
 * ``naclip-b16``: NACLIP on open_clip's ``ViT-B-16`` (``create_model(...,
   pretrained=None)``) at each height of ``--clip-heights`` (aspect kept:
   448 -> 448x592, 480 -> 480x640).
@@ -34,9 +34,11 @@ import json
 import logging
 import platform
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from functools import partial
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -46,7 +48,8 @@ from r2f.perception._torch_utils import parameter_count
 from r2f.perception.label import LabelEncoder
 from r2f.perception.naclip import NAClipConfig, NAClipEncoder, random_open_clip
 from r2f.perception.naradio import NARadioConfig, NARadioEncoder
-from r2f.testing.radio import RADIO_V25_B, random_radio
+from r2f.perception.radio_model import RADIO_RELEASES
+from r2f.testing.radio import naradio_parts, write_radio_checkpoint
 from r2f.types import CameraIntrinsics, Observation
 
 log = logging.getLogger(__name__)
@@ -155,16 +158,16 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         log.info("label       %7.2f ms/frame (cpu %.2f)  grid %s", r["median_ms"], r["cpu_ms"], r["grid"])
 
     if not args.skip_radio:
-        model_r = random_radio(RADIO_V25_B, seed=0)
+        with tempfile.TemporaryDirectory() as tmp:
+            ckpt = write_radio_checkpoint(Path(tmp) / "radio-v2.5-b_half.pth.tar", seed=0)
+            model_r = naradio_parts(ckpt, RADIO_RELEASES["radio_v2.5-b"])
         enc_r = NARadioEncoder(NARadioConfig(device=args.device, fp16=True), model=model_r)
         r = _time(lambda: enc_r.encode_image(obs), args.repeats, args.warmup, cuda)
         r.update(
             input=f"{W}x{H}",
             grid=list(enc_r.encode_image(obs).features.shape),
-            params_m=round(
-                (parameter_count(model_r.model) + parameter_count(enc_r.adaptor.head_mlp)) / 1e6, 1
-            ),
-            model="timm VisionTransformer, RADIO v2.5-B shape, random weights",
+            params_m=round((parameter_count(model_r.backbone) + parameter_count(model_r.head)) / 1e6, 1),
+            model="RADIO v2.5-B checkpoint layout, random weights",
         )
         res["naradio-b"] = r
         log.info("naradio-b   %7.1f ms/frame (cpu %.1f)  input %s", r["median_ms"], r["cpu_ms"], r["input"])

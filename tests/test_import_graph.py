@@ -92,35 +92,19 @@ def test_world_does_not_import_policy() -> None:
     assert not {m: d for m, d in offenders.items() if d}
 
 
-def _module_level_imports() -> dict[str, set[str]]:
-    """Module name -> r2f modules imported when the module itself is imported (top-level
-    statements only: imports inside functions and ``if TYPE_CHECKING`` blocks are not run)."""
-    out: dict[str, set[str]] = {}
-    for path in ROOT.rglob("*.py"):
-        rel = path.relative_to(ROOT.parent).with_suffix("")
-        name = ".".join(p for p in rel.parts if p != "__init__")
-        found: set[str] = set()
-        for node in ast.parse(path.read_text(), str(path)).body:
-            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("r2f"):
-                found.add(node.module)
-            elif isinstance(node, ast.Import):
-                found.update(a.name for a in node.names if a.name.startswith("r2f"))
-        out[name] = found
-    return out
-
-
 def test_runtime_modules_do_not_import_tools_or_testing() -> None:
-    """Installers (r2f.tools) are never imported at run time; test fixtures (r2f.testing) only
-    lazily, where random weights are asked for explicitly."""
-    tools = {
-        m: sorted(d for d in deps if _package_of(d) == "tools")
-        for m, deps in _imports().items()
-        if _package_of(m) != "tools"
-    }
-    assert not {m: d for m, d in tools.items() if d}
-    testing = {
-        m: sorted(d for d in deps if _package_of(d) == "testing")
-        for m, deps in _module_level_imports().items()
-        if _package_of(m) != "testing"
-    }
-    assert not {m: d for m, d in testing.items() if d}
+    """Installers (r2f.tools) and test fixtures (r2f.testing) are never imported by run-time
+    code, not even lazily inside a function: every import statement counts."""
+    for package in ("tools", "testing"):
+        offenders = {
+            m: sorted(d for d in deps if _package_of(d) == package)
+            for m, deps in _imports().items()
+            if _package_of(m) != package
+        }
+        assert not {m: d for m, d in offenders.items() if d}, package
+
+
+def test_the_import_scan_sees_lazy_imports() -> None:
+    """The scan behind the rule above reads imports inside functions (the r2f.testing fixtures
+    themselves import run-time modules lazily)."""
+    assert "r2f.perception.naradio" in _imports()["r2f.testing.radio"]

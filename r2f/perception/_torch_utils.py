@@ -23,14 +23,18 @@ def pick_device(device: str | None) -> torch.device:
     return torch.device(device)
 
 
-def rgb_to_tensor(rgb: NDArray[np.uint8], size: tuple[int, int], device: torch.device) -> Tensor:
-    """(H, W, 3) uint8 image -> (1, 3, size[0], size[1]) float32 in [0, 1] (bilinear, antialiased)."""
+def rgb_to_tensor(
+    rgb: NDArray[np.uint8], size: tuple[int, int], device: torch.device, antialias: bool = True
+) -> Tensor:
+    """(H, W, 3) uint8 image -> (1, 3, size[0], size[1]) float32 in [0, 1] (bilinear)."""
     if rgb.ndim != 3 or rgb.shape[2] != 3:
         raise ValueError(f"rgb must be (H, W, 3), got {rgb.shape}")
     x = torch.from_numpy(np.ascontiguousarray(rgb)).to(device).permute(2, 0, 1).unsqueeze(0)
     x = x.float().div_(255.0)
     if tuple(x.shape[-2:]) != tuple(size):
-        x = F.interpolate(x, size=size, mode="bilinear", align_corners=False, antialias=True).clamp_(0.0, 1.0)
+        x = F.interpolate(x, size=size, mode="bilinear", align_corners=False, antialias=antialias).clamp_(
+            0.0, 1.0
+        )
     return x
 
 

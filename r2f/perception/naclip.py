@@ -113,7 +113,14 @@ def _import_open_clip() -> Any:
 def open_clip_weight_files(config: NAClipConfig) -> list[WeightFile]:
     """Every file NACLIP loads for ``config`` (weights, and the tokenizer when it is a download)."""
     if config.checkpoint_path is not None:
-        return [WeightFile(f"{config.model_name} checkpoint", "local", path=Path(config.checkpoint_path))]
+        return [
+            WeightFile(
+                f"{config.model_name} checkpoint",
+                "local",
+                path=Path(config.checkpoint_path),
+                kind="open_clip:" + config.model_name,
+            )
+        ]
     open_clip = _import_open_clip()
     files: list[WeightFile] = []
     cfg = open_clip.get_pretrained_cfg(config.model_name, config.pretrained) or {}
@@ -126,11 +133,16 @@ def open_clip_weight_files(config: NAClipConfig) -> list[WeightFile]:
                 repo_id=cfg["hf_hub"].rstrip("/"),
                 filenames=OPEN_CLIP_WEIGHT_FILES,
                 hf_cache_dir=config.hf_cache_dir,
+                kind="open_clip:" + config.model_name,
             )
         )
     elif cfg.get("url"):
         name = Path(cfg["url"].split("?")[0]).name
-        files.append(WeightFile(what, "open_clip", path=open_clip_url_cache() / name))
+        files.append(
+            WeightFile(
+                what, "open_clip", path=open_clip_url_cache() / name, kind="open_clip:" + config.model_name
+            )
+        )
     else:
         raise ValueError(f"open_clip knows no pretrained tag {config.pretrained!r} for {config.model_name!r}")
     text_cfg = (open_clip.get_model_config(config.model_name) or {}).get("text_cfg", {})
@@ -142,6 +154,7 @@ def open_clip_weight_files(config: NAClipConfig) -> list[WeightFile]:
                 repo_id=text_cfg["hf_tokenizer_name"],
                 filenames=("tokenizer_config.json",),
                 hf_cache_dir=config.hf_cache_dir,
+                kind="json",
             )
         )
     return files

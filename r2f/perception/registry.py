@@ -7,7 +7,9 @@
   ``na-clip``, ``clip``).
 * :func:`check_encoder_ready` raises at once, before an evaluation starts, when
   an encoder's weights or packages are missing, with a message naming the fix.
-  It only looks at files (no loading), so it costs milliseconds.
+  It looks at files (NA-RADIO's checkpoint is read tensors-only, memory-mapped,
+  to catch a truncated file, another version or a missing adaptor), so it costs
+  about a second.
 
 Importing this module imports neither torch nor the model libraries.
 """
@@ -41,7 +43,7 @@ def make_encoder(name: str, **kwargs: Any) -> DenseEncoder:
     """Build an encoder by name: "label", "naradio" or "naclip".
 
     Keyword arguments go to the encoder's constructor (e.g. ``config=``,
-    ``category_of=`` for "label", ``random_weights=True`` for the ViT encoders).
+    ``category_of=`` for "label", ``model=`` for the ViT encoders).
 
     Raises:
         ValueError: unknown name.
@@ -62,7 +64,7 @@ def make_encoder(name: str, **kwargs: Any) -> DenseEncoder:
 
 
 def check_encoder_ready(name: str, config: Any = None) -> None:
-    """Raise unless encoder ``name`` can be built on this machine (files and packages only).
+    """Raise unless encoder ``name`` can be built on this machine (files read, nothing loaded).
 
     The label encoder needs nothing beyond the installed packages. The ViT
     encoders need their pretrained weights in the local caches (``r2f weights
@@ -77,9 +79,9 @@ def check_encoder_ready(name: str, config: Any = None) -> None:
     """
     key = canonical_name(name)
     if key == "naradio":
-        from r2f.perception.naradio import NARadioConfig, check_radio_weights
+        from r2f.perception.naradio import NARadioConfig, verify_radio_checkpoint
 
-        check_radio_weights(config or NARadioConfig())
+        verify_radio_checkpoint(config or NARadioConfig())
     elif key == "naclip":
         from r2f.perception.naclip import NAClipConfig, check_open_clip_weights
 

@@ -3,18 +3,28 @@
 ``r2f weights list | fetch NAME | check [NAME]`` (:data:`weights_app`):
 
 * ``list`` — for each encoder, every file it loads and where it is looked for:
-  the torch hub cache (``torch.hub.get_dir()``: RADIO's hub code and
-  checkpoint), the Hugging Face hub cache (open_clip's weights and the SigLIP
-  tokenizer: open_clip keeps its Hugging Face downloads there) and open_clip's
-  own URL cache (``~/.cache/clip``, for the few pretrained tags served by URL).
-* ``fetch NAME`` — downloads through the libraries' own loaders (torch.hub,
-  open_clip) where a network exists. Without one it stops after a short
-  reachability probe, or at once under ``HF_HUB_OFFLINE=1``, with a message and
-  exit code 1 (no hang, no traceback).
-* ``check [NAME]`` — for each file: present; its size; for Hugging Face blobs
-  (named by their SHA-256) the content hash; for torch checkpoints that the
-  file is a readable zip archive; then (``--load``, the default) that the
-  encoder builds from the caches.
+  the torch hub cache (``torch.hub.get_dir()/checkpoints``: RADIO's checkpoint,
+  under the file name of its download URL), the Hugging Face hub cache
+  (open_clip's weights and the SigLIP tokenizer) and open_clip's own URL cache
+  (``~/.cache/clip``, for the few pretrained tags served by URL).
+* ``fetch NAME`` — downloads data files only, from the Hugging Face hub (no
+  hub code, nothing executed); each large file is checked against the SHA-256
+  the hub publishes for it (its LFS object id), and the RADIO checkpoint's hash
+  is recorded beside it (``<file>.sha256``). Without a network it stops after a
+  short reachability probe, or at once under ``HF_HUB_OFFLINE=1``, with a
+  message and exit code 1 (no hang, no traceback).
+* ``check [NAME]`` — for each file: present; its size; its SHA-256 where one is
+  known (Hugging Face blobs are named by theirs; the fetch records RADIO's);
+  its contents read without executing anything (RADIO's checkpoint through
+  ``torch.load(weights_only=True)``, safetensors headers, JSON) and its key and
+  shape manifest compared with the expected one; then (``--load``, the
+  default) that the encoder builds from the caches and encodes a frame.
+
+Trust model: r2f never imports or runs code from a cache (no ``hubconf.py``,
+no pickled callables, no ``trust_remote_code``). The model code is r2f's own
+and the pinned packages' (timm, open_clip); caches hold only tensors and
+tokenizer data, read tensors-only. A file copied from another machine is as
+good as its hash: compare ``r2f weights check`` on both.
 
 The label encoder needs no download (its MiniLM model ships in a wheel).
 """
@@ -26,7 +36,6 @@ import logging
 import os
 import re
 import socket
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any
@@ -87,8 +96,11 @@ class WeightFile:
     """File names in ``repo_id``; the first one found is used."""
     hf_cache_dir: str | None = None
     """Hugging Face cache override; ``None`` = :func:`hf_cache_dir`."""
-    archive: bool = False
-    """The file is a torch checkpoint (a zip archive): ``check`` opens it."""
+    kind: str = ""
+    """How ``check`` reads the contents: ``radio:<version>:<adaptor>`` (a RADIO checkpoint: read
+    tensors-only, its keys and shapes compared with the expected manifest), ``open_clip:<model>``
+    (open_clip weights: keys and shapes compared with the model's), ``json`` (a JSON object);
+    empty = presence and hash only."""
     expected_size: int | None = None
     """Size in bytes when published; ``None`` = unknown (only non-empty is checked)."""
     expected_sha256: str | None = None
@@ -125,13 +137,18 @@ class FileReport:
     size: int | None = None
     ok: bool = False
     problems: list[str] = field(default_factory=list)
+    summary: str = ""
+    """What reading the contents found (tensor count, manifest), when they were read."""
+    hash_checked: bool = False
+    """The SHA-256 matched a published or recorded one."""
 
     def line(self) -> str:
         """One line for the terminal."""
         status = "ok" if self.ok else ("MISSING" if self.found is None else "BAD")
         where = str(self.found) if self.found is not None else self.file.where()
         size = f" {self.size / 1e6:.1f} MB" if self.size is not None else ""
-        extra = f" ({'; '.join(self.problems)})" if self.problems else ""
+        notes = [*([self.summary] if self.summary else []), *(["sha256 ok"] if self.hash_checked else [])]
+        extra = f" ({'; '.join(self.problems or notes)})" if (self.problems or notes) else ""
         return f"  [{status}] {self.file.description} [{self.file.cache}]{size}: {where}{extra}"
 
 
@@ -148,8 +165,85 @@ def _sha256(path: Path, chunk: int = 1 << 22) -> str:
     return h.hexdigest()
 
 
+def recorded_sha256(path: Path) -> str | None:
+    """The SHA-256 ``r2f weights fetch`` recorded beside ``path`` (``<name>.sha256``), if any."""
+    side = path.with_name(path.name + ".sha256")
+    try:
+        text = side.read_text().split()
+    except OSError:
+        return None
+    return text[0] if text and _SHA256_NAME.match(text[0]) else None
+
+
+def open_clip_manifest(model_name: str) -> dict[str, list[int]]:
+    """Key -> shape of open_clip ``model_name``'s state dict (built on the meta device: no weights)."""
+    import open_clip
+    import torch
+
+    with torch.device("meta"):
+        model = open_clip.create_model(model_name, pretrained=None, device="meta")
+    return {k: list(v.shape) for k, v in model.state_dict().items()}
+
+
+def _file_manifest(path: Path) -> dict[str, list[int]]:
+    """Key -> shape of the tensors in a safetensors file or a torch file (read tensors-only)."""
+    if path.name.endswith(".safetensors"):
+        from safetensors import safe_open
+
+        with safe_open(str(path), framework="pt") as f:
+            return {k: list(f.get_slice(k).get_shape()) for k in f.keys()}
+    import torch
+
+    state = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
+    if isinstance(state, dict) and isinstance(state.get("state_dict"), dict):
+        state = state["state_dict"]
+    return {k: list(v.shape) for k, v in state.items() if hasattr(v, "shape")}
+
+
+def _compare_manifests(got: dict[str, list[int]], want: dict[str, list[int]]) -> list[str]:
+    missing = sorted(set(want) - set(got))
+    bad = sorted(k for k in want if k in got and got[k] != want[k])
+    problems = []
+    if missing:
+        more = " ..." if len(missing) > 3 else ""
+        problems.append(f"{len(missing)} expected tensors missing ({', '.join(missing[:3])}{more})")
+    if bad:
+        problems.append(f"{len(bad)} tensors of the wrong shape ({bad[0]}: {got[bad[0]]} != {want[bad[0]]})")
+    return problems
+
+
+def verify_contents(wf: WeightFile, path: Path) -> tuple[str, list[str]]:
+    """(summary, problems) of reading ``path`` as ``wf.kind`` says; nothing in it is executed."""
+    kind = wf.kind
+    try:
+        if kind.startswith("radio:"):
+            from r2f.perception.radio_model import RADIO_RELEASES, check_manifest, read_checkpoint
+
+            _, version, adaptor = kind.split(":")
+            release = RADIO_RELEASES[version]
+            ckpt = read_checkpoint(path, release)
+            problems = check_manifest(ckpt, release, adaptor)
+            return f"{len(ckpt.state)} tensors; RADIO {version} manifest with '{adaptor}' head", problems
+        if kind.startswith("open_clip:"):
+            model = kind.split(":", 1)[1]
+            got = _file_manifest(path)
+            want = open_clip_manifest(model)
+            return f"{len(got)} tensors against {model}'s {len(want)}", _compare_manifests(got, want)
+        if kind == "json":
+            import json
+
+            data = json.loads(path.read_text())
+            if not isinstance(data, dict) or not data:
+                return "", ["not a JSON object with settings"]
+            return f"JSON with {len(data)} keys", []
+    except Exception as e:  # any reader error is a finding about the file, reported in one line
+        msg = str(e).splitlines()[0] if str(e) else ""
+        return "", [f"unreadable: {type(e).__name__}: {msg}"[:300]]
+    return "", []
+
+
 def check_file(wf: WeightFile) -> FileReport:
-    """Present, expected size, content hash (where known) and archive readability of one file."""
+    """Present, expected size, content hash (where one is known) and contents of one file."""
     found = wf.locate()
     rep = FileReport(wf, found)
     if found is None:
@@ -160,7 +254,7 @@ def check_file(wf: WeightFile) -> FileReport:
         rep.problems.append("empty file")
     if wf.expected_size is not None and rep.size != wf.expected_size:
         rep.problems.append(f"size {rep.size} != expected {wf.expected_size}")
-    want = wf.expected_sha256
+    want = wf.expected_sha256 or recorded_sha256(found)
     blob = found.resolve()
     if want is None and _SHA256_NAME.match(blob.name):
         want = blob.name  # Hugging Face stores large files as blobs named by their SHA-256
@@ -168,14 +262,11 @@ def check_file(wf: WeightFile) -> FileReport:
         got = _sha256(blob)
         if got != want:
             rep.problems.append(f"sha256 {got[:12]}... != expected {want[:12]}... (corrupt download)")
-    if wf.archive and rep.size:
-        try:
-            with zipfile.ZipFile(found) as z:
-                bad = z.testzip()
-            if bad is not None:
-                rep.problems.append(f"archive member {bad} is corrupt")
-        except zipfile.BadZipFile:
-            rep.problems.append("not a readable torch checkpoint (zip) archive")
+        else:
+            rep.hash_checked = True
+    if rep.size and not rep.problems:
+        rep.summary, problems = verify_contents(wf, found)
+        rep.problems += problems
     rep.ok = not rep.problems
     return rep
 
@@ -231,9 +322,9 @@ def load_check(name: str, **config: Any) -> str:
 class FetchConfig:
     """How ``r2f weights fetch`` decides that no network is there."""
 
-    probe_hosts: tuple[tuple[str, int], ...] = (("github.com", 443), ("huggingface.co", 443))
-    """Hosts the downloads come from (torch.hub's GitHub archive, the Hugging Face hub); each is
-    tried once before any download starts."""
+    probe_hosts: tuple[tuple[str, int], ...] = (("huggingface.co", 443),)
+    """Hosts the downloads come from (the Hugging Face hub: RADIO's checkpoints, open_clip's
+    weights, tokenizers); each is tried once before any download starts."""
     probe_timeout_s: float = 3.0
     """Seconds per connection attempt: long enough for a slow link, short enough not to hang."""
 
@@ -254,27 +345,72 @@ def probe_network(config: FetchConfig) -> None:
             raise NetworkUnavailableError(f"cannot reach {host}:{port} ({type(e).__name__}: {e})") from e
 
 
+def _copy_verified(src: Path, dest: Path, sha256: str) -> None:
+    """Copy ``src`` to ``dest`` (atomically) after checking its SHA-256; record the hash beside it."""
+    got = _sha256(src)
+    if got != sha256:
+        raise RuntimeError(f"{src}: sha256 {got} != published {sha256} (corrupt download); try again")
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dest.with_name(f".{dest.name}.{os.getpid()}.part")
+    try:
+        with open(src, "rb") as fi, open(tmp, "xb") as fo:
+            while block := fi.read(1 << 22):
+                fo.write(block)
+        os.replace(tmp, dest)
+    finally:
+        tmp.unlink(missing_ok=True)
+    dest.with_name(dest.name + ".sha256").write_text(sha256 + "\n")
+
+
+def _hf_download_verified(repo_id: str, filename: str, cache_dir: str | None) -> Path:
+    """``hf_hub_download`` of one file, its content checked against the SHA-256 the hub publishes
+    for it (the LFS object id, which names the cached blob)."""
+    from huggingface_hub import hf_hub_download
+
+    path = Path(hf_hub_download(repo_id, filename, cache_dir=cache_dir))
+    blob = path.resolve()
+    if _SHA256_NAME.match(blob.name) and _sha256(blob) != blob.name:
+        blob.unlink(missing_ok=True)
+        raise RuntimeError(f"{repo_id}/{filename}: content does not match its published sha256; try again")
+    return path
+
+
 def fetch(name: str, config: FetchConfig | None = None, **encoder_config: Any) -> None:
-    """Download the weights of encoder ``name`` into the usual caches (needs a network)."""
+    """Download the weights of encoder ``name`` into the usual caches (needs a network).
+
+    Only data files are downloaded (no hub code); each large file is checked
+    against the SHA-256 the Hugging Face hub publishes for it.
+    """
     probe_network(config or FetchConfig())
     if name == "naradio":
-        import torch
-
-        from r2f.perception.naradio import NARadioConfig
+        from r2f.perception.naradio import (
+            OPEN_CLIP_WEIGHT_FILES,
+            SIGLIP_HF_REPO,
+            SIGLIP_OPEN_CLIP_MODEL,
+            NARadioConfig,
+            radio_checkpoint_path,
+        )
+        from r2f.perception.radio_model import RADIO_RELEASES
 
         rc = NARadioConfig(**encoder_config)
-        if rc.hub_dir:
-            torch.hub.set_dir(rc.hub_dir)
-        torch.hub.load(
-            rc.repo, "radio_model", version=rc.version, adaptor_names=[rc.adaptor], trust_repo=True
-        )
+        release = RADIO_RELEASES[rc.version]
+        # https://huggingface.co/<org>/<repo>/resolve/<revision>/<file>
+        org, repo = release.url.split("huggingface.co/", 1)[1].split("/")[:2]
+        src = _hf_download_verified(f"{org}/{repo}", release.file_name, rc.hf_cache_dir)
+        _copy_verified(src, radio_checkpoint_path(rc), src.resolve().name)
+        _hf_download_verified(SIGLIP_HF_REPO, OPEN_CLIP_WEIGHT_FILES[0], rc.hf_cache_dir)
+        import open_clip
+
+        open_clip.get_tokenizer(SIGLIP_OPEN_CLIP_MODEL[0], cache_dir=rc.hf_cache_dir)  # tokenizer files
     elif name == "naclip":
         import open_clip
 
         from r2f.perception.naclip import NAClipConfig
 
         cc = NAClipConfig(**encoder_config)
-        open_clip.create_model_and_transforms(cc.model_name, pretrained=cc.pretrained)
+        open_clip.create_model_and_transforms(
+            cc.model_name, pretrained=cc.pretrained, cache_dir=cc.hf_cache_dir
+        )
         open_clip.get_tokenizer(cc.model_name)
     else:
         raise ValueError(f"nothing to fetch for {name!r}; choose one of {', '.join(VIT_ENCODERS)}")

@@ -19,7 +19,6 @@ from r2f.perception.attention import (
     replace_last_attention_open_clip,
 )
 from r2f.testing.clip import tiny_open_clip
-from r2f.testing.radio import random_radio, tiny_radio_architecture
 
 
 def naive_bias(rows: int, cols: int, sigma: float, prefix: int) -> torch.Tensor:
@@ -89,7 +88,23 @@ def test_bias_peaks_at_own_cell_on_non_square_grid(rows: int, cols: int) -> None
 
 def _tiny_vit(seed: int = 0) -> Any:
     """A real timm VisionTransformer (RADIO's token layout: 8 prefix tokens), random weights."""
-    return random_radio(tiny_radio_architecture(depth=3), seed=seed).model
+    from timm.models.vision_transformer import VisionTransformer
+
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        return VisionTransformer(
+            img_size=64,
+            patch_size=16,
+            embed_dim=32,
+            depth=3,
+            num_heads=4,
+            class_token=True,
+            reg_tokens=7,
+            no_embed_class=True,
+            dynamic_img_size=True,
+            num_classes=0,
+            global_pool="",
+        ).eval()
 
 
 def _tokens_before_last_block(vit: Any, x: torch.Tensor) -> torch.Tensor:

@@ -19,15 +19,18 @@ from r2f.perception.naclip import NAClipConfig, NAClipEncoder
 from r2f.perception.naradio import NARadioConfig, NARadioEncoder
 from r2f.perception.presets import NARADIO_THRESHOLDS
 from r2f.testing.clip import tiny_open_clip
-from r2f.testing.radio import RADIO_V25_B, random_radio, tiny_radio_architecture
+from r2f.testing.radio import tiny_naradio_model
 
 from .helpers import make_obs
 
-TINY = tiny_radio_architecture()
+
+@pytest.fixture(scope="module")
+def tiny_folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("tiny-radio")
 
 
-def _radio(**cfg: Any) -> NARadioEncoder:
-    return NARadioEncoder(NARadioConfig(device="cpu", **cfg), model=random_radio(TINY, seed=0))
+def _radio(folder: Path, **cfg: Any) -> NARadioEncoder:
+    return NARadioEncoder(NARadioConfig(device="cpu", **cfg), model=tiny_naradio_model(folder))
 
 
 def _assert_unit(feats: np.ndarray) -> None:
@@ -44,17 +47,12 @@ def test_input_size_keeps_aspect_at_patch_multiples() -> None:
         input_size_for(0, 640, 16, None)
 
 
-def test_naradio_end_to_end_on_timm_vit() -> None:
-    from timm.models.vision_transformer import VisionTransformer
-
-    model = random_radio(TINY, seed=0)
-    assert isinstance(model.model, VisionTransformer)
-    blocks_before = list(model.model.blocks)
+def test_naradio_end_to_end_on_a_radio_checkpoint(tiny_folder: Path) -> None:
+    model = tiny_naradio_model(tiny_folder)
+    blocks_before = list(model.backbone.blocks)
     enc = NARadioEncoder(NARadioConfig(device="cpu"), model=model)
-    # The adaptor is taken out so RADIO's forward does not run it.
-    assert "siglip" not in model.adaptors and enc.adaptor is not None
-    assert isinstance(model.model.blocks[-1], NeighbourhoodBlock)
-    assert all(a is b for a, b in zip(list(model.model.blocks)[:-1], blocks_before[:-1], strict=True))
+    assert isinstance(model.backbone.blocks[-1], NeighbourhoodBlock)
+    assert all(a is b for a, b in zip(list(model.backbone.blocks)[:-1], blocks_before[:-1], strict=True))
     assert enc.na_attention.num_prefix_tokens == 8  # 4 class tokens + 4 registers, as RADIO v2.5
     assert enc.name == "naradio" and enc.dim == 24 and enc.thresholds == NARADIO_THRESHOLDS
 
@@ -73,47 +71,49 @@ def test_naradio_end_to_end_on_timm_vit() -> None:
     assert not np.allclose(txt[0], txt[1])
 
 
-def test_naradio_normalises_input_exactly_once() -> None:
-    enc = _radio()
+def test_naradio_normalises_input_exactly_once(tiny_folder: Path) -> None:
+    enc = _radio(tiny_folder)
     seen: list[torch.Tensor] = []
-    enc.radio.model.patch_embed.register_forward_pre_hook(lambda _m, a: seen.append(a[0].clone()))
+    enc.model.backbone.embedder.register_forward_pre_hook(lambda _m, a: seen.append(a[0].clone()))
     obs = make_obs(64, 96)
     enc.encode_image(obs)
     x01 = torch.from_numpy(obs.rgb).permute(2, 0, 1)[None].float() / 255.0
-    cond = enc.radio.input_conditioner
-    want = (x01 - cond.norm_mean) / cond.norm_std
+    mean, std = enc.model.conditioner.mean, enc.model.conditioner.std  # the checkpoint's (fp16) values
+    clip_mean = torch.tensor((0.48145466, 0.4578275, 0.40821073)).view(1, 3, 1, 1)
+    torch.testing.assert_close(mean, clip_mean, atol=1e-3, rtol=0)
+    want = F.unfold((x01 - mean) / std, kernel_size=16, stride=16).transpose(1, 2)
     torch.testing.assert_close(seen[0], want, atol=1e-5, rtol=1e-5)
 
 
-def test_naradio_resizes_to_configured_height() -> None:
-    enc = _radio(input_height=48)
+def test_naradio_resizes_to_configured_height(tiny_folder: Path) -> None:
+    enc = _radio(tiny_folder, input_height=48)
     fm = enc.encode_image(make_obs(96, 128))
     assert fm.features.shape[:2] == (3, 4)
     u, v = np.array([0, 127]), np.array([0, 95])
     assert fm.at_pixels(u, v).shape == (2, 24)
 
 
-def test_naradio_projects_patches_through_summary_head() -> None:
-    enc = _radio()
+def test_authors_code_preset_squashes_to_336_without_antialiasing(tiny_folder: Path) -> None:
+    cfg = NARadioConfig.preset("authors_code")
+    assert (cfg.square_input, cfg.antialias) == (336, False)
+    assert NARadioConfig.preset("paper") == NARadioConfig() == NARadioConfig.preset("ours")
+    enc = _radio(tiny_folder, square_input=64, antialias=False)
+    obs = make_obs(96, 128)
+    got = enc.encode_image(obs).features
+    assert got.shape == (4, 4, 24)
+    x = torch.from_numpy(obs.rgb).permute(2, 0, 1)[None].float() / 255.0
+    x = F.interpolate(x, size=(64, 64), mode="bilinear", align_corners=False)  # no antialiasing
+    np.testing.assert_allclose(got, enc.encode_tensor(x)[0].numpy(), atol=1e-6)
+
+
+def test_naradio_projects_patches_through_summary_head(tiny_folder: Path) -> None:
+    enc = _radio(tiny_folder)
     x = torch.rand(1, 3, 32, 48, generator=torch.Generator().manual_seed(0))
     got = enc.encode_tensor(x)
     with torch.no_grad():
-        _, feats = enc.radio(x)
-        want = F.normalize(enc.adaptor.head_mlp(feats), dim=-1).reshape(1, 2, 3, -1)
+        tokens = enc.model.backbone(enc.model.conditioner(x))[:, 8:]
+        want = F.normalize(enc.model.head(tokens), dim=-1).reshape(1, 2, 3, -1)
     torch.testing.assert_close(got, want)
-
-
-def test_naradio_radio_b_config_at_small_input() -> None:
-    """The published RADIO v2.5-B shape (ViT-B/16, 8 prefix tokens, 768 -> 1152 SigLIP head)."""
-    model = random_radio(RADIO_V25_B, seed=0)
-    vit = model.model
-    assert (vit.embed_dim, len(vit.blocks), vit.blocks[0].attn.num_heads) == (768, 12, 12)
-    assert vit.num_prefix_tokens == 8 and vit.patch_embed.patch_size == (16, 16)
-    enc = NARadioEncoder(NARadioConfig(device="cpu", input_height=64), model=model)
-    assert enc.dim == 1152
-    fm = enc.encode_image(make_obs(96, 128))  # -> 64 x 80 input: 4 x 5 patches
-    assert fm.features.shape == (4, 5, 1152)
-    _assert_unit(fm.features)
 
 
 def test_naradio_missing_weights_fail_fast(tmp_path: Path) -> None:
@@ -122,13 +122,13 @@ def test_naradio_missing_weights_fail_fast(tmp_path: Path) -> None:
         NARadioEncoder(NARadioConfig(hub_dir=str(tmp_path), hf_cache_dir=str(tmp_path / "hf"), device="cpu"))
     assert time.perf_counter() - t0 < 1.0
     msg = str(ei.value)
-    assert str(tmp_path) in msg and "radio-v2.5-b_half.pth.tar" in msg and "hubconf.py" in msg
-    assert "timm/ViT-SO400M-14-SigLIP-384" in msg
+    assert str(tmp_path / "checkpoints" / "radio-v2.5-b_half.pth.tar") in msg
+    assert "timm/ViT-SO400M-14-SigLIP-384" in msg and "hubconf" not in msg
     assert "r2f weights fetch naradio" in msg and "'label'" in msg
 
 
-def test_make_encoder_random_weights() -> None:
-    enc = make_encoder("naradio", random_weights=True, random_arch=TINY, config=NARadioConfig(device="cpu"))
+def test_make_encoder_takes_a_built_model(tiny_folder: Path) -> None:
+    enc = make_encoder("naradio", model=tiny_naradio_model(tiny_folder), config=NARadioConfig(device="cpu"))
     assert enc.encode_image(make_obs(32, 48)).features.shape == (2, 3, 24)
     with pytest.raises(ValueError, match="unknown encoder"):
         make_encoder("dino")
@@ -212,24 +212,24 @@ def test_naclip_missing_weights_fail_fast(tmp_path: Path) -> None:
 
 
 def test_radio_l_is_selectable() -> None:
-    from r2f.perception.naradio import radio_weight_files, random_architecture
-    from r2f.testing.radio import RADIO_V25_L
+    from r2f.perception.naradio import radio_weight_files
+    from r2f.perception.radio_model import RADIO_RELEASES
 
     cfg = NARadioConfig(version="radio_v2.5-l")
-    arch = random_architecture(cfg)
-    assert arch is RADIO_V25_L and (arch.embed_dim, arch.depth, arch.num_heads) == (1024, 24, 16)
+    release = RADIO_RELEASES[cfg.version]
+    assert (release.embed_dim, release.depth) == (1024, 24)
     assert any(str(f.path).endswith("radio-v2.5-l_half.pth.tar") for f in radio_weight_files(cfg))
     with pytest.raises(ValueError, match="unknown RADIO version"):
         radio_weight_files(NARadioConfig(version="radio_v9"))
 
 
-def test_naradio_feature_maps_gain_the_zero_shot_room_channel_in_the_world_model() -> None:
+def test_naradio_feature_maps_gain_the_zero_shot_room_channel_in_the_world_model(tiny_folder: Path) -> None:
     """R2F's room prior with NA-RADIO (random weights, the real classes): the world model adds the
     room-type channel from the encoder's own text tower, and the ray frontiers count it."""
     from r2f.perception.room_classifier import ZeroShotRoomClassifier
     from r2f.world.model import WorldConfig, WorldModel
 
-    enc = _radio()
+    enc = _radio(tiny_folder)
     obs = make_obs(96, 128)
     world = WorldModel(WorldConfig(), enc, room_channel=True)
     world.reset("toilet", obs)
@@ -239,3 +239,4 @@ def test_naradio_feature_maps_gain_the_zero_shot_room_channel_in_the_world_model
     reference = ZeroShotRoomClassifier(enc.encode_text).classify(enc.encode_image(obs).features)
     np.testing.assert_array_equal(fm.room_ids, reference)  # same computation on the same input
     assert world.ray_frontiers.region_room_weights().shape[0] == len(world.region_ids())
+

@@ -36,24 +36,16 @@ def _hf_file(cache: Path, repo_id: str, filename: str, data: bytes, blob_name: s
     return snap
 
 
-def _fake_caches(tmp_path: Path, with_checkpoint: bool = True) -> tuple[Path, Path]:
-    """A torch hub cache with a stand-in RADIO repo (its entry point builds a random RADIO) and a
-    Hugging Face cache with the SigLIP files; no real weights anywhere."""
+def _fake_caches(tmp_path: Path, checkpoint: Path | None) -> tuple[Path, Path]:
+    """A torch hub cache holding ``checkpoint`` under RADIO-B's file name, and a Hugging Face
+    cache with SigLIP files that are not real weights."""
     hub = tmp_path / "hub"
-    repo = hub / "NVlabs_RADIO_main"
-    repo.mkdir(parents=True)
-    (repo / "hubconf.py").write_text(
-        "from r2f.testing.radio import random_radio, tiny_radio_architecture\n"
-        "def radio_model(version='', adaptor_names=None, progress=True, **kw):\n"
-        "    assert version == 'radio_v2.5-b' and adaptor_names == ['siglip']\n"
-        "    return random_radio(tiny_radio_architecture())\n"
-    )
-    if with_checkpoint:
-        (hub / "checkpoints").mkdir()
-        torch.save({"state_dict": {}}, hub / "checkpoints" / "radio-v2.5-b_half.pth.tar")
+    (hub / "checkpoints").mkdir(parents=True)
+    if checkpoint is not None:
+        (hub / "checkpoints" / "radio-v2.5-b_half.pth.tar").symlink_to(checkpoint)
     hf = tmp_path / "hf"
-    _hf_file(hf, SIGLIP_HF_REPO, "open_clip_model.safetensors", b"not really safetensors")
-    _hf_file(hf, SIGLIP_TOKENIZER_HF_REPO, "tokenizer_config.json", b"{}")
+    _hf_file(hf, SIGLIP_HF_REPO, "open_clip_model.safetensors", b"{}")
+    _hf_file(hf, SIGLIP_TOKENIZER_HF_REPO, "tokenizer_config.json", b'{"model_max_length": 64}')
     return hub, hf
 
 
@@ -67,7 +59,7 @@ def test_list_shows_each_file_and_where_it_is_looked_for(tmp_path: Path) -> None
     out = res.output
     assert "torch hub cache" in out and "Hugging Face hub cache" in out and "open_clip caches" in out
     assert str(tmp_path / "hub" / "checkpoints" / "radio-v2.5-b_half.pth.tar") in out
-    assert "[missing] RADIO hub code" in out and SIGLIP_HF_REPO in out
+    assert "[missing] RADIO radio_v2.5-b checkpoint" in out and SIGLIP_HF_REPO in out and "hubconf" not in out
     assert "naclip:" in out and "timm/vit_base_patch16_clip_224.openai" in out
 
 
@@ -81,30 +73,69 @@ def test_check_reports_missing_files_without_traceback(tmp_path: Path) -> None:
     assert "Traceback" not in res.output
 
 
-def test_check_verifies_files_and_loads_the_model(tmp_path: Path) -> None:
-    hub, hf = _fake_caches(tmp_path)
+def test_check_reads_the_checkpoint_and_reports_its_manifest(
+    tmp_path: Path, radio_b_checkpoint: Path
+) -> None:
+    hub, hf = _fake_caches(tmp_path, radio_b_checkpoint)
     res = CliRunner().invoke(app, ["weights", "check", "naradio", *_args(hub, hf)])
-    assert res.exit_code == 0, res.output
-    assert res.output.count("[ok]") == 4
-    assert "naradio loads: feature map (4, 6, 24), text (1, 24), dim 24" in res.output
-    assert torch.hub.get_dir() != str(hub)  # loading leaves torch's hub directory as it was
+    assert res.exit_code == 1, res.output
+    line = next(x for x in res.output.splitlines() if "RADIO radio_v2.5-b checkpoint" in x)
+    assert line.strip().startswith("[ok]") and "RADIO radio_v2.5-b manifest with 'siglip' head" in line
+    # The 2-byte safetensors file is refused, not reported as fine.
+    text = next(x for x in res.output.splitlines() if "SigLIP text tower" in x)
+    assert text.strip().startswith("[BAD]") and "unreadable" in text
+    assert "files ok" not in res.output
 
 
-def test_check_detects_a_corrupt_blob_and_a_damaged_checkpoint(tmp_path: Path) -> None:
-    bad_blob = _hf_file(tmp_path / "hf", "org/model", "w.bin", b"corrupted", blob_name="a" * 64)
-    rep = check_file(
-        WeightFile(
-            "w", "Hugging Face", repo_id="org/model", filenames=("w.bin",), hf_cache_dir=str(tmp_path / "hf")
-        )
-    )
-    assert rep.found == bad_blob and not rep.ok and "corrupt download" in rep.problems[0]
-    ckpt = tmp_path / "c.pth.tar"
-    ckpt.write_bytes(b"truncated")
-    rep = check_file(WeightFile("c", "torch hub", path=ckpt, archive=True))
-    assert not rep.ok and "zip" in rep.problems[0]
-    good = tmp_path / "g.pth.tar"
-    torch.save({"a": torch.zeros(2)}, good)
-    assert check_file(WeightFile("g", "torch hub", path=good, archive=True)).ok
+def test_two_byte_files_are_refused(tmp_path: Path) -> None:
+    for kind, name in (
+        ("radio:radio_v2.5-b:siglip", "c.pth.tar"),
+        ("open_clip:ViT-B-16", "w.safetensors"),
+        ("json", "t.json"),
+    ):
+        path = tmp_path / name
+        path.write_bytes(b"{}")
+        rep = check_file(WeightFile(name, "local", path=path, kind=kind))
+        assert not rep.ok and rep.problems, (kind, rep)
+
+
+def test_check_never_runs_code_from_the_cache(tmp_path: Path, radio_b_checkpoint: Path) -> None:
+    hub, hf = _fake_caches(tmp_path, radio_b_checkpoint)
+    marker = tmp_path / "ran"
+    repo = hub / "NVlabs_RADIO_main"
+    repo.mkdir()
+    (repo / "hubconf.py").write_text(f"open({str(marker)!r}, 'w').write('x')\n")
+    CliRunner().invoke(app, ["weights", "check", "naradio", *_args(hub, hf)])
+    with pytest.raises(WeightsUnavailableError, match=r"SigLIP text tower .* is damaged"):  # the 2-byte file
+        check_encoder_ready("naradio", NARadioConfig(hub_dir=str(hub), hf_cache_dir=str(hf)))
+    assert not marker.exists()
+
+
+def test_damaged_checkpoints_fail_the_readiness_check_naming_file_and_fix(
+    tmp_path: Path, radio_b_checkpoint: Path
+) -> None:
+    from r2f.testing.radio import tiny_radio_layout, write_radio_checkpoint
+
+    hub, hf = _fake_caches(tmp_path, None)
+    path = hub / "checkpoints" / "radio-v2.5-b_half.pth.tar"
+    cfg = NARadioConfig(hub_dir=str(hub), hf_cache_dir=str(hf))
+    data = radio_b_checkpoint.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(WeightsUnavailableError, match="truncated or corrupt") as ei:
+        check_encoder_ready("naradio", cfg)
+    assert str(path) in str(ei.value) and "r2f weights fetch naradio" in str(ei.value)
+    write_radio_checkpoint(path, tiny_radio_layout())
+    with pytest.raises(
+        WeightsUnavailableError, match=r"another version's backbone \(32 wide, 2 blocks\)"
+    ) as ei:
+        check_encoder_ready("naradio", cfg)
+    assert str(path) in str(ei.value) and "fix:" in str(ei.value)
+    state = torch.load(radio_b_checkpoint, weights_only=False)
+    state["state_dict"] = {k: v for k, v in state["state_dict"].items() if not k.startswith("_heads.1.")}
+    torch.save(state, path)
+    with pytest.raises(WeightsUnavailableError, match="no weights for its adaptor head") as ei:
+        check_encoder_ready("naradio", cfg)
+    assert str(path) in str(ei.value) and "fix:" in str(ei.value)
 
 
 def test_fetch_without_network_fails_fast_and_clearly(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -124,11 +155,11 @@ def test_network_probe_failure_stops_before_any_download(monkeypatch: pytest.Mon
         raise OSError("network is unreachable")
 
     monkeypatch.setattr(socket, "create_connection", refuse)
-    with pytest.raises(NetworkUnavailableError, match=r"github\.com"):
+    with pytest.raises(NetworkUnavailableError, match=r"huggingface\.co"):
         probe_network(FetchConfig())
-    assert tried == [(("github.com", 443), 3.0)]
+    assert tried == [(("huggingface.co", 443), 3.0)]
     res = CliRunner().invoke(app, ["weights", "fetch", "naclip"])
-    assert res.exit_code == 1 and "cannot reach github.com:443" in res.output
+    assert res.exit_code == 1 and "cannot reach huggingface.co:443" in res.output
 
 
 def test_registry_check_names_the_fix(tmp_path: Path) -> None:
@@ -136,8 +167,6 @@ def test_registry_check_names_the_fix(tmp_path: Path) -> None:
     with pytest.raises(WeightsUnavailableError) as ei:
         check_encoder_ready("naradio", NARadioConfig(hub_dir=str(tmp_path), hf_cache_dir=str(tmp_path)))
     assert isinstance(ei.value, ValueError) and "r2f weights fetch naradio" in str(ei.value)
-    hub, hf = _fake_caches(tmp_path / "ok")
-    check_encoder_ready("na-radio", NARadioConfig(hub_dir=str(hub), hf_cache_dir=str(hf)))
     with pytest.raises(ValueError, match="unknown encoder"):
         check_encoder_ready("dino")
 
