@@ -88,7 +88,8 @@ class ExperimentConfig:
     """The root of the configuration (see the module docstring)."""
 
     preset: str = "paper"
-    """Name of the preset this tree started from (informational; see :data:`PRESETS`)."""
+    """Name of the preset this tree started from (see :data:`PRESETS`); it also picks NA-RADIO's
+    input handling (:meth:`r2f.perception.naradio.NARadioConfig.preset`)."""
     sim: SimConfig = field(default_factory=SimConfig)
     agent: AgentConfig = field(default_factory=AgentConfig)
     metrics: MetricsConfig = field(default_factory=lambda: PAPER_METRICS)

@@ -66,6 +66,11 @@ def build_encoder(config: ExperimentConfig, sim: BuiltinSimulator) -> DenseEncod
         }
     elif enc.room_context:
         raise ValueError(f"agent.encoder.room_context applies to the 'label' encoder only, not {name!r}")
+    elif canonical_name(name) == "naradio":
+        from r2f.perception.naradio import NARadioConfig  # torch loads with the ViT encoders only
+
+        # The experiment preset picks the input handling (authors_code: the authors' 336x336 squash).
+        kwargs = {"config": NARadioConfig.preset(config.preset)}
     return make_encoder(name, **kwargs)
 
 

@@ -240,3 +240,14 @@ def test_naradio_feature_maps_gain_the_zero_shot_room_channel_in_the_world_model
     np.testing.assert_array_equal(fm.room_ids, reference)  # same computation on the same input
     assert world.ray_frontiers.region_room_weights().shape[0] == len(world.region_ids())
 
+
+def test_the_experiment_preset_picks_naradio_input_handling(monkeypatch: pytest.MonkeyPatch) -> None:
+    import r2f.experiment as experiment
+    from r2f.config import experiment_config
+
+    built: list[Any] = []
+    monkeypatch.setattr(experiment, "make_encoder", lambda name, **kw: built.append(kw["config"]))
+    for preset in ("authors_code", "paper", "ours"):
+        cfg = experiment_config(preset, encoder="naradio")
+        experiment.build_encoder(cfg, sim=None)  # type: ignore[arg-type]
+    assert [(c.square_input, c.antialias) for c in built] == [(336, False), (None, True), (None, True)]
