@@ -84,6 +84,8 @@ app.add_typer(episodes_app, name="episodes")
 app.add_typer(bench_app, name="bench")
 bag_app = typer.Typer(no_args_is_help=True, help="ROS 2 bags: export episodes, run bags (r2f.ros.bag).")
 app.add_typer(bag_app, name="bag")
+config_app = typer.Typer(no_args_is_help=True, help="The experiment configuration (r2f.config).")
+app.add_typer(config_app, name="config")
 app.add_typer(weights_app, name="weights")  # r2f.perception.weights: list / fetch / check
 
 log = logging.getLogger("r2f")
@@ -235,11 +237,8 @@ def evaluate(
     refused resume or a locked folder, 128 + N when stopped by signal N.
     """
     from r2f.agent import PLANNING_MODES
-    from r2f.config import save_config, to_yaml
-    from r2f.eval.episodes import select_episodes
-    from r2f.eval.identity import run_identity
-    from r2f.eval.runner import BACKENDS, EvaluationInterrupted, PerProcess, run_evaluation
-    from r2f.eval.validation import check_episodes_preflight, check_view_points
+    from r2f.api import evaluate as api_evaluate
+    from r2f.eval.runner import BACKENDS, EvaluationInterrupted
     from r2f.perception.registry import ENCODER_NAMES
     from r2f.policy.registry import policy_names
 
@@ -274,52 +273,18 @@ def evaluate(
         limit=limit,
         episode_ids=None if episode_ids is None else [i.strip() for i in episode_ids.split(",") if i.strip()],
     )
-    episodes_file = _episodes_file(cfg)
-    all_eps = _load_episodes(episodes_file)
-    if not all_eps:
-        _fail(f"{episodes_file} holds no episodes")
     try:
-        eps = select_episodes(all_eps, cfg.run.episode_ids, cfg.run.limit)
-    except ValueError as e:
-        _fail(f"{episodes_file}: {e}")
-    if not eps:
-        _fail(f"{episodes_file}: run.episode_ids selects no episode")
-    is_vln = any(e.instruction_text for e in eps)
-    file_task = "vln" if is_vln else "objectnav"
-    if task is not None and task != file_task:
-        _fail(f"--task {task} but {episodes_file} holds {file_task} episodes")
-    task = file_task
-    _check(lambda: check_view_points(eps, cfg.metrics.success_mode, episodes_file))
-    factory = _runner_factory(cfg)
-    check_episodes_preflight(eps, str(episodes_file), cfg.run.scenes_dir, cfg.run.plausibility)
-    runner: Any = factory
-    if record > 0:
-        from r2f.viz.rerun_log import RecordingRunnerFactory
-
-        runner = RecordingRunnerFactory(factory, [e.episode_id for e in eps[:record]], rerun or out / "rerun")
-    out.mkdir(parents=True, exist_ok=True)
-    saved = out / "config.yaml"
-    if not saved.exists():  # a resumed run keeps its file; a different one is refused below
-        save_config(cfg, saved)
-    elif saved.read_text() != to_yaml(cfg):
-        log.info("%s differs from this run's configuration; the resume check decides", saved)
-    resumed_differently = saved.read_text() != to_yaml(cfg)
-    try:
-        summary = run_evaluation(
-            eps,
-            PerProcess(runner),
+        summary = api_evaluate(
+            cfg,
             out,
-            workers=workers,
             task=task,
-            policy=cfg.agent.policy,
-            encoder=cfg.agent.encoder.name,
-            run_info=run_identity(cfg, episodes_file, all_eps),
+            workers=workers,
             retry_errors=retry_errors,
             backend=backend,
             ray_address=address,
+            record=record,
+            rerun=rerun,
         )
-        if resumed_differently:  # the resume was accepted: only the selection of episodes differed
-            save_config(cfg, saved)
     except EvaluationInterrupted as e:
         typer.secho(
             f"stopped by {e.signal_name}: {e.finished} of {e.total} episodes are recorded in "
@@ -339,6 +304,21 @@ def evaluate(
             err=True,
         )
         raise typer.Exit(EXIT_EPISODE_ERRORS)
+
+
+@config_app.command("show")
+def config_show(
+    preset: PresetOption = None,
+    config: ConfigOption = None,
+    set_: SetOption = None,
+    as_json: Annotated[bool, typer.Option("--json", help="JSON instead of YAML.")] = False,
+) -> None:
+    """Print the resolved configuration tree (preset, then --config, then --set) without running
+    anything: what a run with the same options saves as config.yaml."""
+    from r2f.config import as_dict, to_yaml
+
+    cfg = _config(preset, config, set_)
+    typer.echo(json.dumps(as_dict(cfg), indent=2) if as_json else to_yaml(cfg), nl=False)
 
 
 @app.command()

@@ -95,3 +95,20 @@ def test_a_run_reproduces_from_its_config_in_another_folder(tmp_path: Path, monk
         app, ["eval", "--episodes", "data/episodes.json.gz", "--out", "runs/bad", "--episode-ids", "nope"]
     )
     assert bad.exit_code == 2 and "no episode 'nope'" in bad.output
+
+
+def test_config_show_prints_the_resolved_tree(tmp_path: Path) -> None:
+    from r2f.config import experiment_config, load_config, to_yaml
+
+    runner = CliRunner()
+    res = runner.invoke(app, ["config", "show", "--preset", "habitat", "--set", "run.max_steps=300"])
+    assert res.exit_code == 0, res.output
+    want = experiment_config("habitat", overrides=["run.max_steps=300"])
+    assert res.output == to_yaml(want)
+    saved = tmp_path / "shown.yaml"
+    saved.write_text(res.output)
+    assert to_yaml(load_config(saved)) == res.output  # what it prints loads back as --config
+    as_json = runner.invoke(app, ["config", "show", "--json"])
+    assert as_json.exit_code == 0 and json.loads(as_json.output)["preset"] == "ours"
+    bad = runner.invoke(app, ["config", "show", "--set", "run.nope=1"])
+    assert bad.exit_code == 2 and "run.nope" in bad.output
