@@ -73,7 +73,7 @@ def main() -> None:
     ap.add_argument("--policies", nargs="+", default=["r2f", "nearest-frontier"])
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--max-steps", type=int, default=None, help="run.max_steps (default 500)")
-    ap.add_argument("--planning", default=None, help="agent.planning (default navmesh)")
+    ap.add_argument("--planning", default=None, help="agent.planning (default grid)")
     ap.add_argument("--encoder", default=None, help="agent.encoder.name (default label)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()

@@ -161,7 +161,7 @@ def main() -> None:
     ap.add_argument("--workers", type=_positive, default=1)
     ap.add_argument("--limit", type=_positive, default=None)
     ap.add_argument("--max-steps", type=_positive, default=None, help="run.max_steps (default 500)")
-    ap.add_argument("--planning", default=None, help="agent.planning (default navmesh)")
+    ap.add_argument("--planning", default=None, help="agent.planning (default grid)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override")
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from r2f.language.query import QueryConfig, TargetQuery, understand_query
 from r2f.perception.base import DenseEncoder
 from r2f.perception.registry import canonical_name
-from r2f.planning.backends import NavmeshPlanner, OccupancyGridPlanner, PlannerBackend
+from r2f.planning.backends import OccupancyGridPlanner, PlannerBackend, SimulatorPlanner
 from r2f.planning.config import ControllerConfig, PlannerConfig
 from r2f.planning.grid_planner import GridPlanner
 from r2f.policy.config import PolicyConfig
@@ -22,7 +22,12 @@ from r2f.world import WorldConfig, WorldModel
 
 log = logging.getLogger(__name__)
 
-PLANNING_MODES = ("navmesh", "map")
+PLANNING_MODES = ("grid", "map")
+"""``grid``: the simulator's shortest paths on its navigable grid (5 cm cells, 8-connected,
+Dijkstra; the paper's setting, which it runs on Habitat's navmesh); ``map``: the agent's own
+occupancy map."""
+PLANNING_ALIASES = {"navmesh": "grid"}
+"""Former names of planning modes, still read (configurations saved before the rename)."""
 
 
 @dataclass
@@ -46,8 +51,10 @@ class AgentConfig:
 
     policy: str = "r2f"
     """A registered policy (:mod:`r2f.policy.registry`)."""
-    planning: str = "navmesh"
-    """``navmesh`` (the simulator's planner, the paper's setting) or ``map`` (own occupancy map)."""
+    planning: str = "grid"
+    """``grid`` (the simulator's planner on its navigable grid, the paper's setting) or ``map``
+    (own occupancy map); see :data:`PLANNING_MODES`. ``navmesh``, the former name, reads as
+    ``grid``."""
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
     query: QueryConfig = field(default_factory=QueryConfig)
     world: WorldConfig = field(default_factory=WorldConfig)
@@ -60,7 +67,7 @@ class AgentConfig:
     seed: int = 0
     """Seed of everything random in the agent (ray subsampling, random baseline)."""
     planning_clearance: float = 0.1
-    """``navmesh`` planning keeps this extra clearance (m) beyond the body radius where the scene
+    """``grid`` planning keeps this extra clearance (m) beyond the body radius where the scene
     allows: 15 deg turns and 0.25 m steps cannot follow a passage only as wide as the body."""
 
     @property
@@ -74,8 +81,9 @@ class AgentConfig:
 
     def __post_init__(self) -> None:
         policy_spec(self.policy)  # a clear error for an unknown name
+        self.planning = PLANNING_ALIASES.get(self.planning, self.planning)
         if self.planning not in PLANNING_MODES:
-            raise ValueError(f"unknown planning mode {self.planning!r}; choose navmesh or map")
+            raise ValueError(f"unknown planning mode {self.planning!r}; choose {' or '.join(PLANNING_MODES)}")
         if self.encoder.room_context and canonical_name(self.encoder.name) != "label":
             # Refused with the configuration, before any worker starts (build_encoder checks again
             # for agents built by hand).
@@ -111,8 +119,8 @@ class Agent:
             use_value_map=self.spec.needs_value_map,
             room_channel=config.state_machine.room_prior.enabled,
         )
-        if config.planning == "navmesh":
-            self.planner: PlannerBackend = NavmeshPlanner(sim, config.planning_clearance)
+        if config.planning == "grid":
+            self.planner: PlannerBackend = SimulatorPlanner(sim, config.planning_clearance)
         else:
             self.planner = OccupancyGridPlanner(GridPlanner(config.planner), self.world.navigability_grid)
         c = config

@@ -121,7 +121,8 @@ def evaluate(
     if config.run.episodes is None:
         raise UsageError("no episode file: give --episodes FILE (or run.episodes in --config)")
     episodes_file = Path(config.run.episodes)
-    check_input_file(episodes_file, "run.episodes", (".json.gz", ".json"))
+    if not episodes_file.is_dir():  # a folder is a dataset's content/: every episode file in it
+        check_input_file(episodes_file, "run.episodes", (".json.gz", ".json"))
     all_eps = load_episodes(episodes_file)
     if not all_eps:
         raise UsageError(f"{episodes_file} holds no episodes")

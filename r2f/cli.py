@@ -110,10 +110,18 @@ PolicyOption = Annotated[
     str | None, typer.Option(help="r2f, r2f-vln, nearest-frontier, value-map or random (agent.policy).")
 ]
 PlanningOption = Annotated[
-    str | None, typer.Option(help="navmesh (simulator planner) or map (own map) (agent.planning).")
+    str | None,
+    typer.Option(
+        help="grid (the simulator's shortest paths on its 5 cm navigable grid; 'navmesh' is its "
+        "former name) or map (the agent's own occupancy map) (agent.planning)."
+    ),
 ]
 EpisodesOption = Annotated[
-    Path | None, typer.Option(help="Episode file (Habitat objectnav / VLN json.gz) (run.episodes).")
+    Path | None,
+    typer.Option(
+        help="Episode file (Habitat ObjectNav / VLN .json.gz), or a folder of them such as a "
+        "Habitat dataset's content/ (run.episodes)."
+    ),
 ]
 ScenesDirOption = Annotated[
     Path | None, typer.Option(help="Folder the scene ids are relative to (run.scenes_dir).")
@@ -169,7 +177,7 @@ def demo(
     rerun: Annotated[Path | None, typer.Option(help="Also write a Rerun recording (FILE.rrd).")] = None,
 ) -> None:
     """One ObjectNav episode with R2F and the label encoder in a generated house, with a replay."""
-    from r2f.agent import PLANNING_MODES
+    from r2f.agent import PLANNING_ALIASES, PLANNING_MODES
     from r2f.demo import run_demo
     from r2f.policy.registry import policy_names
 
@@ -177,7 +185,7 @@ def demo(
         lambda: check_count(seed, "--seed", 0),
         lambda: check_count(rooms, "--rooms", 3, 10),
         lambda: check_choice(policy, "--policy", policy_names()),
-        lambda: check_choice(planning, "--planning", PLANNING_MODES),
+        lambda: check_choice(planning, "--planning", (*PLANNING_MODES, *PLANNING_ALIASES)),
         lambda: check_count(max_steps, "--max-steps", 1),
         lambda: check_output_dir(out),
     )
@@ -236,19 +244,19 @@ def evaluate(
     last line; fix the cause and rerun with --retry-errors), 2 for bad input, a
     refused resume or a locked folder, 128 + N when stopped by signal N.
     """
-    from r2f.agent import PLANNING_MODES
+    from r2f.agent import PLANNING_ALIASES, PLANNING_MODES
     from r2f.api import evaluate as api_evaluate
     from r2f.eval.runner import BACKENDS, EvaluationInterrupted
     from r2f.perception.registry import ENCODER_NAMES
     from r2f.policy.registry import policy_names
 
     _check(
-        lambda: _check_optional_file(episodes, "--episodes", (".json.gz", ".json")),
+        lambda: episodes is None or _check_episodes_path(episodes, "--episodes"),
         lambda: check_output_dir(out),
         lambda: check_choice(policy, "--policy", policy_names()),
         lambda: check_choice(encoder, "--encoder", ENCODER_NAMES),
         lambda: check_choice(task, "--task", ("objectnav", "vln")),
-        lambda: check_choice(planning, "--planning", PLANNING_MODES),
+        lambda: check_choice(planning, "--planning", (*PLANNING_MODES, *PLANNING_ALIASES)),
         lambda: check_count(workers, "--workers", 1),
         lambda: check_count(max_steps, "--max-steps", 1),
         lambda: check_count(limit, "--limit", 1),
@@ -337,16 +345,16 @@ def replay(
     rerun: Annotated[Path | None, typer.Option(help="Also write a Rerun recording (FILE.rrd).")] = None,
 ) -> None:
     """Run one episode of a file and draw its top-down replay."""
-    from r2f.agent import PLANNING_MODES
+    from r2f.agent import PLANNING_ALIASES, PLANNING_MODES
     from r2f.demo import run_with_replay
     from r2f.eval.validation import check_view_points
     from r2f.policy.registry import policy_names
 
     _check(
-        lambda: _check_optional_file(episodes, "--episodes", (".json.gz", ".json")),
+        lambda: episodes is None or _check_episodes_path(episodes, "--episodes"),
         lambda: check_output_dir(out),
         lambda: check_choice(policy, "--policy", policy_names()),
-        lambda: check_choice(planning, "--planning", PLANNING_MODES),
+        lambda: check_choice(planning, "--planning", (*PLANNING_MODES, *PLANNING_ALIASES)),
         lambda: check_count(max_steps, "--max-steps", 1),
         lambda: _check_dir(scenes_dir, "--scenes-dir"),
     )
@@ -762,7 +770,7 @@ def _episodes_file(config: ExperimentConfig) -> Path:
     if config.run.episodes is None:
         _fail("no episode file: give --episodes FILE (or run.episodes in --config)")
     path = Path(config.run.episodes)
-    _check(lambda: check_input_file(path, "run.episodes", (".json.gz", ".json")))
+    _check(lambda: _check_episodes_path(path, "run.episodes"))
     return path
 
 
@@ -781,11 +789,6 @@ def _check_episodes_path(path: Path, flag: str) -> None:
     """An episode file, or a folder of them (Habitat's ``content/``)."""
     if not path.is_dir():
         check_input_file(path, flag, (".json.gz", ".json"))
-
-
-def _check_optional_file(path: Path | None, flag: str, suffixes: tuple[str, ...]) -> None:
-    if path is not None:
-        check_input_file(path, flag, suffixes)
 
 
 def _check_dir(path: Path | None, flag: str) -> None:

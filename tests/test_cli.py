@@ -112,3 +112,22 @@ def test_config_show_prints_the_resolved_tree(tmp_path: Path) -> None:
     assert as_json.exit_code == 0 and json.loads(as_json.output)["preset"] == "ours"
     bad = runner.invoke(app, ["config", "show", "--set", "run.nope=1"])
     assert bad.exit_code == 2 and "run.nope" in bad.output
+
+
+def test_eval_reads_a_dataset_content_folder(tmp_path: Path) -> None:
+    from r2f.eval.episodes import load_episodes, rebase_scene_ids, save_episodes
+
+    houses = write_houses(tmp_path / "houses.jsonl.gz", [4, 5], n_rooms=3)
+    single = tmp_path / "episodes.json.gz"
+    make_objectnav_episodes(houses, single, 1, 4)
+    eps = load_episodes(single)
+    content = tmp_path / "objectnav" / "content"
+    for i, e in enumerate(eps):  # Habitat's layout: one file per scene in content/
+        save_episodes(rebase_scene_ids([e], single, content / f"s{i}.json.gz"), content / f"s{i}.json.gz")
+    out = tmp_path / "out"
+    args = ["eval", "--episodes", str(content), "--out", str(out), "--policy", "random", "--max-steps", "5"]
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 0, res.output
+    records = [json.loads(x) for x in (out / "episodes.jsonl").read_text().splitlines()]
+    assert sorted(r["episode_id"] for r in records) == sorted(e.episode_id for e in eps)
+    assert all(r["error"] is None for r in records)

@@ -161,8 +161,9 @@ def resolve_scene_ref(
             if not candidate.exists() and (Path(scenes_dir) / p.name).exists():
                 candidate = Path(scenes_dir) / p.name
             p = candidate
-        elif episode_file is not None:
-            p = Path(episode_file).parent / p
+        elif episode_file is not None:  # a folder of episode files (``content/``) is their folder
+            base = Path(episode_file)
+            p = (base if base.is_dir() else base.parent) / p
     return f"{p}#{index}" if sep else str(p)
 
 

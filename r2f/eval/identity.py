@@ -52,7 +52,11 @@ def _sha256_json(v: Any) -> str:
 
 
 def file_sha256(path: str | os.PathLike[str]) -> str:
-    """SHA-256 of a file's bytes."""
+    """SHA-256 of a file's bytes; of a folder of episode files (``content/``), of their names
+    and hashes."""
+    if Path(path).is_dir():
+        files = sorted(f for f in Path(path).iterdir() if f.name.endswith((".json.gz", ".json")))
+        return _sha256_json([[f.name, file_sha256(f)] for f in files])
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(functools.partial(f.read, 1 << 20), b""):

@@ -1,8 +1,9 @@
 """Planning back ends behind one small interface.
 
-Two settings, as in the paper: ``navmesh`` asks the simulator's shortest-path
-planner (Habitat's pathfinder equivalent, privileged geometry), ``map`` plans
-on the agent's own occupancy map (the robot setting, nothing privileged).
+Two settings, as in the paper: ``grid`` asks the simulator's shortest-path
+planner (the built-in simulator's 5 cm navigable grid searched with Dijkstra, where the paper
+used Habitat's navmesh: privileged geometry), ``map`` plans on the agent's own occupancy map
+(the robot setting, nothing privileged).
 Points are world (3,) arrays on the floor; paths are (N, 3) waypoints.
 """
 
@@ -90,15 +91,15 @@ class PlannerBackend(abc.ABC):
     ) -> NDArray[np.float64]: ...
 
 
-class NavmeshPlanner(PlannerBackend):
-    """The simulator's own shortest-path planner (the paper's navmesh setting).
+class SimulatorPlanner(PlannerBackend):
+    """The simulator's own shortest-path planner (planning ``grid``, the paper's setting).
 
     With ``extra_clearance`` > 0 and a simulator that offers ``planning_navgrid`` (the built-in
-    one), paths are planned on a navmesh for a body that much wider, falling back to the plain
-    one where that finds nothing (a doorway narrower than the margin).
+    one), paths are planned on a navigable grid for a body that much wider, falling back to the
+    plain one where that finds nothing (a doorway narrower than the margin).
     """
 
-    name = "navmesh"
+    name = "grid"
 
     def __init__(self, sim: Simulator, extra_clearance: float = 0.0) -> None:
         super().__init__()

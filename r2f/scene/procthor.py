@@ -104,6 +104,10 @@ def count_houses(path: str | os.PathLike[str]) -> int:
     return len(_jsonl_lines(str(p.resolve()), p.stat().st_mtime_ns))
 
 
+HOUSE_SUFFIXES = (".jsonl.gz", ".jsonl", ".json.gz", ".json")
+"""File names a house is read from (:func:`read_house`)."""
+
+
 def read_house(ref: str | os.PathLike[str]) -> tuple[dict[str, Any], str]:
     """The house dict named by a scene ref, and a printable source name.
 
@@ -111,6 +115,12 @@ def read_house(ref: str | os.PathLike[str]) -> tuple[dict[str, Any], str]:
         ValueError: naming the file, line and problem (missing file, bad index, bad JSON).
     """
     path, index = split_scene_ref(ref)
+    if not path.name.lower().endswith(HOUSE_SUFFIXES):
+        raise ValueError(
+            f"scene {os.fspath(ref)!r}: not a house file; r2f's simulator reads ProcTHOR houses "
+            "(FILE.jsonl.gz#INDEX, FILE.jsonl#INDEX or a .json / .json.gz house), not Habitat-sim "
+            "scene meshes (.glb, .basis.glb, .ply)"
+        )
     if _is_jsonl(path):
         if not path.is_file():
             raise ValueError(f"scene file {path} does not exist")

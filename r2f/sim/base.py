@@ -1,7 +1,7 @@
 """The ``Simulator`` seam: what a navigation agent may ask of its world.
 
 A real robot offers the same methods except the path-planning ones, which the
-agent only uses in the paper's "navmesh" planning setting.
+agent only uses with planning ``grid`` (the paper's setting, on Habitat's navmesh there).
 """
 
 from __future__ import annotations

@@ -117,3 +117,15 @@ def test_the_factory_is_built_from_the_tree() -> None:
     bad = EpisodeRunnerFactory(experiment_config(encoder="nope"))
     with pytest.raises(ValueError, match="unknown encoder 'nope'"):
         bad.check()
+
+
+def test_planning_navmesh_is_the_former_name_of_grid(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from r2f.config import experiment_config, load_config
+
+    assert experiment_config().agent.planning == "grid"
+    assert experiment_config(planning="navmesh").agent.planning == "grid"
+    old = tmp_path / "old.yaml"
+    old.write_text("agent:\n  planning: navmesh\n")
+    assert load_config(old).agent.planning == "grid"
+    with pytest.raises(ValueError, match="choose grid or map"):
+        experiment_config(planning="recast")

@@ -37,6 +37,10 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     ]
     unknown_id = d / "unknown_id.json.gz"
     unknown_id.write_bytes(gzip.compress(json.dumps(data).encode()))
+    data["episodes"][0]["scene_id"] = "scene.glb"  # a Habitat-sim mesh
+    data["goals_by_category"]["scene.glb_toilet_that_is_not_there"] = goals
+    glb = d / "glb.json.gz"
+    glb.write_bytes(gzip.compress(json.dumps(data).encode()))
     far = generate_house(0, n_rooms=3)
     far["objects"][0]["position"]["x"] = 1e9
     huge = d / "huge.jsonl.gz"
@@ -52,7 +56,8 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     (mismatch / "episodes.jsonl").write_text(json.dumps({"episode_id": "0-0", "scene_id": "x#0"}) + "\n")
     return {
         "d": d, "houses": houses, "episodes": episodes, "empty": empty, "absent": absent,
-        "unknown_id": unknown_id, "huge": huge, "file": a_file, "locked": locked, "mismatch": mismatch,
+        "unknown_id": unknown_id, "glb": glb, "huge": huge,
+        "file": a_file, "locked": locked, "mismatch": mismatch,
     }  # fmt: skip
 
 
@@ -77,12 +82,13 @@ BAD_INPUTS: list[tuple[str, str]] = [
     ("eval --episodes {episodes} --out {d}/o --task vln", "holds objectnav episodes"),
     ("eval --episodes {episodes} --out {d}/o --policy foo", "--policy must be one of r2f"),
     ("eval --episodes {episodes} --out {d}/o --encoder foo", "--encoder must be one of label"),
-    ("eval --episodes {episodes} --out {d}/o --planning foo", "--planning must be one of navmesh, map"),
+    ("eval --episodes {episodes} --out {d}/o --planning foo", "--planning must be one of grid, map, navmesh"),
     ("eval --episodes {episodes} --out {d}/o --backend foo", "--backend must be one of local, ray"),
     ("eval --episodes {episodes} --out {d}/o --address auto", "--address needs --backend ray"),
     ("eval --episodes {episodes} --out {d}/o --scenes-dir {d}/nope", "is not an existing folder"),
     ("eval --episodes {d}/nope.json.gz --out {d}/o", "nope.json.gz does not exist"),
-    ("eval --episodes {d} --out {d}/o", "is a directory, expected a file"),
+    ("eval --episodes {locked} --out {d}/o", "folder holds no .json or .json.gz episode files"),
+    ("eval --episodes {glb} --out {d}/o", "not a house file; r2f's simulator reads ProcTHOR houses"),
     ("eval --episodes {houses} --out {d}/o", "must end in .json.gz or .json"),
     ("eval --episodes {episodes} --out {file}", "is a file, expected a folder"),
     ("eval --episodes {episodes} --out /proc/r2f-test", "cannot write in /proc"),

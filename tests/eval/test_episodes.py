@@ -16,6 +16,7 @@ from r2f.eval.episodes import (
     ViewPoint,
     episodes_to_dict,
     load_episodes,
+    parse_episodes,
     resolve_scene_ref,
     save_episodes,
 )
@@ -314,3 +315,12 @@ def test_resolve_scene_ref(tmp_path: Path) -> None:
         resolve_scene_ref("houses.jsonl.gz#-1", ep_file)
     with pytest.raises(ValueError, match="non-negative integer"):
         resolve_scene_ref("houses.jsonl.gz#x", ep_file)
+
+
+def test_object_name_may_be_null() -> None:
+    data = episodes_to_dict(_objectnav())
+    for goals in data["goals_by_category"].values():
+        for g in goals:
+            g["object_name"] = None  # habitat-lab declares it Optional
+    eps = parse_episodes(data)
+    assert eps and all(g.object_name == "" for e in eps for g in e.goals)
