@@ -72,7 +72,10 @@ def _check_same_episodes(a: RunData, b: RunData, config: CompareConfig) -> None:
         parts.append(f"only in {a.folder}: {show(ka - kb)}")
     if kb - ka:
         parts.append(f"only in {b.folder}: {show(kb - ka)}")
-    parts.append("compare runs of the same episode file (finish or --resume the shorter run)")
+    parts.append(
+        "compare runs of the same episodes: finish the shorter run (its r2f eval command, run "
+        "again, resumes it) or compare only the shared episodes with --common"
+    )
     raise EpisodeSetMismatch("; ".join(parts))
 
 
@@ -127,6 +130,32 @@ def _load_pair(dir_a: Path, dir_b: Path, config: CompareConfig) -> tuple[RunData
     return a, b
 
 
+PROTOCOL_KEYS = ("run.max_steps", "metrics", "sim")
+"""Configuration keys (and groups) that define how episodes are run and scored: two runs that
+differ in one of them are not a comparison of agents, and :func:`compare_folders` says so."""
+
+
+def _flat(tree: Any, prefix: str = "") -> dict[str, Any]:
+    if not isinstance(tree, dict):
+        return {prefix: tree}
+    out: dict[str, Any] = {}
+    for k, v in tree.items():
+        out.update(_flat(v, f"{prefix}.{k}" if prefix else str(k)))
+    return out
+
+
+def config_differences(a: RunData, b: RunData) -> list[dict[str, Any]]:
+    """The :data:`PROTOCOL_KEYS` settings whose values differ between the two folders'
+    ``config.yaml`` (none when either folder has no configuration)."""
+    if not a.config or not b.config:
+        return []
+    fa, fb = _flat(a.config), _flat(b.config)
+    keys = sorted(
+        k for k in fa.keys() | fb.keys() if any(k == p or k.startswith(p + ".") for p in PROTOCOL_KEYS)
+    )
+    return [{"key": k, "a": fa.get(k), "b": fb.get(k)} for k in keys if fa.get(k) != fb.get(k)]
+
+
 def _pooled(runs: list[RunData]) -> list[dict[str, Any]]:
     """The records of ``runs`` (one side of every pair), each pair's keys kept apart: with more
     than one pair, the scene id gets the pair's number (``2:houses.jsonl.gz#4``)."""
@@ -149,7 +178,8 @@ def compare_folders(
     Keys: ``a`` and ``b`` (folder, folders, episodes, success_rate, spl, outcomes (episodes per
     outcome class, :mod:`r2f.eval.outcomes`), over all pairs),
     ``difference`` (B - A: the :meth:`PairedComparison.as_dict` fields, intervals included),
-    ``pairs`` (per pair of folders: folders, episodes, SR and SPL of each side), ``top_episodes``.
+    ``pairs`` (per pair of folders: folders, episodes, SR and SPL of each side), ``top_episodes``,
+    ``config_differences`` (:func:`config_differences` of every pair).
 
     Raises:
         EpisodeSetMismatch: when the folders of a pair hold different episode sets.
@@ -188,6 +218,7 @@ def compare_folders(
         "bootstrap_resamples": config.bootstrap.n_resamples,
         "bootstrap_seed": config.bootstrap.seed,
         "top_episodes": rows[: config.top_episodes],
+        "config_differences": [d for a, b in pairs for d in config_differences(a, b)],
     }
 
 
@@ -203,7 +234,11 @@ def format_comparison(result: dict[str, Any]) -> str:
         return f"SR {100 * s['success_rate']:.1f}%  SPL {100 * s['spl']:.1f}%  ({s['episodes']} episodes)"
 
     pairs = result.get("pairs", [])
-    lines = [f"{name}: {s['folder']}  {rates(s)}" for name, s in (("A", a), ("B", b))]
+    lines = [
+        f"warning: the runs differ in {d['key']} (A {d['a']!r}, B {d['b']!r}): not only the agents differ"
+        for d in result.get("config_differences", [])
+    ]
+    lines += [f"{name}: {s['folder']}  {rates(s)}" for name, s in (("A", a), ("B", b))]
     if len(pairs) > 1:
         for i, pair in enumerate(pairs, 1):
             lines.append(f"  pair {i}: A {pair['a']['folder']}  {rates(pair['a'])}")

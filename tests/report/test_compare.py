@@ -137,6 +137,7 @@ def test_mismatched_episode_sets_are_refused(tmp_path: Path) -> None:
     r = CliRunner().invoke(app, ["compare", str(a), str(b)])
     assert r.exit_code == 2
     assert "different episode sets (8 vs 7 episodes)" in r.output
+    assert "--resume" not in r.output and "--common" in r.output  # r2f eval has no --resume flag
     r = CliRunner().invoke(app, ["compare", str(a), str(tmp_path / "nothing")])
     assert r.exit_code == 2 and "not an existing folder" in r.output
 
@@ -203,3 +204,19 @@ def test_pairs_of_folders_are_pooled_with_their_episode_ids_kept_apart(tmp_path:
     short = _write(tmp_path / "short", _records(spl["vb"][:7], ["success"] * 7))
     with pytest.raises(EpisodeSetMismatch, match="short"):
         compare_folders(dirs["ta"], dirs["tb"], cfg, more_pairs=[(dirs["va"], short)])
+
+
+def test_differing_step_budgets_are_warned_about(tmp_path: Path) -> None:
+    spl = [0.5] * 8
+    outs = ["success"] * 8
+    a = _write(tmp_path / "a", _records(spl, outs), config_yaml=True)
+    b = _write(tmp_path / "b", _records(spl, outs))
+    (b / "config.yaml").write_text("run:\n  max_steps: 300\nagent:\n  policy: random\n")
+    result = compare_folders(a, b)
+    assert result["config_differences"] == [{"key": "run.max_steps", "a": 500, "b": 300}]  # not agent.*
+    r = CliRunner().invoke(app, ["compare", str(a), str(b)])
+    assert r.exit_code == 0 and r.output.startswith(
+        "warning: the runs differ in run.max_steps (A 500, B 300)"
+    )
+    same = _write(tmp_path / "c", _records(spl, outs), config_yaml=True)
+    assert compare_folders(a, same)["config_differences"] == []
