@@ -672,19 +672,31 @@ def bag_export(
     policy: PolicyOption = None,
     scenes_dir: Annotated[Path | None, typer.Option(help="Folder the scene ids are relative to.")] = None,
     storage: Annotated[str, typer.Option(help="mcap or sqlite3.")] = "mcap",
+    compression: Annotated[
+        str, typer.Option(help="zstd (mcap: compressed chunks; sqlite3: compressed messages) or none.")
+    ] = "zstd",
+    preset: PresetOption = None,
+    config: ConfigOption = None,
+    set_: SetOption = None,
 ) -> None:
     """Run an episode and record what its agent integrated as a ROS 2 bag."""
     from r2f.ros.bag import BagRunConfig, export_episode
 
+    _check(
+        lambda: check_choice(storage, "--storage", ("mcap", "sqlite3")),
+        lambda: check_choice(compression, "--compression", ("zstd", "none")),
+    )
     eps = [e for e in _load_episodes(episodes) if str(e.episode_id) == episode_id]
     if not eps:
         _fail(f"no episode {episode_id!r} in {episodes}")
     cfg = _config(
-        None, None, None, episodes=episodes, scenes_dir=scenes_dir, policy=policy, max_steps=max_steps
+        preset, config, set_, episodes=episodes, scenes_dir=scenes_dir, policy=policy, max_steps=max_steps
     )
     factory = _runner_factory(cfg)
     try:
-        record, _ = export_episode(factory, eps[0], out, BagRunConfig(storage=storage))
+        record, _ = export_episode(
+            factory, eps[0], out, BagRunConfig(storage=storage, compression=compression)
+        )
     except ValueError as e:
         _fail(str(e))
     typer.echo(f"wrote {out} ({record['steps']} frames, query={eps[0].query!r})")

@@ -126,6 +126,10 @@ class BagRunConfig:
     """Export: stamp of the first frame."""
     storage: str = "mcap"
     """Export: ``mcap`` (default) or ``sqlite3``."""
+    compression: str = "zstd"
+    """Export: ``zstd`` compresses mcap chunks (sqlite3: each message), which ROS 2's readers and
+    ``rosbags`` decompress on their own; ``none`` writes raw messages (a rendered episode's depth
+    and colour images shrink several times)."""
 
 
 # --------------------------------------------------------------------------- frames
@@ -236,10 +240,12 @@ def write_bag(
     ``category_of`` (instance id -> category) fills the ``semantic_labels`` topic for the ids that
     appear in the frames; without it, or without semantic images, no semantic topics are written.
     """
-    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 
     if config.storage not in ("mcap", "sqlite3"):
         raise ValueError(f"storage must be mcap or sqlite3, got {config.storage!r}")
+    if config.compression not in ("zstd", "none"):
+        raise ValueError(f"compression must be zstd or none, got {config.compression!r}")
     if not frames:
         raise ValueError("no frames to write")
     path = Path(path)
@@ -250,7 +256,11 @@ def write_bag(
     tp = config.topics
     plugin = StoragePlugin.MCAP if config.storage == "mcap" else StoragePlugin.SQLITE3
     with_semantic = category_of is not None and all(f.semantic is not None for f in frames)
-    with Writer(path, version=9, storage_plugin=plugin) as w:
+    writer = Writer(path, version=9, storage_plugin=plugin)
+    if config.compression == "zstd":  # mcap: compressed chunks; sqlite3: compressed messages
+        mode = CompressionMode.STORAGE if plugin == StoragePlugin.MCAP else CompressionMode.MESSAGE
+        writer.set_compression(mode, CompressionFormat.ZSTD)
+    with writer as w:
 
         def conn(topic: str, msgtype: str) -> Any:
             return w.add_connection(topic, msgtype, typestore=ts)

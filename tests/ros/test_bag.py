@@ -147,8 +147,10 @@ def test_bag_cli_export_sqlite3_and_run(live: dict[str, Any], tmp_path: Path) ->
         live["episode"].episode_id,
         "--out",
         str(bag),
-        "--max-steps",
-        "3",
+        "--preset",
+        "ours",
+        "--set",
+        "run.max_steps=3",
         "--storage",
         "sqlite3",
     ]
@@ -188,3 +190,23 @@ def test_image_decoding_of_robot_encodings() -> None:
     )
     with pytest.raises(BagError, match="encoding 'yuv422' is not supported"):
         _decode_image(msg, BagRunConfig(), "rgb")
+
+
+def test_zstd_compression_shrinks_a_bag_and_reads_back_the_same(live: dict[str, Any], tmp_path: Path) -> None:
+    read = read_bag_frames(live["bag"])
+    labels = read.labels or {}
+    sizes = {}
+    for storage in ("mcap", "sqlite3"):
+        for compression in ("zstd", "none"):
+            bag = tmp_path / f"{storage}_{compression}"
+            cfg = BagRunConfig(storage=storage, compression=compression)
+            write_bag(bag, read.frames, read.query or "", labels.get, cfg)
+            sizes[storage, compression] = sum(f.stat().st_size for f in bag.iterdir())
+            again = read_bag_frames(bag)
+            assert len(again.frames) == len(read.frames)
+            for a, b in zip(again.frames, read.frames, strict=True):
+                np.testing.assert_array_equal(a.depth, b.depth)  # lossless: the same bytes
+                np.testing.assert_array_equal(a.rgb, b.rgb)
+        assert sizes[storage, "zstd"] * 2 < sizes[storage, "none"], sizes
+    with pytest.raises(ValueError, match="compression must be zstd or none"):
+        write_bag(tmp_path / "x", read.frames, "q", None, BagRunConfig(compression="lz4"))
