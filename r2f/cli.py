@@ -507,31 +507,56 @@ def render(
 
 @app.command()
 def parse(
-    instruction: Annotated[str, typer.Argument(help="A free-form instruction.")],
+    instructions: Annotated[
+        list[str] | None,
+        typer.Argument(
+            help="Free-form instructions ('-' or none with --stdin: one per line of stdin).",
+            show_default=False,
+        ),
+    ] = None,
     full: Annotated[bool, typer.Option(help="Every field of the parse (token spans, heads).")] = False,
+    stdin: Annotated[bool, typer.Option("--stdin", help="Read one instruction per line from stdin.")] = False,
 ) -> None:
-    """Show R2F-VLN's parse: target phrase, landmarks, relations."""
+    """Show R2F-VLN's parse: target phrase, landmarks, relations. One instruction prints one JSON
+    object; several (arguments or stdin lines, spaCy loaded once) print one JSON line each, with
+    its ``instruction``."""
     from r2f.language.parser import InstructionParseError, parse_instruction
 
-    if not instruction.strip():
-        _fail("INSTRUCTION is empty")
-    try:
-        parsed = parse_instruction(instruction)
-    except InstructionParseError as e:
-        _fail(str(e))
-    if full:
-        typer.echo(json.dumps(dataclasses.asdict(parsed), indent=2))
-        return
-    summary = {
-        "target": parsed.target.text,
-        "landmarks": parsed.landmark_texts,
-        "relations": [
-            [r.subject.text if r.subject else None, r.relation, r.anchor.text] for r in parsed.relations
-        ],
-        "rule": parsed.rule,
-        "fallback": parsed.fallback,
-    }
-    typer.echo(json.dumps(summary))
+    texts = list(instructions or [])
+    if texts == ["-"]:
+        texts, stdin = [], True
+    if stdin:
+        if texts:
+            _fail("give instructions as arguments or with --stdin, not both")
+        texts = [line.strip() for line in sys.stdin if line.strip()]
+    if not texts:
+        _fail("no INSTRUCTION: give one or more, or --stdin")
+    for i, text in enumerate(texts):
+        if not text.strip():
+            _fail(f"INSTRUCTION {i + 1} is empty" if len(texts) > 1 else "INSTRUCTION is empty")
+    batch = len(texts) > 1 or stdin
+    for text in texts:
+        try:
+            parsed = parse_instruction(text)
+        except InstructionParseError as e:
+            _fail(f"{text!r}: {e}" if batch else str(e))
+        if full:
+            out: dict[str, Any] = dataclasses.asdict(parsed)
+        else:
+            out = {
+                "target": parsed.target.text,
+                "landmarks": parsed.landmark_texts,
+                "relations": [
+                    [r.subject.text if r.subject else None, r.relation, r.anchor.text]
+                    for r in parsed.relations
+                ],
+                "rule": parsed.rule,
+                "fallback": parsed.fallback,
+            }
+        if batch:
+            typer.echo(json.dumps({"instruction": text, **out}))
+        else:
+            typer.echo(json.dumps(out, indent=2) if full else json.dumps(out))
 
 
 @bench_app.command("mapping")
