@@ -251,7 +251,7 @@ def evaluate(
     from r2f.policy.registry import policy_names
 
     _check(
-        lambda: episodes is None or _check_episodes_path(episodes, "--episodes"),
+        lambda: None if episodes is None else _check_episodes_path(episodes, "--episodes"),
         lambda: check_output_dir(out),
         lambda: check_choice(policy, "--policy", policy_names()),
         lambda: check_choice(encoder, "--encoder", ENCODER_NAMES),
@@ -351,7 +351,7 @@ def replay(
     from r2f.policy.registry import policy_names
 
     _check(
-        lambda: episodes is None or _check_episodes_path(episodes, "--episodes"),
+        lambda: None if episodes is None else _check_episodes_path(episodes, "--episodes"),
         lambda: check_output_dir(out),
         lambda: check_choice(policy, "--policy", policy_names()),
         lambda: check_choice(planning, "--planning", (*PLANNING_MODES, *PLANNING_ALIASES)),

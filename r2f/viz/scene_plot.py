@@ -135,6 +135,34 @@ def colorize_depth(depth: NDArray[np.float32], r_max: float) -> NDArray[np.uint8
     return img
 
 
+SCALE_WIDTH_PX = 110
+"""Pixels :func:`depth_with_scale` adds right of the depth picture for its colour bar."""
+
+
+def depth_with_scale(depth: NDArray[np.float32], r_max: float) -> NDArray[np.uint8]:
+    """(H, W + :data:`SCALE_WIDTH_PX`, 3) uint8: :func:`colorize_depth` of ``depth`` (its pixels
+    unchanged, on the left) and a labelled colour bar from 0 to ``r_max`` metres."""
+    from matplotlib.colors import Normalize
+
+    img = colorize_depth(depth, r_max)
+    h, w = img.shape[:2]
+    total = w + SCALE_WIDTH_PX
+    fig = plt.figure(figsize=(total / 100, h / 100), dpi=100, facecolor="white")
+    try:
+        fig.figimage(img, 0, 0, origin="upper")
+        cax = fig.add_axes((w / total + 10 / total, 0.08, 14 / total, 0.84))
+        bar = fig.colorbar(
+            matplotlib.cm.ScalarMappable(Normalize(0.0, r_max), plt.get_cmap("turbo")), cax=cax
+        )
+        bar.set_label(f"depth (m); black: none within {r_max:g} m", fontsize=7)
+        bar.ax.tick_params(labelsize=7)
+        fig.canvas.draw()
+        out = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()  # type: ignore[attr-defined]
+    finally:
+        plt.close(fig)
+    return out
+
+
 def colorize_semantic(semantic: NDArray[np.int32], seed: int = 0) -> NDArray[np.uint8]:
     """(H, W, 3) uint8 picture of instance ids: a random colour per id, black for -1."""
     ids = semantic.astype(np.int64)
@@ -151,7 +179,8 @@ def render_views(
     position: NDArray[np.float64] | None = None,
     yaw: float | None = None,
 ) -> list[Path]:
-    """Render rgb.png, depth.png (colour-mapped) and semantic.png into ``out_dir``.
+    """Render rgb.png, depth.png (colour-mapped, with a colour scale in metres on its right) and
+    semantic.png into ``out_dir``.
 
     The camera stands at ``position``/``yaw`` when given, else at the house's
     start pose (snapped to the navigable grid), else at a navigable point of
@@ -180,7 +209,7 @@ def render_views(
     frame = renderer.render(camera_pose(position, yaw, cfg.embodiment.camera_height))
     paths = [out / "rgb.png", out / "depth.png", out / "semantic.png"]
     iio.imwrite(paths[0], frame.rgb)
-    iio.imwrite(paths[1], colorize_depth(frame.depth, cfg.render.r_max))
+    iio.imwrite(paths[1], depth_with_scale(frame.depth, cfg.render.r_max))
     iio.imwrite(paths[2], colorize_semantic(frame.semantic))
     log.info("rendered %s at %s yaw %.2f into %s", scene.name, np.round(position, 2).tolist(), yaw, out)
     return paths

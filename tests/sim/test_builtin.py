@@ -154,6 +154,9 @@ def test_plots_and_views(tmp_path: Path) -> None:
     cfg = _small_config()
     paths = render_views(scene, tmp_path / "views", config=cfg)
     assert [p.name for p in paths] == ["rgb.png", "depth.png", "semantic.png"]
+    from r2f.viz.scene_plot import SCALE_WIDTH_PX
+
     for p in paths:
         im = iio.imread(p)
-        assert im.shape == (24, 32, 3), p
+        width = 32 + (SCALE_WIDTH_PX if p.name == "depth.png" else 0)  # depth has a colour scale
+        assert im.shape == (24, width, 3), p
