@@ -700,6 +700,9 @@ def bag_export(
     compression: Annotated[
         str, typer.Option(help="zstd (mcap: compressed chunks; sqlite3: compressed messages) or none.")
     ] = "zstd",
+    rgb_format: Annotated[
+        str, typer.Option(help="png (lossless sensor_msgs/CompressedImage on RGB_TOPIC/compressed) or raw.")
+    ] = "png",
     preset: PresetOption = None,
     config: ConfigOption = None,
     set_: SetOption = None,
@@ -710,6 +713,7 @@ def bag_export(
     _check(
         lambda: check_choice(storage, "--storage", ("mcap", "sqlite3")),
         lambda: check_choice(compression, "--compression", ("zstd", "none")),
+        lambda: check_choice(rgb_format, "--rgb-format", ("png", "raw")),
     )
     eps = [e for e in _load_episodes(episodes) if str(e.episode_id) == episode_id]
     if not eps:
@@ -720,7 +724,10 @@ def bag_export(
     factory = _runner_factory(cfg)
     try:
         record, _ = export_episode(
-            factory, eps[0], out, BagRunConfig(storage=storage, compression=compression)
+            factory,
+            eps[0],
+            out,
+            BagRunConfig(storage=storage, compression=compression, rgb_format=rgb_format),
         )
     except ValueError as e:
         _fail(str(e))

@@ -6,7 +6,9 @@ integrated, one message of each topic per frame, all with the frame's stamp:
 =========================  ==========================  =====================================
 topic (``BagTopics``)      type                        content
 =========================  ==========================  =====================================
-``rgb``                    sensor_msgs/Image           ``rgb8``
+``rgb``                    sensor_msgs/Image           ``rgb8`` (``rgb_format="raw"``); by default
+                                                       sensor_msgs/CompressedImage, lossless
+                                                       PNG, on ``rgb`` + ``/compressed``
 ``depth``                  sensor_msgs/Image           ``32FC1``, metres; ``+inf`` = no return
                                                        within range, ``nan`` = invalid (REP 118)
 ``camera_info``            sensor_msgs/CameraInfo      pinhole ``K``/``P``, no distortion
@@ -21,8 +23,13 @@ Frames follow REP 103/105: ``map`` is x forward, y left, z up (r2f's world is Y 
 :data:`R2F_TO_ROS`), ``base_link`` is the robot's base on the floor (x forward), the camera frame is
 the optical frame (x right, y down, z forward), which is r2f's camera convention already.
 
+Messages are compressed (``compression="zstd"``: mcap chunks, sqlite3 messages) unless
+``compression="none"``.
+
 **Run** (:func:`run_bag`) feeds a bag through :class:`r2f.world.WorldModel`, open loop: each depth
-frame with the RGB image and transforms of the same stamp (within ``stamp_tolerance_s``).
+frame with the RGB image and transforms of the same stamp (within ``stamp_tolerance_s``). The RGB
+topic may carry raw or compressed (PNG, JPEG) images; without the ``rgb`` topic, ``rgb`` +
+``/compressed`` (image_transport's name) is read.
 
 Which encoders can run on a bag: a robot's bag carries RGB, depth, camera info and TF, which is
 what ``naradio`` and ``naclip`` read. The ``label`` encoder reads per-pixel semantic instance ids
@@ -126,6 +133,9 @@ class BagRunConfig:
     """Export: stamp of the first frame."""
     storage: str = "mcap"
     """Export: ``mcap`` (default) or ``sqlite3``."""
+    rgb_format: str = "png"
+    """Export: ``png`` writes RGB as lossless sensor_msgs/CompressedImage on ``rgb`` +
+    ``/compressed`` (image_transport's name), ``raw`` as sensor_msgs/Image ``rgb8``."""
     compression: str = "zstd"
     """Export: ``zstd`` compresses mcap chunks (sqlite3: each message), which ROS 2's readers and
     ``rosbags`` decompress on their own; ``none`` writes raw messages (a rendered episode's depth
@@ -198,6 +208,30 @@ def _stamp(ts: Any, t_ns: int) -> Any:
     return ts.types["builtin_interfaces/msg/Time"](sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
 
 
+def _png_msg(ts: Any, t_ns: int, frame: str, rgb: NDArray[np.uint8]) -> Any:
+    """sensor_msgs/CompressedImage of an (H, W, 3) RGB image, lossless PNG."""
+    import imageio.v3 as iio
+
+    header = ts.types["std_msgs/msg/Header"](stamp=_stamp(ts, t_ns), frame_id=frame)
+    data = np.frombuffer(iio.imwrite("<bytes>", rgb, extension=".png"), dtype=np.uint8)
+    return ts.types["sensor_msgs/msg/CompressedImage"](
+        header=header, format="rgb8; png compressed rgb8", data=data
+    )
+
+
+def _decode_compressed(msg: Any, kind: str) -> NDArray[np.uint8]:
+    """(H, W, 3) RGB of a sensor_msgs/CompressedImage (PNG or JPEG)."""
+    import imageio.v3 as iio
+
+    try:
+        img = np.asarray(iio.imread(bytes(np.asarray(msg.data, dtype=np.uint8))))
+    except Exception as e:  # imageio raises several kinds for undecodable bytes
+        raise BagError(f"{kind} compressed image ({msg.format!r}) cannot be decoded: {e}") from None
+    if img.ndim == 2:
+        img = np.repeat(img[..., None], 3, axis=2)
+    return np.ascontiguousarray(img[..., :3].astype(np.uint8))
+
+
 def _image_msg(ts: Any, t_ns: int, frame: str, img: NDArray[Any], encoding: str) -> Any:
     header = ts.types["std_msgs/msg/Header"](stamp=_stamp(ts, t_ns), frame_id=frame)
     a = np.ascontiguousarray(img)
@@ -246,6 +280,8 @@ def write_bag(
         raise ValueError(f"storage must be mcap or sqlite3, got {config.storage!r}")
     if config.compression not in ("zstd", "none"):
         raise ValueError(f"compression must be zstd or none, got {config.compression!r}")
+    if config.rgb_format not in ("png", "raw"):
+        raise ValueError(f"rgb_format must be png or raw, got {config.rgb_format!r}")
     if not frames:
         raise ValueError("no frames to write")
     path = Path(path)
@@ -265,7 +301,13 @@ def write_bag(
         def conn(topic: str, msgtype: str) -> Any:
             return w.add_connection(topic, msgtype, typestore=ts)
 
-        c_rgb, c_depth = conn(tp.rgb, "sensor_msgs/msg/Image"), conn(tp.depth, "sensor_msgs/msg/Image")
+        png = config.rgb_format == "png"
+        c_rgb = (
+            conn(tp.rgb + "/compressed", "sensor_msgs/msg/CompressedImage")
+            if png
+            else conn(tp.rgb, "sensor_msgs/msg/Image")
+        )
+        c_depth = conn(tp.depth, "sensor_msgs/msg/Image")
         c_info, c_tf = (
             conn(tp.camera_info, "sensor_msgs/msg/CameraInfo"),
             conn(tp.tf, "tf2_msgs/msg/TFMessage"),
@@ -293,7 +335,14 @@ def write_bag(
         for k, obs in enumerate(frames):
             t_ns = t0 + round(k * config.frame_period_s * 1e9)
             intr = obs.intrinsics
-            put(c_rgb, t_ns, _image_msg(ts, t_ns, tp.camera_frame, obs.rgb.astype(np.uint8), "rgb8"))
+            rgb = obs.rgb.astype(np.uint8)
+            put(
+                c_rgb,
+                t_ns,
+                _png_msg(ts, t_ns, tp.camera_frame, rgb)
+                if png
+                else _image_msg(ts, t_ns, tp.camera_frame, rgb, "rgb8"),
+            )
             put(c_depth, t_ns, _image_msg(ts, t_ns, tp.camera_frame, obs.depth.astype(np.float32), "32FC1"))
             if c_sem is not None and obs.semantic is not None:
                 put(
@@ -477,6 +526,8 @@ def read_bag_frames(
     msgs: dict[str, list[Any]] = {k: [] for k in (*required, "tf_static", "query")}
     with Reader(path) as reader:
         topics = {c.topic for c in reader.connections}
+        if tp.rgb not in topics and tp.rgb + "/compressed" in topics:  # image_transport's name
+            required["rgb"] = tp.rgb + "/compressed"
         missing = [f"{k} ({t})" for k, t in required.items() if t not in topics]
         if missing:
             raise BagError(
@@ -549,7 +600,12 @@ def read_bag_frames(
     frames: list[Observation] = []
     for k, (t, dmsg) in enumerate(zip(d_stamps.tolist(), d_items, strict=True)):
         depth = _decode_image(dmsg, config, "depth")
-        rgb = _decode_image(match("rgb", *rgb_idx, t), config, "rgb")
+        rgb_msg = match("rgb", *rgb_idx, t)
+        rgb = (
+            _decode_compressed(rgb_msg, "rgb")
+            if hasattr(rgb_msg, "format")
+            else _decode_image(rgb_msg, config, "rgb")
+        )
         info = match("camera_info", *info_idx, t)
         kk = np.asarray(info.k, dtype=np.float64).reshape(3, 3)
         intr = CameraIntrinsics(int(info.width), int(info.height), kk[0, 0], kk[1, 1], kk[0, 2], kk[1, 2])

@@ -199,7 +199,7 @@ def test_zstd_compression_shrinks_a_bag_and_reads_back_the_same(live: dict[str, 
     for storage in ("mcap", "sqlite3"):
         for compression in ("zstd", "none"):
             bag = tmp_path / f"{storage}_{compression}"
-            cfg = BagRunConfig(storage=storage, compression=compression)
+            cfg = BagRunConfig(storage=storage, compression=compression, rgb_format="raw")
             write_bag(bag, read.frames, read.query or "", labels.get, cfg)
             sizes[storage, compression] = sum(f.stat().st_size for f in bag.iterdir())
             again = read_bag_frames(bag)
@@ -210,3 +210,21 @@ def test_zstd_compression_shrinks_a_bag_and_reads_back_the_same(live: dict[str, 
         assert sizes[storage, "zstd"] * 2 < sizes[storage, "none"], sizes
     with pytest.raises(ValueError, match="compression must be zstd or none"):
         write_bag(tmp_path / "x", read.frames, "q", None, BagRunConfig(compression="lz4"))
+
+
+def test_rgb_as_compressed_png_reads_back_the_same(live: dict[str, Any], tmp_path: Path) -> None:
+    from rosbags.rosbag2 import Reader
+
+    read = read_bag_frames(live["bag"])  # exported with the defaults: PNG on .../compressed
+    with Reader(live["bag"]) as r:
+        types = {c.topic: c.msgtype for c in r.connections}
+    rgb_topic = BagTopics().rgb + "/compressed"
+    assert types[rgb_topic] == "sensor_msgs/msg/CompressedImage" and BagTopics().rgb not in types
+    raw = tmp_path / "raw"
+    write_bag(raw, read.frames, read.query or "", None, BagRunConfig(rgb_format="raw"))
+    for a, b in zip(read_bag_frames(raw).frames, read.frames, strict=True):
+        np.testing.assert_array_equal(a.rgb, b.rgb)  # PNG is lossless
+    # A robot's bag names the compressed topic itself: --topics rgb=... reads it too.
+    named = read_bag_frames(live["bag"], BagRunConfig(topics=BagTopics(rgb=rgb_topic)))
+    np.testing.assert_array_equal(named.frames[0].rgb, read.frames[0].rgb)
+    assert named.frames[0].rgb.shape == (*read.frames[0].depth.shape, 3)
