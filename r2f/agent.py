@@ -7,6 +7,7 @@ import logging
 import time
 from dataclasses import dataclass, field
 
+from r2f.checks import Checked, ranged
 from r2f.language.query import QueryConfig, TargetQuery, understand_query
 from r2f.perception.base import DenseEncoder
 from r2f.perception.registry import canonical_name
@@ -46,7 +47,7 @@ class EncoderConfig:
 
 
 @dataclass
-class AgentConfig:
+class AgentConfig(Checked):
     """Everything that defines an agent; defaults are the paper's."""
 
     policy: str = "r2f"
@@ -64,9 +65,9 @@ class AgentConfig:
     """R2F-VLN's verification and variants (policy ``r2f-vln`` only)."""
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
-    seed: int = 0
+    seed: int = ranged(0, ge=0, le=2**32 - 1)
     """Seed of everything random in the agent (ray subsampling, random baseline)."""
-    planning_clearance: float = 0.1
+    planning_clearance: float = ranged(0.1, ge=0.0, le=5.0)
     """``grid`` planning keeps this extra clearance (m) beyond the body radius where the scene
     allows: 15 deg turns and 0.25 m steps cannot follow a passage only as wide as the body."""
 
@@ -79,7 +80,7 @@ class AgentConfig:
         planning_ok = self.planning != "map" or rp.with_map_planning
         return rp.enabled and planning_ok and policy_spec(self.policy).uses_room_prior(self.vln)
 
-    def __post_init__(self) -> None:
+    def check(self) -> None:
         policy_spec(self.policy)  # a clear error for an unknown name
         self.planning = PLANNING_ALIASES.get(self.planning, self.planning)
         if self.planning not in PLANNING_MODES:

@@ -34,6 +34,7 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from r2f.agent import AgentConfig
+from r2f.checks import Checked, FieldError, check_tree, deferred, ranged
 from r2f.eval.metrics import AUTHORS_CODE_METRICS, HABITAT_METRICS, PAPER_METRICS, MetricsConfig
 from r2f.eval.validation import PlausibilityConfig
 from r2f.mapping.config import MappingConfig
@@ -64,10 +65,10 @@ class ConfigError(ValueError):
 
 
 @dataclass
-class RunConfig:
+class RunConfig(Checked):
     """What is run."""
 
-    max_steps: int = 500
+    max_steps: int = ranged(500, ge=1, le=10**7)
     """Step budget per episode (T_max). The paper's is 1000; the project's evaluations, like
     habitat-lab's ObjectNav, use 500. The one default of the step budget."""
     episodes: str | None = None
@@ -77,14 +78,14 @@ class RunConfig:
     """Folder the episodes' scene ids are relative to; None: the episode file's folder."""
     episode_ids: list[str] | None = None
     """Evaluate only these episodes of the file (in the file's order); None: all of them."""
-    limit: int | None = None
+    limit: int | None = ranged(None, ge=1, le=10**9)
     """Evaluate only the first N episodes (after ``episode_ids``); None: all of them."""
     plausibility: PlausibilityConfig = field(default_factory=PlausibilityConfig)
     """Bounds on houses and episodes, checked when a scene loads and before an episode's first step."""
 
 
 @dataclass
-class ExperimentConfig:
+class ExperimentConfig(Checked):
     """The root of the configuration (see the module docstring)."""
 
     preset: str = "paper"
@@ -234,28 +235,25 @@ def compose(
         value = getattr(cfg.run, key)
         if value is not None:
             setattr(cfg.run, key, os.path.abspath(value))
-    try:
-        return _validated(cfg.resolved())
-    except ValueError as e:
-        raise ConfigError(str(e)) from None
+    with deferred():
+        resolved = cfg.resolved()
+    return _validated(resolved)
 
 
 def _merge(base: ExperimentConfig, where: str, layer: DictConfig) -> ExperimentConfig:
     """``base`` with ``layer`` merged over it (typed, unknown keys refused), resolved."""
     try:
-        merged = OmegaConf.to_object(OmegaConf.merge(_tree(base), layer))
+        with deferred():  # checked below as a tree, so that an error names the full key
+            merged = OmegaConf.to_object(OmegaConf.merge(_tree(base), layer))
+            assert isinstance(merged, ExperimentConfig)
+            merged.preset = base.preset
+            resolved = merged.resolved()
     except OmegaConfBaseException as e:
         raise ConfigError(f"{where}: {_describe(e)}") from None
-    except (ValueError, TypeError) as e:  # a dataclass's own validation (__post_init__)
-        raise ConfigError(f"{where}: {e}") from None
-    assert isinstance(merged, ExperimentConfig)
-    merged.preset = base.preset
-    try:
-        resolved = merged.resolved()
-    except ValueError as e:
+    except (ValueError, TypeError) as e:
         raise ConfigError(f"{where}: {e}") from None
     _check_derived(where, layer, resolved)
-    return resolved
+    return _validated(resolved, where)
 
 
 RUN_PATHS = ("episodes", "scenes_dir")
@@ -278,16 +276,15 @@ def _paths_from(layer: DictConfig, folder: Path) -> DictConfig:
     return layer
 
 
-def _validated(cfg: ExperimentConfig) -> ExperimentConfig:
-    """Names the dataclasses cannot check on their own (short options bypass ``__post_init__``)."""
+def _validated(cfg: ExperimentConfig, where: str = "") -> ExperimentConfig:
+    """``cfg`` after :func:`r2f.checks.check_tree`; a bad derived value is named by its source."""
     try:
-        AgentConfig.__post_init__(cfg.agent)
-    except ValueError as e:
-        raise ConfigError(str(e)) from None
-    if cfg.run.max_steps < 1:
-        raise ConfigError(f"run.max_steps must be >= 1, got {cfg.run.max_steps}")
-    if cfg.run.limit is not None and cfg.run.limit < 1:
-        raise ConfigError(f"run.limit must be >= 1 (or null for every episode), got {cfg.run.limit}")
+        check_tree(cfg)
+    except FieldError as e:
+        key = DERIVED.get(e.key, e.key)
+        raise ConfigError(f"{where + ': ' if where else ''}{FieldError(key, e.problem)}") from None
+    except ValueError as e:  # a check between fields
+        raise ConfigError(f"{where + ': ' if where else ''}{e}") from None
     return cfg
 
 

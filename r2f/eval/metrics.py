@@ -26,6 +26,7 @@ from typing import Any, Literal, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from r2f.checks import Checked, ranged
 from r2f.eval.outcomes import OutcomeConfig, category_key, target_category_keys
 from r2f.geometry import planar_path_length as path_length
 from r2f.types import Action, Episode, Goal
@@ -56,7 +57,7 @@ __all__ = [
 
 
 @dataclass(frozen=True)
-class MetricsConfig:
+class MetricsConfig(Checked):
     """Thresholds of the episode metrics.
 
     Attributes:
@@ -80,25 +81,13 @@ class MetricsConfig:
             more moved the agent and is not counted).
     """
 
-    success_radius: float = 1.5
-    max_steps: int = 1000
+    success_radius: float = ranged(1.5, gt=0.0, le=100.0)
+    max_steps: int = ranged(1000, ge=1, le=10**7)
     success_mode: Literal["planar", "view_points"] = "planar"
     require_stop: bool = True
-    success_point_spacing: float = 0.1
+    success_point_spacing: float = ranged(0.1, gt=0.0, le=10.0)
     outcomes: OutcomeConfig = field(default_factory=OutcomeConfig)
-    blocked_motion: float = 0.125
-
-    def __post_init__(self) -> None:
-        if not 0.0 <= self.blocked_motion < float("inf"):
-            raise ValueError(f"blocked_motion must be a finite length >= 0 m, got {self.blocked_motion}")
-        if not self.success_radius > 0:
-            raise ValueError(f"success_radius must be positive, got {self.success_radius}")
-        if self.max_steps < 1:
-            raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
-        if self.success_mode not in ("planar", "view_points"):
-            raise ValueError(f"success_mode must be 'planar' or 'view_points', got {self.success_mode!r}")
-        if not self.success_point_spacing > 0:
-            raise ValueError(f"success_point_spacing must be positive, got {self.success_point_spacing}")
+    blocked_motion: float = ranged(0.125, ge=0.0, le=100.0)
 
 
 PAPER_METRICS = MetricsConfig()

@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from r2f.checks import Checked, ranged
 from r2f.types import Episode, Observation
 
 __all__ = [
@@ -74,33 +75,21 @@ OUTCOMES = (
 
 
 @dataclass(frozen=True)
-class OutcomeConfig:
+class OutcomeConfig(Checked):
     """Thresholds of the outcome classes (:func:`classify_outcome`)."""
 
-    too_far_factor: float = 2.0
+    too_far_factor: float = ranged(2.0, ge=1.0, le=1e3)
     """A failed STOP within this many success radii of a goal centre is ``stopped_too_far``."""
-    stuck_window: int = 50
+    stuck_window: int = ranged(50, ge=1, le=10**7)
     """K: steps at the end of an episode over which progress is measured for ``stuck``."""
-    stuck_distance: float = 0.5
+    stuck_distance: float = ranged(0.5, gt=0.0, le=1000.0)
     """Metres: an agent that stayed within this distance of its position K steps before the end
     made no progress (forward steps are 0.25 m, so this is two steps' worth)."""
-    min_goal_pixels: int = 1
+    min_goal_pixels: int = ranged(1, ge=1, le=10**8)
     """Goal-instance pixels a frame needs for the goal to count as seen."""
-    stop_match_m: float = 0.5
+    stop_match_m: float = ranged(0.5, ge=0.0, le=100.0)
     """Metres: the policy's target at STOP is on an object when it lies this close to the object's
     footprint (planar) and height range (:func:`stop_target`)."""
-
-    def __post_init__(self) -> None:
-        if not self.too_far_factor >= 1.0:
-            raise ValueError(f"too_far_factor must be >= 1, got {self.too_far_factor}")
-        if self.stuck_window < 1:
-            raise ValueError(f"stuck_window must be >= 1, got {self.stuck_window}")
-        if not self.stuck_distance > 0:
-            raise ValueError(f"stuck_distance must be positive, got {self.stuck_distance}")
-        if self.min_goal_pixels < 1:
-            raise ValueError(f"min_goal_pixels must be >= 1, got {self.min_goal_pixels}")
-        if not self.stop_match_m >= 0:
-            raise ValueError(f"stop_match_m must be >= 0, got {self.stop_match_m}")
 
 
 def goal_semantic_ids(sim: Any, episode: Episode) -> NDArray[np.int64] | None:

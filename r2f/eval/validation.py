@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from r2f.checks import Checked, ranged
 from r2f.types import Episode
 
 __all__ = [
@@ -54,24 +55,24 @@ class UsageError(ValueError):
 
 
 @dataclass(frozen=True)
-class PlausibilityConfig:
+class PlausibilityConfig(Checked):
     """Bounds a house or an episode must meet to be evaluated."""
 
-    max_abs_coordinate_m: float = 1000.0
+    max_abs_coordinate_m: float = ranged(1000.0, gt=0.0, le=1e6)
     """No coordinate of a house (rooms, walls, doors, objects) may lie further than this from the
     origin (m). Real houses span tens of metres; 1 km rejects corrupt values (1e9) long before
     the rasterised grids would need absurd memory."""
-    max_extent_m: float = 300.0
+    max_extent_m: float = ranged(300.0, gt=0.0, le=1e6)
     """Largest side of the bounding box of the house's world-frame points (m). Houses span
     tens of metres (the 120 shared ProcTHOR houses at most 32.2 m); 300 m leaves a wide
     margin while bounding the navigation grid (5 cm cells, ``NavConfig.resolution``) to
     6000 x 6000 = 36 M cells."""
-    geodesic_abs_tolerance_m: float = 0.5
+    geodesic_abs_tolerance_m: float = ranged(0.5, ge=0.0, le=1e6)
     """A stored ``info["geodesic_distance"]`` may differ from the simulator's L* by this much (m)
     plus :attr:`geodesic_rel_tolerance` of L*. The project's generator stores the simulator's own
     L* (identical on the baseline files); the margin admits episodes made with another grid
     resolution or simulator version, while a stale or foreign episode is off by metres."""
-    geodesic_rel_tolerance: float = 0.1
+    geodesic_rel_tolerance: float = ranged(0.1, ge=0.0, le=100.0)
     """Relative part of the geodesic tolerance (fraction of the simulator's L*)."""
 
 
@@ -224,6 +225,20 @@ def _points(v: Any, where: str) -> Iterator[tuple[str, float, float]]:
             yield from _points(item, f"{where}[{i}]")
 
 
+def _coordinates(v: Any, where: str) -> Iterator[tuple[str, float]]:
+    """Every number of a house under a key ``x``, ``y`` or ``z`` (points, heights, sizes), and
+    every non-finite number anywhere, with its JSON path."""
+    items = v.items() if isinstance(v, dict) else enumerate(v) if isinstance(v, list) else ()
+    for k, item in items:
+        path = f"{where}[{k}]" if isinstance(k, int) else f"{where}.{k}" if where else str(k)
+        if isinstance(item, float | int) and not isinstance(item, bool):
+            value = float(item) if abs(item) < 1e308 else math.inf  # JSON ints have no size limit
+            if k in ("x", "y", "z") or not math.isfinite(value):
+                yield path, value
+        elif isinstance(item, dict | list):
+            yield from _coordinates(item, path)
+
+
 _WORLD_POINT = re.compile(r"(\.position|floorPolygon\[\d+\]|^walls\[\d+\]\.polygon\[\d+\])$")
 """JSON paths of the points of a ProcTHOR house given in world coordinates."""
 
@@ -236,6 +251,12 @@ def check_house_bounds(house: dict[str, Any], where: str, config: PlausibilityCo
     """
     cfg = config or PlausibilityConfig()
     lim = cfg.max_abs_coordinate_m
+    for path, value in _coordinates(house, ""):
+        if not abs(value) <= lim:  # also catches nan; heights (y) and sizes count as well
+            raise ValueError(
+                f"{where}: {path} = {value:g} is beyond the plausible +-{lim:g} m "
+                "(PlausibilityConfig.max_abs_coordinate_m)"
+            )
     for path, x, z in _points(house, ""):
         if not (abs(x) <= lim and abs(z) <= lim):  # also catches nan
             raise ValueError(

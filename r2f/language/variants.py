@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from r2f.checks import Checked, ranged
 from r2f.language.parser import NounPhrase
 from r2f.language.targets import target_forms
 from r2f.language.wordnet import load_wordnet
@@ -45,7 +46,7 @@ TextEmbedder = Callable[[list[str]], NDArray[np.floating[Any]]]
 
 
 @dataclass(frozen=True)
-class VariantConfig:
+class VariantConfig(Checked):
     """Parameters of lexical variant generation.
 
     Attributes:
@@ -68,12 +69,12 @@ class VariantConfig:
             unfiltered (see the module docstring).
     """
 
-    tau_syn: float = 0.60
-    k_syn: int = 5
-    max_synsets: int | None = None
+    tau_syn: float = ranged(0.60, ge=-1.0, le=1.0)
+    k_syn: int = ranged(5, ge=0, le=1000)
+    max_synsets: int | None = ranged(None, ge=0, le=10**6)
     keep_attributes: bool = True
     lexnames: tuple[str, ...] | None = None
-    cache_size: int = 1024
+    cache_size: int = ranged(1024, ge=0, le=10**8)
     spellings: bool = True
 
 

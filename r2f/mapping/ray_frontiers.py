@@ -45,6 +45,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from r2f.checks import Checked, ranged
 from r2f.geometry import bin_center_direction, direction_bins, n_direction_bins, world_directions
 from r2f.mapping._ray_kernels import eroded_out_of_range_pixels, group_ray_sums
 from r2f.similarity import query_matrix
@@ -63,38 +64,38 @@ __all__ = [
 
 
 @dataclass
-class RayFrontierConfig:
+class RayFrontierConfig(Checked):
     """Settings of :class:`SemanticRayFrontiers` (defaults: the paper, else the authors' code)."""
 
-    r_max: float = 3.5
+    r_max: float = ranged(3.5, gt=0.0, le=1000.0)
     """Depth range (m): a pixel is out of range when its depth is ``inf`` or ``>= r_max``
     (paper III-D and III-F). ``nan`` (invalid) pixels are never out of range."""
 
-    erosion_px: int = 3
+    erosion_px: int = ranged(3, ge=0, le=1000)
     """Radius (pixels) of the image-plane erosion of the out-of-range mask: a pixel
     survives when every pixel within Chebyshev distance ``erosion_px`` (a square
     window of side ``2 * erosion_px + 1``) is out of range. Pixels outside the image
     count as out of range. 0 disables it. The paper gives no value; 3 is the
     authors' code."""
 
-    max_rays: int = 500
+    max_rays: int = ranged(500, ge=0, le=10**7)
     """At most this many rays per frame, drawn uniformly without replacement from
     the eroded mask with the seeded generator. The paper says "a bounded subset";
     500 is the authors' code."""
 
-    tau_perp: float = 1.0
+    tau_perp: float = ranged(1.0, gt=0.0, le=1000.0)
     """Maximum perpendicular distance (m) between a ray and a region centroid (paper)."""
 
-    tau_r: float = 14.0
+    tau_r: float = ranged(14.0, gt=0.0, le=1000.0)
     """Maximum radial distance (m) from the camera to a region centroid (paper)."""
 
-    w_perp: float = 1.0
+    w_perp: float = ranged(1.0, ge=0.0, le=1000.0)
     """Weight of ``d_perp / tau_perp`` in the association cost."""
 
-    w_r: float = 1.0
+    w_r: float = ranged(1.0, ge=0.0, le=1000.0)
     """Weight of ``|v| / tau_r`` in the association cost."""
 
-    bin_deg: float = 30.0
+    bin_deg: float = ranged(30.0, gt=0.0, le=360.0)
     """Angular size (degrees) of the spherical direction bins (paper: 30 deg, 72 bins);
     binned with :func:`r2f.geometry.direction_bins` on the world ray direction."""
 
@@ -103,10 +104,10 @@ class RayFrontierConfig:
     ``cost`` = ``max(1 - cost / (w_perp + w_r), min_ray_weight)``, so rays that pass
     close to a near centroid count more."""
 
-    min_ray_weight: float = 0.05
+    min_ray_weight: float = ranged(0.05, ge=0.0, le=1.0)
     """Floor of the ``cost`` ray weight (keeps every associated ray counted)."""
 
-    min_evidence_weight: float = 0.0
+    min_evidence_weight: float = ranged(0.0, ge=0.0, le=1e9)
     """A (region, bin) counts as evidence when its weight sum is ``> min_evidence_weight``
     (0 = any associated ray)."""
 
@@ -135,28 +136,18 @@ class RayFrontierConfig:
     live in the text space (the ``label`` encoder). ``auto``: ``query`` for such encoders, else
     ``ray`` (resolved by the world model from the encoder)."""
 
-    min_score: float | None = None
+    min_score: float | None = ranged(None, ge=-2.0, le=2.0)
     """A (region, bin) counts as evidence only when its score exceeds this (None: any bin with
     rays, the paper). With canonical phrases the score is a relevancy (query similarity minus the
     best canonical similarity), and 0 means "more like the query than like any canonical phrase",
     a threshold that needs no calibration per encoder."""
 
-    seed: int = 0
+    seed: int = ranged(0, ge=0, le=2**32 - 1)
     """Seed of the ray-subset generator when none is given to the constructor."""
 
-    def __post_init__(self) -> None:
-        if self.relevancy not in ("ray", "query", "auto"):
-            raise ValueError(f"unknown relevancy {self.relevancy!r}; choose ray, query or auto")
-        if self.pooling not in ("mean", "max"):
-            raise ValueError(f"unknown pooling {self.pooling!r}; choose mean or max")
-        if self.r_max <= 0 or self.tau_perp <= 0 or self.tau_r <= 0:
-            raise ValueError("r_max, tau_perp and tau_r must be positive")
-        if self.erosion_px < 0 or self.max_rays < 0:
-            raise ValueError("erosion_px >= 0 and max_rays >= 0 are required")
-        if self.w_perp < 0 or self.w_r < 0 or self.w_perp + self.w_r <= 0:
-            raise ValueError("cost weights must be non-negative and not both zero")
-        if self.ray_weight not in ("uniform", "cost"):
-            raise ValueError(f"unknown ray_weight {self.ray_weight!r}")
+    def check(self) -> None:
+        if self.w_perp + self.w_r <= 0:
+            raise ValueError("the cost weights w_perp and w_r must not both be zero")
 
     @classmethod
     def paper(cls) -> RayFrontierConfig:

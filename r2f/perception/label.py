@@ -46,6 +46,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
+from r2f.checks import Checked, ranged
 from r2f.perception.base import DenseEncoder, EncoderThresholds, l2_normalize
 from r2f.perception.presets import LABEL_MINILM_THRESHOLDS
 from r2f.perception.text import MiniLMTextModel, TextModelConfig
@@ -65,10 +66,10 @@ the label encoder's channel and of the zero-shot one (:mod:`r2f.perception.room_
 
 
 @dataclass(frozen=True)
-class LabelEncoderConfig:
+class LabelEncoderConfig(Checked):
     """Settings of :class:`LabelEncoder`."""
 
-    patch_size: int = 16
+    patch_size: int = ranged(16, ge=1, le=4096)
     """Patch side in pixels; the grid is (round(H / p), round(W / p)) cells tiling the image."""
     background_text: str = "nothing"
     """Text embedded for id -1 and unknown ids. "nothing" has the lowest similarity to the
@@ -76,13 +77,13 @@ class LabelEncoderConfig:
     0.469 "wall", 0.485 "floor"; scripts/calibrate_label_encoder.py)."""
     split_camel_case: bool = True
     """Turn ProcTHOR objectTypes into words ("ArmChair" -> "arm chair", "TVStand" -> "tv stand")."""
-    noise_std: float = 0.0
+    noise_std: float = ranged(0.0, ge=0.0, le=100.0)
     """Feature noise: each unit patch feature gets a Gaussian vector added whose expected norm
     is ``noise_std`` (per-dimension std ``noise_std / sqrt(D)``), then is renormalised; the
     expected cosine to the clean feature is about ``1 / sqrt(1 + noise_std**2)``. 0 = none."""
-    seed: int = 0
+    seed: int = ranged(0, ge=0, le=2**32 - 1)
     """Seed of the noise generator (re-seeded by :meth:`LabelEncoder.reset`)."""
-    max_lut_id: int = 1 << 22
+    max_lut_id: int = ranged(1 << 22, ge=0, le=1 << 30)
     """Largest instance id mapped with a dense lookup table; larger ids fall back to np.unique."""
     room_context: bool = False
     """Embed structure ids (floor, ceiling, wall copies) as "<room type> <structure>" ("bathroom
@@ -97,17 +98,13 @@ class LabelEncoderConfig:
     room_types: tuple[str, ...] = PROCTHOR_ROOM_TYPES
     """Room types of the channel (ProcTHOR ``roomType``; the generator writes the same four);
     a room of another type counts as no room (logged once per type)."""
-    room_sample_stride: int = 8
+    room_sample_stride: int = ranged(8, ge=1, le=4096)
     """The room channel reads every this-many-th pixel along rows and columns (4 per 16 px patch
     at 8): a patch's room is a majority vote, and the full image would cost ~1 ms per frame."""
     text: TextModelConfig = field(default_factory=TextModelConfig)
     """Text model settings."""
 
-    def __post_init__(self) -> None:
-        if self.room_sample_stride < 1:
-            raise ValueError(
-                f"LabelEncoderConfig.room_sample_stride must be >= 1, got {self.room_sample_stride}"
-            )
+    def check(self) -> None:
         if self.room_channel and len(set(self.room_types)) != len(self.room_types):
             raise ValueError(f"LabelEncoderConfig.room_types must be distinct, got {self.room_types}")
 

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from r2f.checks import Checked, ranged
 from r2f.perception.label import PROCTHOR_ROOM_TYPES, category_text
 from r2f.types import FeatureMap
 
@@ -27,26 +28,24 @@ __all__ = ["RoomClassifierConfig", "ZeroShotRoomClassifier"]
 
 
 @dataclass
-class RoomClassifierConfig:
+class RoomClassifierConfig(Checked):
     """Settings of :class:`ZeroShotRoomClassifier`."""
 
     room_types: tuple[str, ...] = PROCTHOR_ROOM_TYPES
     """Room types of the channel (ProcTHOR ``roomType``; the label encoder's default too)."""
     prompt: str = "a photo of a {room}"
     """Text embedded per room type; ``{room}`` becomes its words ("living room")."""
-    margin: float = 0.0
+    margin: float = ranged(0.0, ge=0.0, le=2.0)
     """A patch takes its best room only when that prompt's cosine similarity exceeds the runner-up's
     by more than this (encoder similarity units; 0 = plain argmax, exact ties give no room)."""
 
-    def __post_init__(self) -> None:
+    def check(self) -> None:
         if not self.room_types or len(set(self.room_types)) != len(self.room_types):
             raise ValueError(
                 f"RoomClassifierConfig.room_types must be distinct and non-empty, got {self.room_types}"
             )
         if "{room}" not in self.prompt:
             raise ValueError(f"RoomClassifierConfig.prompt must contain '{{room}}', got {self.prompt!r}")
-        if not 0.0 <= self.margin < float("inf"):
-            raise ValueError(f"RoomClassifierConfig.margin must be a finite number >= 0, got {self.margin}")
 
 
 class ZeroShotRoomClassifier:

@@ -10,19 +10,20 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from r2f.checks import Checked, ranged
 from r2f.types import Action
 
 
 @dataclass
-class PlannerConfig:
+class PlannerConfig(Checked):
     """Settings of :class:`r2f.planning.grid_planner.GridPlanner`."""
 
-    agent_radius: float = 0.18
+    agent_radius: float = ranged(0.18, ge=0.0, le=5.0)
     """Agent body radius (m). A cell is blocked when its centre lies closer than
     ``agent_radius + inflation_margin + resolution / 2`` to the centre of an
     obstacle cell (the half cell accounts for the obstacle cell's extent)."""
 
-    inflation_margin: float = 0.0
+    inflation_margin: float = ranged(0.0, ge=0.0, le=5.0)
     """Extra clearance (m) added to ``agent_radius`` for the hard inflation."""
 
     unknown_traversable: bool = True
@@ -30,7 +31,7 @@ class PlannerConfig:
     frontier exploration on the agent's own map). When False, unknown cells are
     blocked, but frontier goals on the free/unknown boundary stay reachable."""
 
-    unknown_cost: float = 3.0
+    unknown_cost: float = ranged(3.0, ge=1.0, le=1e6)
     """Cost multiplier per metre travelled through an unknown cell (free = 1).
     Must be >= 1 so that the A* heuristic stays admissible."""
 
@@ -38,20 +39,20 @@ class PlannerConfig:
     """Also inflate around unknown cells (pessimistic); off by default since it
     would push frontier goals (which touch unknown space) out of reach."""
 
-    clearance_distance: float = 0.3
+    clearance_distance: float = ranged(0.3, ge=0.0, le=10.0)
     """Width (m) of a soft-cost band beyond the hard inflation that keeps paths
     off walls; 0 disables it."""
 
-    clearance_cost: float = 2.0
+    clearance_cost: float = ranged(2.0, ge=0.0, le=1e6)
     """Extra cost multiplier at the inner edge of the clearance band, falling
     linearly to 0 at its outer edge."""
 
-    goal_snap_radius: float = 1.0
+    goal_snap_radius: float = ranged(1.0, ge=0.0, le=100.0)
     """When the goal cell is blocked or unreachable, go to the reachable cell
     nearest to it (Euclidean) within this radius (m); ``plan`` returns None
     when there is none."""
 
-    start_snap_radius: float = 0.5
+    start_snap_radius: float = ranged(0.5, ge=0.0, le=100.0)
     """When the start cell is blocked (agent pressed against an inflated wall,
     map noise), start from the nearest traversable cell within this radius (m)."""
 
@@ -60,23 +61,11 @@ class PlannerConfig:
     never touches a blocked cell, never enters unknown space the path avoids,
     and costs at most ``simplify_cost_slack`` more than the stretch it replaces."""
 
-    simplify_cost_slack: float = 0.1
+    simplify_cost_slack: float = ranged(0.1, ge=0.0, le=1e3)
     """A shortcut is accepted while its cost integral is at most (1 + slack)
     times that of the stretch of path it replaces (and it touches no blocked
     cell and enters no unknown cell the stretch avoids). A little slack removes
     the small jogs an 8-connected path makes around the clearance band."""
-
-    def __post_init__(self) -> None:
-        if self.agent_radius < 0 or self.inflation_margin < 0:
-            raise ValueError("agent_radius and inflation_margin must be >= 0")
-        if self.unknown_cost < 1.0:
-            raise ValueError(f"unknown_cost must be >= 1, got {self.unknown_cost}")
-        if self.clearance_distance < 0 or self.clearance_cost < 0:
-            raise ValueError("clearance_distance and clearance_cost must be >= 0")
-        if self.simplify_cost_slack < 0:
-            raise ValueError("simplify_cost_slack must be >= 0")
-        if self.goal_snap_radius < 0 or self.start_snap_radius < 0:
-            raise ValueError("snap radii must be >= 0")
 
 
 def _default_recovery() -> list[Action]:
@@ -85,7 +74,7 @@ def _default_recovery() -> list[Action]:
 
 
 @dataclass
-class StallEscapeConfig:
+class StallEscapeConfig(Checked):
     """After a stall, the fewest turns and whole free forward steps back onto the path beyond the
     agent (:func:`r2f.planning.lattice.escape_actions`), before the fixed recovery sequence.
 
@@ -101,43 +90,33 @@ class StallEscapeConfig:
     recovery sequence (``ControllerConfig.recovery_actions``) when none is found or the goal was
     given up. Off: it saved steps in the episodes it changed but cost SR on the development set
     (benchmarks/RESULTS.md)."""
-    ahead: float = 0.5
+    ahead: float = ranged(0.5, ge=0.0, le=100.0)
     """The search ends on the path at least this far (m, along it) beyond the agent's own
     projection onto it, or at the path's end when that is nearer: past the gap, two steps on."""
-    reach: float = 0.1
+    reach: float = ranged(0.1, gt=0.0, le=100.0)
     """... within this distance (m) of the path (twice the built-in navmesh's cell)."""
-    sample_spacing: float = 0.025
+    sample_spacing: float = ranged(0.025, gt=0.0, le=10.0)
     """Spacing (m) of the points checked along a forward step (the built-in simulator checks
     every half cell, 0.025 m at its 0.05 m grid)."""
-    max_actions: int = 24
+    max_actions: int = ranged(24, ge=1, le=10**4)
     """Longest sequence searched (a half turn both ways and a few steps; the 17 actions of
     125-0 fit)."""
-    max_poses: int = 50000
+    max_poses: int = ranged(50000, ge=1, le=10**8)
     """Poses expanded at most before giving up (about 10 ms per thousand layers' worth)."""
-
-    def __post_init__(self) -> None:
-        for name in ("reach", "sample_spacing"):
-            value = getattr(self, name)
-            if not 0.0 < value < float("inf"):
-                raise ValueError(f"StallEscapeConfig.{name} must be finite and > 0 m, got {value}")
-        if not 0.0 <= self.ahead < float("inf"):
-            raise ValueError(f"StallEscapeConfig.ahead must be finite and >= 0 m, got {self.ahead}")
-        if self.max_actions < 1 or self.max_poses < 1:
-            raise ValueError("StallEscapeConfig.max_actions and max_poses must be >= 1")
 
 
 @dataclass
-class ControllerConfig:
+class ControllerConfig(Checked):
     """Settings of :class:`r2f.planning.controller.WaypointController` and
     :class:`r2f.planning.controller.StallDetector`."""
 
-    forward_step: float = 0.25
+    forward_step: float = ranged(0.25, gt=0.0, le=5.0)
     """Distance (m) of one MOVE_FORWARD (must match the simulator)."""
 
-    turn_angle_deg: float = 15.0
+    turn_angle_deg: float = ranged(15.0, gt=0.0, le=180.0)
     """Angle (deg) of one TURN_LEFT / TURN_RIGHT (must match the simulator)."""
 
-    heading_tolerance_deg: float | None = None
+    heading_tolerance_deg: float | None = ranged(None, gt=0.0, le=180.0)
     """Turn toward the steering point while the heading error exceeds this (deg).
     None means 0.8 of a turn step (12 deg at 15 deg turns). With exactly half a
     step the quantised heading flips sides at every bit of drift: following
@@ -145,28 +124,28 @@ class ControllerConfig:
     (tests/planning/test_follow_plan.py's set-up), 7.5 / 10 / 12.5 deg took
     4065 / 3645 / 3488 actions with the same or smaller path deviation."""
 
-    lateral_tolerance: float = 0.05
+    lateral_tolerance: float = ranged(0.05, ge=0.0, le=10.0)
     """Also move forward (instead of turning) while the waypoint lies ahead and
     within this lateral distance (m) of the heading line; this stops the
     left/right chatter that a pure angle tolerance causes near a waypoint
     that the agent's quantised headings cannot point at exactly. 0 disables."""
 
-    lookahead: float = 0.5
+    lookahead: float = ranged(0.5, gt=0.0, le=100.0)
     """Pure-pursuit look-ahead (m): steer to the point this far ahead of the
     agent's projection onto the current path segment (never past its end), so
     the agent returns to the planned, collision-free line instead of heading
     straight for the next waypoint from wherever it drifted. 0 steers to the
     waypoint itself."""
 
-    reach_radius: float = 0.2
+    reach_radius: float = ranged(0.2, gt=0.0, le=100.0)
     """An intermediate waypoint counts as passed within this planar distance (m)."""
 
-    pass_radius: float = 0.35
+    pass_radius: float = ranged(0.35, gt=0.0, le=100.0)
     """An intermediate waypoint this close (m) that the agent has already passed
     (it lies behind the agent along the next segment) is dropped too, so the
     agent never turns back for a waypoint it just missed by a little."""
 
-    goal_radius: float = 0.25
+    goal_radius: float = ranged(0.25, gt=0.0, le=100.0)
     """``arrived`` is set within this planar distance (m) of the final waypoint."""
 
     overshoot_guard: bool = True
@@ -174,10 +153,10 @@ class ControllerConfig:
     waypoint, one more step would end no closer to it: the closest the action
     space allows (matters only when ``goal_radius`` < ``forward_step`` / 2)."""
 
-    stall_window: int = 15
+    stall_window: int = ranged(15, ge=2, le=10**6)
     """Number of steps over which stall progress is measured (authors' code: 15)."""
 
-    stall_min_motion: float = 0.1
+    stall_min_motion: float = ranged(0.1, ge=0.0, le=100.0)
     """Stalled when the agent moved less than this (m, planar, max displacement
     from the window's first pose) over ``stall_window`` steps (authors' code: 0.1)."""
 
@@ -191,12 +170,6 @@ class ControllerConfig:
 
     stall_escape: StallEscapeConfig = field(default_factory=StallEscapeConfig)
     """Before the recovery sequence, a searched way back onto the path (off by default)."""
-
-    def __post_init__(self) -> None:
-        if self.forward_step <= 0 or self.turn_angle_deg <= 0:
-            raise ValueError("forward_step and turn_angle_deg must be > 0")
-        if self.stall_window < 2:
-            raise ValueError("stall_window must be >= 2")
 
     @property
     def tolerance_rad(self) -> float:

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from r2f.checks import Checked, ranged
 from r2f.eval.outcomes import record_outcome
 
 __all__ = [
@@ -37,26 +38,24 @@ __all__ = [
 
 Record = Mapping[str, Any]
 
+MAX_RESAMPLES = 1_000_000
+"""Most bootstrap resamples (a few seconds per metric; 2000 already suffices)."""
+
 
 @dataclass(frozen=True)
-class BootstrapConfig:
+class BootstrapConfig(Checked):
     """Settings of the percentile bootstrap."""
 
-    n_resamples: int = 2000
+    n_resamples: int = ranged(2000, ge=1, le=MAX_RESAMPLES)
     """Bootstrap resamples; 2000 puts the Monte Carlo error of a 95% endpoint well under 0.01
     for success rates of a few hundred episodes."""
-    confidence: float = 0.95
+    confidence: float = ranged(0.95, gt=0.0, lt=1.0)
     """Coverage of the two-sided interval."""
-    seed: int = 0
+    seed: int = ranged(0, ge=0, le=2**32 - 1)
     """Seed of the resampling generator (reports are reproducible)."""
-    tie_tolerance: float = 1e-9
+    tie_tolerance: float = ranged(1e-9, ge=0.0, le=1.0)
     """Per-episode differences with ``|d| <=`` this count as ties (SPL is a float)."""
 
-    def __post_init__(self) -> None:
-        if self.n_resamples < 1:
-            raise ValueError(f"n_resamples must be >= 1, got {self.n_resamples}")
-        if not 0.0 < self.confidence < 1.0:
-            raise ValueError(f"confidence must be in (0, 1), got {self.confidence}")
 
 
 @dataclass(frozen=True)
@@ -98,10 +97,23 @@ def outcome_of(r: Record) -> str:
     return record_outcome(r)
 
 
-def _resample_indices(n: int, config: BootstrapConfig) -> NDArray[np.int64]:
-    """(n_resamples, n) indices drawn with replacement, from the seeded generator."""
+def _resampled_means(x: NDArray[np.float64], config: BootstrapConfig) -> NDArray[np.float64]:
+    """(n_resamples, k) column means of ``x`` (n, k) over rows drawn with replacement from the
+    seeded generator, in chunks of resamples so memory stays bounded for any ``n_resamples``."""
+    n = len(x)
     rng = np.random.default_rng(config.seed)
-    return rng.integers(0, n, size=(config.n_resamples, n))
+    chunk = max(1, _RESAMPLE_CHUNK // n)
+    out = np.empty((config.n_resamples, x.shape[1]))
+    for start in range(0, config.n_resamples, chunk):
+        stop = min(start + chunk, config.n_resamples)
+        idx = rng.integers(0, n, size=(stop - start, n))
+        for j in range(x.shape[1]):
+            out[start:stop, j] = x[idx, j].mean(axis=1)
+    return out
+
+
+_RESAMPLE_CHUNK = 1 << 22
+"""Indices drawn per chunk (32 MiB of int64)."""
 
 
 def _percentiles(means: NDArray[np.float64], config: BootstrapConfig) -> tuple[float, float]:
@@ -119,11 +131,10 @@ def bootstrap_means(columns: ArrayLike, config: BootstrapConfig = BootstrapConfi
     n, k = x.shape
     if n == 0:
         return [Interval(math.nan, math.nan, math.nan, 0) for _ in range(k)]
-    idx = _resample_indices(n, config)
+    resampled = _resampled_means(x, config)
     out = []
     for j in range(k):
-        means = x[idx, j].mean(axis=1)
-        lo, hi = _percentiles(means, config)
+        lo, hi = _percentiles(resampled[:, j], config)
         out.append(Interval(float(x[:, j].mean()), lo, hi, n))
     return out
 

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from r2f.checks import Checked, ranged
 from r2f.geometry import world_directions
 from r2f.similarity import max_similarity
 from r2f.types import FeatureMap, Observation
@@ -43,36 +44,31 @@ __all__ = [
 
 
 @dataclass
-class DetectorConfig:
+class DetectorConfig(Checked):
     """Settings of :class:`GoalDetector`. The detection threshold ``tau_g`` is not here: it
     travels with the encoder (:class:`r2f.perception.base.EncoderThresholds`), since a cosine
     threshold means nothing outside one embedding space."""
 
-    n_cons: int = 3
+    n_cons: int = ranged(3, ge=1, le=10**6)
     """Consecutive frames at or above ``tau_g`` needed to fire (paper and authors' code: 3)."""
 
-    r_max: float = 3.5
+    r_max: float = ranged(3.5, gt=0.0, le=1000.0)
     """Depth range (m); depths ``>= r_max`` (or ``inf``) are out of range."""
 
-    min_valid_fraction: float = 0.5
+    min_valid_fraction: float = ranged(0.5, ge=0.0, le=1.0)
     """Fraction of a patch's pixels that must have finite in-range depth for the patch
     depth to be trusted (ours; the paper does not say). At most half in range, the patch is
     mostly a target beyond range over a sliver of something nearer, and its median depth would
     put the target on that sliver, metres short of it (wrong-place stops; benchmarks/RESULTS.md)."""
 
-    target_min_valid_fraction: float = 0.5
+    target_min_valid_fraction: float = ranged(0.5, ge=0.0, le=1.0)
     """Fraction of valid depth pixels a target patch needs to contribute a ``target_points``
     entry (ours): a patch of a far object with a sliver of a nearer occluder must not
     place the target on the occluder."""
 
-    beyond_range_distance: float | None = None
+    beyond_range_distance: float | None = ranged(None, gt=0.0, le=1000.0)
     """Distance (m, along the ray) reported for a patch without valid depth; ``None`` = ``r_max``."""
 
-    def __post_init__(self) -> None:
-        if self.n_cons < 1:
-            raise ValueError(f"n_cons must be >= 1, got {self.n_cons}")
-        if not 0.0 <= self.min_valid_fraction <= 1.0:
-            raise ValueError("min_valid_fraction must be in [0, 1]")
 
     @classmethod
     def paper(cls) -> DetectorConfig:

@@ -27,13 +27,14 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
+from r2f.checks import Checked, ranged
 from r2f.mapping.occupancy import VoxelClass
 
 __all__ = ["FrontierValidityConfig", "connected_floor_frontiers", "connected_to_agent", "segments_blocked"]
 
 
 @dataclass
-class FrontierValidityConfig:
+class FrontierValidityConfig(Checked):
     """Settings of the frontier reachability test (module docstring)."""
 
     enabled: bool = False
@@ -41,7 +42,7 @@ class FrontierValidityConfig:
     (they stay available to the relaxed last-resort selection before terminating). Off: no
     measurable gain, and with the inside candidates blocked the agent can fall back to circling
     window frontiers (benchmarks/RESULTS.md, "Tried and not adopted")."""
-    sample_step: float = 0.05
+    sample_step: float = ranged(0.05, gt=0.0, le=10.0)
     """Spacing (m) of the samples along each segment: half the 0.1 m voxel, so a one-voxel wall
     is never stepped over."""
     connected: bool = False
@@ -56,11 +57,11 @@ class FrontierValidityConfig:
     frontier): a room seen through a window may still be reachable by a door not yet mapped.
     On in the preset ``ours`` (the default, :mod:`r2f.config`), for every frontier policy
     (benchmarks/RESULTS.md)."""
-    agent_radius: float = 0.5
+    agent_radius: float = ranged(0.5, ge=0.0, le=10.0)
     """FREE columns within this distance (m) of the agent seed its component: the floor right
     below the camera can be unobserved, so the agent's own column may be UNKNOWN (the body's
     radius plus a margin; set a priori, not tuned)."""
-    min_unknown_area: float = 1.0
+    min_unknown_area: float = ranged(1.0, ge=0.0, le=1e6)
     """A 2D floor frontier cell counts for the ``connected`` fallback only when its unknown
     neighbour belongs to an unknown area of at least this size (m²): the pockets behind furniture
     and in corners are not worth a walk (a square metre: a small room's worth; set a priori,

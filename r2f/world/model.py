@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from r2f.checks import Checked, ranged
 from r2f.mapping.config import MappingConfig
 from r2f.mapping.frontiers import FrontierExtractor
 from r2f.mapping.occupancy import OccupancyMap, VoxelClass
@@ -34,10 +35,10 @@ log = logging.getLogger(__name__)
 
 
 @dataclass
-class WorldConfig:
+class WorldConfig(Checked):
     """Settings of the per-step perception and mapping pipeline."""
 
-    n_map: int = 5
+    n_map: int = ranged(5, ge=1, le=10**6)
     """Frontier extraction and region synchronisation period in steps (paper: N_map = 5)."""
     mapping: MappingConfig = field(default_factory=MappingConfig)
     """Occupancy, frontier and region settings."""
@@ -45,7 +46,7 @@ class WorldConfig:
     """Semantic Ray Frontier settings."""
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     """Dense goal detector settings (its threshold is ``detector_tau_g``)."""
-    detector_tau_g: float | None = None
+    detector_tau_g: float | None = ranged(None, ge=-1.0, le=1.0)
     """Detection threshold; None takes the encoder's calibrated ``tau_g`` (0.14 is a SigLIP value)."""
     value_map: ValueMapConfig = field(default_factory=ValueMapConfig)
     """Value-map settings (only used by the ``value-map`` baseline)."""
@@ -63,7 +64,7 @@ class WorldConfig:
     empty = the paper's plain cosine similarity (the default: structure phrases lowered R2F's
     SPL with the label encoder; benchmarks/RESULTS.md, "Tried and not adopted")."""
 
-    def __post_init__(self) -> None:
+    def check(self) -> None:
         rays = self.ray_frontiers
         if self.glimpse_evidence and (
             rays.pooling != "max" or self.canonical_phrases or rays.min_score is not None

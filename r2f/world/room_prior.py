@@ -16,7 +16,6 @@ houses only (``scripts/build_room_priors.py``); the houses nobody tunes on were 
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +24,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from r2f.checks import Checked, ranged
 from r2f.world.json_tables import packaged_table, read_table
 
 __all__ = ["RoomPriorConfig", "RoomPriors", "default_room_priors"]
@@ -34,7 +34,7 @@ DEFAULT_TABLE = "room_priors.json"
 
 
 @dataclass
-class RoomPriorConfig:
+class RoomPriorConfig(Checked):
     """R2F's room-prior tier: between a glimpse of the target and the nearest frontier.
 
     Goal choice with the tier on (:class:`r2f.policy.r2f_policy.R2FPolicy`): a region with
@@ -55,17 +55,17 @@ class RoomPriorConfig:
     rays saw no room; a region that saw only rooms without the target is never chosen by the tier),
     the expected walk when each region is searched in turn; ``min_probability`` and ``min_lift``
     are not used by it."""
-    min_probability: float = 0.5
+    min_probability: float = ranged(0.5, ge=0.0, le=1.0)
     """``likely-room``: a region qualifies when a room type its rays saw holds the target category
     with at least this probability (the target is more likely there than not)."""
-    min_lift: float = 1.0
+    min_lift: float = ranged(1.0, ge=0.0, le=1e6)
     """``likely-room``: a region qualifies only when its room makes the target at least this many
     times as likely as a room drawn at random (:meth:`RoomPriors.base_rate`): the tier is for
     categories whose room says where they are (a toilet, a bed), not for those found in most rooms
     alike (a plant, a chair). 1 = no such condition (the default here); 2 in the ``ours`` preset,
     which keeps the tier for beds, sofas, toilets and screens (measured on a fresh split:
     benchmarks/RESULTS.md, "ObjectNav")."""
-    min_rays: float = 20.0
+    min_rays: float = ranged(20.0, ge=0.0, le=1e9)
     """A room type counts for a region once this many of the region's rays (weights) landed in it,
     accumulated over the episode: a sliver of floor through a door gap is not a room seen."""
     with_map_planning: bool = False
@@ -75,15 +75,7 @@ class RoomPriorConfig:
     table: str | None = None
     """JSON table (``scripts/build_room_priors.py``); None = the shipped one."""
 
-    def __post_init__(self) -> None:
-        if self.rule not in ("likely-room", "expected-cost"):
-            raise ValueError(f"RoomPriorConfig.rule must be likely-room or expected-cost, got {self.rule!r}")
-        if not 0.0 <= self.min_probability <= 1.0:
-            raise ValueError(f"RoomPriorConfig.min_probability must be in [0, 1], got {self.min_probability}")
-        if not 0.0 <= self.min_lift < math.inf:
-            raise ValueError(f"RoomPriorConfig.min_lift must be a finite number >= 0, got {self.min_lift}")
-        if not 0.0 <= self.min_rays < math.inf:
-            raise ValueError(f"RoomPriorConfig.min_rays must be a finite number >= 0, got {self.min_rays}")
+    def check(self) -> None:
         if self.enabled and self.table is not None:
             RoomPriors.load(self.table)  # a bad table is a configuration error, before any episode
 

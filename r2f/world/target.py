@@ -21,6 +21,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from r2f.checks import Checked, ranged
 from r2f.world.detector import Detection
 from r2f.world.footprint_prior import FootprintPrior, FootprintPriors
 
@@ -41,27 +42,27 @@ OccupiedAt = Callable[[NDArray[np.float64]], NDArray[np.bool_]]
 
 
 @dataclass
-class TargetConfig:
+class TargetConfig(Checked):
     """Settings of :class:`TargetEstimate`."""
 
-    cluster_radius: float = 2.0
+    cluster_radius: float = ranged(2.0, gt=0.0, le=100.0)
     """Target patches seen during the approach within this planar distance (m) of the anchor
     (the last measured argmax patch) refine the target to the centre of their extent: large
     objects are approached at their centre rather than at the edge the first detection saw."""
-    link_distance: float = 0.3
+    link_distance: float = ranged(0.3, gt=0.0, le=100.0)
     """Target points within ``cluster_radius`` are further restricted to the planar blob
     connected to the anchor at this linkage (m): two chairs 0.5 m apart are two objects, a bed
     is one. 0 keeps every point within the radius."""
-    cell: float = 0.1
+    cell: float = ranged(0.1, gt=0.0, le=10.0)
     """Planar cell size (m) the target points are binned into for the blob linkage."""
-    extent_percentile: float = 2.0
+    extent_percentile: float = ranged(2.0, ge=0.0, le=50.0)
     """The visible extent of the target points runs from this percentile to ``100 -`` it, per
     axis; the approach target is its middle. Small: the hidden far side of a large object
     already makes the visible extent an underestimate; not 0, so stray boundary patches do not
     stretch it."""
-    max_points: int = 4000
+    max_points: int = ranged(4000, ge=1, le=10**8)
     """The refinement keeps at most this many most recent target points."""
-    strongest_evidence: float | None = 0.5
+    strongest_evidence: float | None = ranged(0.5, ge=0.0, le=1.0)
     """Follow the strongest sighting of the approach. With a value ``f`` in [0, 1], a frame's
     argmax patch moves the target (a measured patch re-anchors it, a beyond-range one sends
     the approach back along its ray) only when its score is at least
@@ -83,10 +84,10 @@ class TargetConfig:
     split it fixed three too-far bed stops and made three others, SR +0.4 points [-1.9, +2.6],
     but SPL -1.6 [-2.9, -0.3] with losses in every category (96 losses, 38 wins: the grown
     extent moves the approach target of chairs, sofas, toilets and screens too; not traced)."""
-    footprint_min_height: float = 0.2
+    footprint_min_height: float = ranged(0.2, ge=0.0, le=100.0)
     """Voxels this far (m) or less above the floor are not part of a grown footprint (floor
     voxels would join everything)."""
-    footprint_clear_above: float = 0.8
+    footprint_clear_above: float = ranged(0.8, ge=0.0, le=100.0)
     """A column is joined to a grown footprint only when nothing is occupied from 0.2 m to this
     far (m) above the target blob's top."""
     square_footprint_prior: bool = True
@@ -108,14 +109,14 @@ class TargetConfig:
     """Path of a footprint table (``scripts/build_footprint_priors.py``) for
     ``category_footprint_prior``; None: the table shipped with the package."""
 
-    deep_wall_low: float | None = None
+    deep_wall_low: float | None = ranged(None, ge=0.0, le=100.0)
     """With the own map, :meth:`TargetEstimate.deep_centre` ends the object at the first *wall*
     behind its visible part (:func:`wall_behind`): a column occupied from this far (m) above the
     object's top to ``deep_wall_high`` (a wall; a headboard is lower), on the visible face's middle
     line or a quarter of its width to either side. None (the default): the category's deep
     footprint alone; with 0.8 it removed most needless last legs but also a success
     (benchmarks/RESULTS.md, "Tried and not adopted")."""
-    deep_wall_high: float = 1.2
+    deep_wall_high: float = ranged(1.2, ge=0.0, le=100.0)
     """Top (m above the object's top) of the band ``deep_wall_low`` starts."""
 
     keep_instance: bool = False
@@ -129,13 +130,9 @@ class TargetConfig:
     False: the latest strong argmax patch anchors the target. Off here; on in the ``ours``
     preset (benchmarks/RESULTS.md)."""
 
-    def __post_init__(self) -> None:
-        for name in ("footprint_min_height", "footprint_clear_above"):
-            value = getattr(self, name)
-            if not value >= 0:
-                raise ValueError(f"TargetConfig.{name} must be >= 0 m, got {value}")
+    def check(self) -> None:
         low, high = self.deep_wall_low, self.deep_wall_high
-        if low is not None and not 0.0 <= low <= high < math.inf:
+        if low is not None and low > high:
             raise ValueError(
                 f"TargetConfig.deep_wall_low must be None or in [0, deep_wall_high], got {low} (high {high})"
             )

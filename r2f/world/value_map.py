@@ -33,6 +33,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from r2f.checks import Checked, ranged
 from r2f.geometry import pixel_rays_camera, world_directions
 from r2f.similarity import max_similarity
 from r2f.types import CameraIntrinsics, FeatureMap, Observation
@@ -43,36 +44,30 @@ __all__ = ["ValueMap", "ValueMapConfig", "image_score"]
 
 
 @dataclass
-class ValueMapConfig:
+class ValueMapConfig(Checked):
     """Settings of :class:`ValueMap`."""
 
-    resolution: float = 0.1
+    resolution: float = ranged(0.1, gt=0.0, le=10.0)
     """Cell size (m); the paper's voxel size."""
 
-    r_max: float = 3.5
+    r_max: float = ranged(3.5, gt=0.0, le=1000.0)
     """Depth range (m): the painted cone ends at this planar distance."""
 
     score: Literal["max", "topk_mean"] = "max"
     """Image-level similarity: ``max`` over patches of ``f . t_q`` (as the detector) or
     ``topk_mean``, the mean of the ``top_k`` largest patch similarities."""
 
-    top_k: int = 5
+    top_k: int = ranged(5, ge=1, le=10**6)
     """Patches averaged by ``score = "topk_mean"``."""
 
-    confidence_power: float = 2.0
+    confidence_power: float = ranged(2.0, ge=0.0, le=100.0)
     """Exponent of the cosine in the confidence (VLFM: 2)."""
 
-    growth_margin: float = 5.0
+    growth_margin: float = ranged(5.0, ge=0.0, le=1000.0)
     """When a growable map must grow, it adds this much (m) beyond what is needed."""
 
-    row_stride: int = 1
+    row_stride: int = ranged(1, ge=1, le=10**4)
     """Use every ``row_stride``-th image row for the per-column visible range (speed)."""
-
-    def __post_init__(self) -> None:
-        if self.resolution <= 0 or self.r_max <= 0:
-            raise ValueError("resolution and r_max must be positive")
-        if self.score not in ("max", "topk_mean") or self.top_k < 1 or self.row_stride < 1:
-            raise ValueError("invalid score / top_k / row_stride")
 
 
 def image_score(

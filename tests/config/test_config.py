@@ -80,7 +80,7 @@ def test_overrides_and_short_options_apply_in_order(tmp_path: Path) -> None:
         (["agent.world.detector.r_max=5.0"], "derived from sim.render.r_max"),
         (["agent.controller.turn_angle_deg=30"], "set sim.embodiment.turn_deg instead"),
         (["agent.policy=foo"], "unknown policy 'foo'"),
-        (["run.max_steps=0"], "max_steps must be >= 1"),
+        (["run.max_steps=0"], r"run.max_steps must be in \[1, "),
         (["just-a-word"], "expected key.path=value"),
     ],
 )

@@ -142,6 +142,6 @@ def test_hit_pass_on_a_frustum_volume_matches_the_reference(max_range):
 
 
 def test_block_size_is_bounded_for_the_int32_voxel_indices():
-    with pytest.raises(ValueError, match="block_size must be <= 64"):
+    with pytest.raises(ValueError, match=r"block_size must be in \[1, 64\]"):
         OccupancyConfig(block_size=128)
     OccupancyConfig(block_size=64)

@@ -305,6 +305,6 @@ def test_backend_is_validated() -> None:
     scene = mesh_scene(MeshBuilder())
     with pytest.raises(ValueError, match="'opengl'"):
         Renderer(scene, RenderConfig(backend="opengl"))
-    with pytest.raises(ValueError, match="near plane"):
+    with pytest.raises(ValueError, match="raster_near must be in"):
         Renderer(scene, RenderConfig(raster_near=0.0))
     assert RenderConfig().backend in RENDER_BACKENDS
