@@ -20,7 +20,7 @@ FREE_STRINGS = {
     "preset", "agent.policy", "agent.planning", "agent.encoder.name", "agent.encoder.weights",
     "agent.encoder.device", "agent.world.room_classifier.prompt", "run.episodes", "run.scenes_dir",
 }  # fmt: skip
-FREE_STRING_SUFFIXES = ("_path", "_dir", "table", "footprint_priors", "text", "model_path", "prompt", "device")
+FREE_STRING_SUFFIXES = ("_path", "_dir", "table", "footprint_priors", "text", "prompt", "device")
 
 
 def _leaves(obj: Any, prefix: str = "") -> Iterator[tuple[str, dataclasses.Field[Any], Any, Any]]:
