@@ -19,8 +19,9 @@ from r2f.eval.runner import PerProcess, run_evaluation
 from r2f.experiment import EpisodeRunnerFactory
 from tests.generated import generated_objectnav_file
 
-TIMING_FIELDS = ("episode_s", "wall_s", "mean_step_ms", "step_ms")
-"""Wall-clock fields: the only ones allowed to differ between backends."""
+TIMING_FIELDS = ("episode_s", "wall_s", "mean_step_ms", "step_ms", "warmup_s")
+"""Wall-clock fields: the only ones allowed to differ between backends (``warmup_s`` is on each
+process's first record: one actor's or another's)."""
 
 
 @pytest.fixture(scope="module")
