@@ -1,17 +1,20 @@
-"""NA-RADIO checked against the reference implementations, output for output.
+"""NA-RADIO and NACLIP checked against the reference implementations, output for output.
 
     python -m benchmarks.reference_encoders --radio-repo DIR --r2f-authors-repo DIR \\
-        --rayfronts-repo DIR [--json] [--work DIR] [--write-fixtures DIR]
+        --rayfronts-repo DIR [--naclip-repo DIR] [--json] [--work DIR] [--write-fixtures DIR]
 
 For one seed it writes random-weight files in the published layouts into
 temporary caches (:mod:`r2f.testing.radio`): RADIO v2.5-B's
 ``checkpoints/radio-v2.5-b_half.pth.tar`` in a torch hub cache, open_clip's
-ViT-SO400M-14-SigLIP-384 weights and tokenizer files in a Hugging Face cache.
+ViT-SO400M-14-SigLIP-384 weights and tokenizer files and ViT-B-16's ``openai`` weights (fp16,
+as OpenAI released them) in a Hugging Face cache.
 It points ``TORCH_HOME`` / ``HF_HUB_CACHE`` at them and loads the same files
 through r2f's path (``make_encoder("naradio")``) and through each reference,
 run from its checkout: RADIO's hub code (a copy of ``--radio-repo`` as the hub
 cache's ``NVlabs_RADIO_main``), the R2F authors' ``FeatureExtractor`` and
-RayFronts' ``NARadioEncoder`` (both on that hub code). It compares dense
+RayFronts' ``NARadioEncoder`` (both on that hub code), and with ``--naclip-repo``
+NACLIP's ``clip`` package (``reduced`` block, ``naclip`` attention, sigma 5) on the
+same ViT-B-16 tensors. It compares dense
 features, text embeddings and cosine maps on seeded 640x480 frames and a few
 texts, fp32 on the CPU.
 
@@ -31,6 +34,11 @@ Which reference each preset follows, and why the others differ:
   (480x640, 30x40 patches) instead of the authors' 21x21 squash: their cosine
   maps, resampled to the frame, differ from the authors' through the input
   size alone (text embeddings agree).
+
+* NACLIP is compared on the same network input (r2f's 448-row, aspect-kept
+  resize) and raw texts; NACLIP's segmentation pipeline around the model (its
+  own resize, 224-pixel sliding windows, 80 prompt templates per class) is not
+  part of r2f.
 
 It also checks the failure paths (a truncated checkpoint, one of another
 version, one without the SigLIP adaptor): each must stop the run before any
@@ -81,6 +89,8 @@ def frames(n: int, height: int, width: int, seed: int) -> list[np.ndarray]:
 
 def write_caches(root: Path, seed: int) -> tuple[Path, Path]:
     """(torch hub dir, Hugging Face cache) with the seeded RADIO-B, SigLIP and tokenizer files."""
+    import torch
+
     from r2f.perception.naradio import SIGLIP_OPEN_CLIP_MODEL
     from r2f.perception.radio_model import RADIO_RELEASES
     from r2f.testing.radio import write_open_clip_hf, write_radio_checkpoint, write_siglip_tokenizer
@@ -91,6 +101,7 @@ def write_caches(root: Path, seed: int) -> tuple[Path, Path]:
         return hub, hf
     write_radio_checkpoint(hub / "checkpoints" / RADIO_RELEASES["radio_v2.5-b"].file_name, seed=seed)
     write_open_clip_hf(hf, *SIGLIP_OPEN_CLIP_MODEL, seed=seed + 1)
+    write_open_clip_hf(hf, "ViT-B-16", "openai", seed=seed + 2, dtype=torch.float16)  # OpenAI's are fp16
     write_siglip_tokenizer(hf)
     done.touch()
     return hub, hf
@@ -226,6 +237,87 @@ def rayfronts_outputs(rayfronts_repo: Path, frame_sets: dict[str, list[np.ndarra
     return out
 
 
+def _import_naclip_clip(naclip_repo: Path) -> Any:
+    """The NACLIP repository's ``clip`` package (OpenAI CLIP with NACLIP's attention)."""
+    import importlib
+
+    import packaging.version
+
+    # Its clip.py imports setuptools' removed pkg_resources, for packaging.version only.
+    sys.modules.setdefault("pkg_resources", types.SimpleNamespace(packaging=packaging))  # type: ignore[arg-type]
+    sys.path.insert(0, str(naclip_repo))
+    try:
+        return importlib.import_module("clip")
+    finally:
+        sys.path.remove(str(naclip_repo))
+
+
+def naclip_reference(naclip_repo: Path, state_file: Path, x: Any) -> dict[str, np.ndarray]:
+    """NACLIP's model (``reduced`` block, ``naclip`` attention, sigma 5) on normalised images
+    x (B, 3, H, W): unit-norm (B, rows, cols, D) patch features and (texts, D) embeddings."""
+    import torch
+    import torch.nn.functional as F
+
+    clip = _import_naclip_clip(naclip_repo)
+    with contextlib.redirect_stdout(sys.stderr), warnings_ignored():
+        model, _ = clip.load(str(state_file), device="cpu", jit=False)
+    model.eval()
+    model.visual.set_params("reduced", "naclip", 5.0)
+    b, _, h, w = x.shape
+    p = model.visual.patch_size
+    with torch.inference_mode():
+        feats = model.encode_image(x, return_all=True)[:, 1:]
+        text = model.encode_text(clip.tokenize(TEXTS))
+    return {
+        "features": F.normalize(feats.float(), dim=-1).reshape(b, h // p, w // p, -1).numpy(),
+        "text": F.normalize(text.float(), dim=-1).numpy(),
+    }
+
+
+@contextlib.contextmanager
+def warnings_ignored() -> Any:
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        yield
+
+
+def naclip_comparisons(naclip_repo: Path, root: Path, rgbs: list[np.ndarray]) -> list[tuple[str, float]]:
+    """r2f's NACLIP (``make_encoder("naclip")``: open_clip ViT-B-16 from the Hugging Face cache)
+    against NACLIP's reference on the same weights and the same network input (r2f's 448-row,
+    aspect-kept resize of each frame): (name, max abs diff) of features and text embeddings."""
+    import torch
+
+    from r2f.perception._torch_utils import rgb_to_tensor
+    from r2f.perception.naclip import NAClipConfig
+    from r2f.perception.registry import make_encoder
+
+    enc: Any = make_encoder("naclip", config=NAClipConfig(device="cpu"))
+    state_file = root / "naclip-vit-b-16.pt"  # the same tensors as an OpenAI-layout state dict
+    torch.save({k: v for k, v in enc.model.state_dict().items()}, state_file)
+    xs = [rgb_to_tensor(f, enc.input_size(*f.shape[:2]), torch.device("cpu")) for f in rgbs]
+    with torch.inference_mode():
+        ours = np.concatenate([enc.encode_tensor(x).numpy() for x in xs])
+    ours_text = enc.encode_text(TEXTS)
+    mean, std = enc.register_norm
+    del enc
+    gc.collect()
+    ref = naclip_reference(naclip_repo, state_file, torch.cat([(x - mean) / std for x in xs]))
+    return [
+        ("naclip.dense_features", _maxdiff(ours, ref["features"])),
+        ("naclip.text_embeddings", _maxdiff(ours_text, ref["text"])),
+        (
+            "naclip.cosine_maps",
+            _maxdiff(cosine_maps(ours, ours_text), cosine_maps(ref["features"], ref["text"])),
+        ),
+    ]
+
+
+def _maxdiff(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.max(np.abs(np.asarray(a, np.float64) - np.asarray(b, np.float64))))
+
+
 def cosine_maps(feats: np.ndarray, text: np.ndarray) -> np.ndarray:
     """(n, rows, cols, texts) cosine similarities of unit-norm features and embeddings."""
     return np.einsum("nhwd,td->nhwt", feats, text)
@@ -305,9 +397,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     rayfronts = rayfronts_outputs(Path(args.rayfronts_repo), frame_sets)
     gc.collect()
 
-    def diff(a: np.ndarray, b: np.ndarray) -> float:
-        return float(np.max(np.abs(np.asarray(a, np.float64) - np.asarray(b, np.float64))))
-
+    diff = _maxdiff
     cmp: list[dict[str, Any]] = []
 
     def add(name: str, preset: str, value: float, target: float | None) -> None:
@@ -358,6 +448,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         diff(ours["paper/512x512"], rayfronts["prefix/512x512"]),
         None,
     )
+    if args.naclip_repo:
+        for name, value in naclip_comparisons(Path(args.naclip_repo), root, frame_sets["640x480"]):
+            add(name, "-", value, TARGET)
     result: dict[str, Any] = {
         "seed": args.seed,
         "frames": args.frames,
@@ -368,6 +461,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     }
     if args.write_fixtures:
         write_fixtures(Path(args.write_fixtures), root, Path(args.r2f_authors_repo), args.seed)
+        if args.naclip_repo:
+            write_naclip_fixture(Path(args.write_fixtures), root, Path(args.naclip_repo), args.seed)
     if not args.work:
         shutil.rmtree(root, ignore_errors=True)
     return result
@@ -426,12 +521,37 @@ def write_fixtures(dest: Path, root: Path, authors_repo: Path, seed: int) -> Non
     (dest / "radio_v2.5-b_seed0_manifest.json").write_text(json.dumps(manifest(ckpt.state), indent=0) + "\n")
 
 
+NACLIP_FIXTURE_FRAME = (80, 112)
+"""Frame of the NACLIP fixture: 5 x 7 patches on a 4 x 4 positional grid (resampled)."""
+
+
+def write_naclip_fixture(dest: Path, root: Path, naclip_repo: Path, seed: int) -> None:
+    """NACLIP's reference on :func:`r2f.testing.clip.naclip_fixture_model` (seed ``seed``): unit-norm
+    patch features of one 80x112 frame and the texts' embeddings, for the suite."""
+    import torch
+
+    from r2f.testing.clip import naclip_fixture_model
+
+    model = naclip_fixture_model(seed)
+    state_file = root / "naclip-fixture.pt"
+    torch.save(model.state_dict(), state_file)
+    rgb = frames(1, *NACLIP_FIXTURE_FRAME, seed + 11)[0]
+    mean = torch.tensor((0.48145466, 0.4578275, 0.40821073)).view(1, 3, 1, 1)
+    std = torch.tensor((0.26862954, 0.26130258, 0.27577711)).view(1, 3, 1, 1)
+    x = (torch.from_numpy(rgb).permute(2, 0, 1)[None].float() / 255 - mean) / std
+    ref = naclip_reference(naclip_repo, state_file, x)
+    dest.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(
+        dest / f"naclip_tiny_seed{seed}_reference.npz", rgb=rgb, features=ref["features"][0], text=ref["text"]
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--radio-repo", required=True, help="checkout of NVlabs/RADIO (its torch hub code)")
     p.add_argument("--r2f-authors-repo", required=True, help="checkout of Lab-RoCoCo-Sapienza/r2f")
     p.add_argument("--rayfronts-repo", required=True, help="checkout of RayFronts/RayFronts")
-    p.add_argument("--naclip-repo", help="checkout of sinahmr/NACLIP (not compared yet)")
+    p.add_argument("--naclip-repo", help="checkout of sinahmr/NACLIP (its clip package)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--frames", type=int, default=3, help="frames per input size")

@@ -63,12 +63,20 @@ def input_size_for(height: int, width: int, patch_size: int, target_height: int 
 
 
 def interpolate_pos_embed(pos: Tensor, base_rows: int, base_cols: int, rows: int, cols: int) -> Tensor:
-    """Resize a (base_rows * base_cols, C) row-major positional grid to (rows * cols, C), bilinear."""
+    """Resize a (base_rows * base_cols, C) row-major positional grid to (rows * cols, C).
+
+    Bicubic, with the scale factors ``(rows + 0.1) / base_rows`` and ``(cols + 0.1) / base_cols``
+    used as given (not recomputed from the sizes), as NACLIP's reference code resamples CLIP's
+    grid; the 0.1 makes the output sizes come out as ``rows`` and ``cols``.
+    """
     if (rows, cols) == (base_rows, base_cols):
         return pos
     c = pos.shape[-1]
     grid = pos.reshape(1, base_rows, base_cols, c).permute(0, 3, 1, 2)
-    grid = F.interpolate(grid.float(), size=(rows, cols), mode="bilinear", align_corners=False)
+    scale = ((rows + 0.1) / base_rows, (cols + 0.1) / base_cols)
+    grid = F.interpolate(
+        grid.float(), scale_factor=scale, mode="bicubic", align_corners=False, recompute_scale_factor=False
+    )
     return grid.permute(0, 2, 3, 1).reshape(rows * cols, c).to(pos.dtype)
 
 

@@ -65,7 +65,7 @@ class NAClipConfig:
     model_name: str = "ViT-B-16"
     """open_clip model name."""
     pretrained: str = "openai"
-    """open_clip pretrained tag."""
+    """open_clip pretrained tag; it also says whether the weights need QuickGELU (``openai`` does)."""
     checkpoint_path: str | None = None
     """Local checkpoint file to load instead of the cached pretrained tag."""
     hf_cache_dir: str | None = None
@@ -177,9 +177,18 @@ def load_open_clip(config: NAClipConfig) -> tuple[nn.Module, Callable[[list[str]
     os.environ.setdefault("HF_HUB_OFFLINE", "1")  # read the cache checked above, never the hub
     pretrained = config.checkpoint_path or config.pretrained
     model, _, _ = open_clip.create_model_and_transforms(
-        config.model_name, pretrained=pretrained, cache_dir=config.hf_cache_dir
+        config.model_name,
+        pretrained=pretrained,
+        cache_dir=config.hf_cache_dir,
+        force_quick_gelu=_quick_gelu(open_clip, config),
     )
     return model, open_clip.get_tokenizer(config.model_name)
+
+
+def _quick_gelu(open_clip: Any, config: NAClipConfig) -> bool:
+    """Whether the weights were trained with QuickGELU (OpenAI's CLIP weights were; open_clip's
+    model configs such as ViT-B-16 default to GELU, and its pretrained tag says otherwise)."""
+    return bool((open_clip.get_pretrained_cfg(config.model_name, config.pretrained) or {}).get("quick_gelu"))
 
 
 def random_open_clip(config: NAClipConfig, seed: int = 0) -> tuple[nn.Module, Callable[[list[str]], Tensor]]:
@@ -187,7 +196,9 @@ def random_open_clip(config: NAClipConfig, seed: int = 0) -> tuple[nn.Module, Ca
     open_clip = _import_open_clip()
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
-        model = open_clip.create_model(config.model_name, pretrained=None)
+        model = open_clip.create_model(
+            config.model_name, pretrained=None, force_quick_gelu=_quick_gelu(open_clip, config)
+        )
     return model.eval(), open_clip.get_tokenizer(config.model_name)
 
 

@@ -227,7 +227,6 @@ class RadioBackbone(nn.Module):
         patch_size: int,
         pos_grid: int,
         num_prefix_tokens: int,
-        num_cls_tokens: int,
         interpolate_grid: bool,
         patch_bias: bool = False,
         normalize_patches: bool = False,
@@ -237,7 +236,6 @@ class RadioBackbone(nn.Module):
         self.embed_dim = embed_dim
         self.pos_grid = pos_grid
         self.num_prefix_tokens = num_prefix_tokens
-        self.num_cls_tokens = num_cls_tokens
         self.interpolate_grid = interpolate_grid
         """RADIO's "CPE" mode: the grid is resized to the input's longer side before cropping."""
         self.embedder = nn.Linear(3 * patch_size * patch_size, embed_dim, bias=patch_bias)
@@ -350,9 +348,7 @@ def build_backbone(ckpt: RadioCheckpoint, release: RadioRelease) -> RadioBackbon
     gen = ckpt.prefixed("base_model.patch_generator.")
     vit = _timm_vit(args)
     p = release.patch_size
-    teachers = {t["name"] for t in args.teachers}
-    num_cls = len(teachers) if getattr(args, "cls_token_per_teacher", True) else 1
-    tokens = gen.get("cls_token.token")
+    tokens = gen.get("cls_token.token")  # one per distinct teacher, then the registers
     if tokens is None:
         raise RadioCheckpointError(f"{ckpt.path} has no prefix tokens (cls_token.token); {_refetch_any()}")
     pos = gen["pos_embed"]
@@ -367,7 +363,6 @@ def build_backbone(ckpt: RadioCheckpoint, release: RadioRelease) -> RadioBackbon
         patch_size=p,
         pos_grid=grid,
         num_prefix_tokens=int(tokens.shape[0]),
-        num_cls_tokens=num_cls,
         interpolate_grid=interpolate_grid,
         patch_bias="embedder.bias" in gen,
         normalize_patches="patch_normalizer.weight" in gen,

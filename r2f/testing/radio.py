@@ -244,9 +244,14 @@ def open_clip_shapes(model_name: str) -> dict[str, tuple[int, ...]]:
     return {k: tuple(v.shape) for k, v in model.state_dict().items()}
 
 
-def write_open_clip_hf(cache: Path, model_name: str, pretrained: str, seed: int = 0) -> Path:
+def write_open_clip_hf(
+    cache: Path, model_name: str, pretrained: str, seed: int = 0, dtype: torch.dtype = torch.float32
+) -> Path:
     """Seeded random weights of open_clip ``model_name`` where open_clip's download of
-    ``pretrained`` puts them in the Hugging Face cache ``cache``; returns the snapshot path."""
+    ``pretrained`` puts them in the Hugging Face cache ``cache``; returns the snapshot path.
+
+    ``dtype`` float16 for weights released in half precision (OpenAI's CLIP: its loader rounds
+    every weight to fp16, so random fp32 values would not survive it)."""
     import open_clip
     from safetensors.torch import save
 
@@ -258,6 +263,7 @@ def write_open_clip_hf(cache: Path, model_name: str, pretrained: str, seed: int 
     for key in ("logit_scale", "logit_bias"):
         if key in state:
             state[key] = torch.zeros_like(state[key])
+    state = {k: v.to(dtype) for k, v in state.items()}
     return write_hf_file(cache, repo_id, "open_clip_model.safetensors", save(state))
 
 

@@ -51,3 +51,24 @@ def test_naradio_b_matches_radio_hub_code_with_the_authors_attention(radio_b_che
     got = enc.encode_image(obs).features  # the frame's own size: no resampling
     np.testing.assert_allclose(got, ref["naradio"], atol=TOLERANCE, rtol=0)
     assert np.abs(ref["naradio"] - ref["plain"]).max() > 10 * TOLERANCE  # the attention matters here
+
+
+def test_naclip_matches_the_naclip_reference_on_a_resampled_grid() -> None:
+    """NACLIP's own code (``reduced`` block, sigma 5) on a 5x7 grid of a 4x4-grid CLIP: the
+    positional grid is resampled as NACLIP does, the activation is QuickGELU, and the texts use
+    the same tower."""
+    import open_clip
+
+    from r2f.perception.naclip import NAClipConfig, NAClipEncoder
+    from r2f.testing.clip import naclip_fixture_model
+
+    ref = np.load(FIXTURES / "naclip_tiny_seed0_reference.npz")
+    enc = NAClipEncoder(
+        NAClipConfig(device="cpu", input_height=None),
+        model=naclip_fixture_model(seed=0),
+        tokenizer=open_clip.get_tokenizer("ViT-B-16"),
+    )
+    obs = dataclasses.replace(make_obs(*ref["rgb"].shape[:2]), rgb=ref["rgb"])
+    np.testing.assert_allclose(enc.encode_image(obs).features, ref["features"], atol=TOLERANCE, rtol=0)
+    texts = ["chair", "a wooden bed", "toilet", "the tv in the living room"]
+    np.testing.assert_allclose(enc.encode_text(texts), ref["text"], atol=TOLERANCE, rtol=0)

@@ -194,6 +194,10 @@ def test_naclip_random_weights_build_the_real_open_clip_model() -> None:
     enc = make_encoder("naclip", random_weights=True, config=NAClipConfig(device="cpu", input_height=32))
     assert isinstance(enc, NAClipEncoder) and isinstance(enc.model, open_clip.CLIP)
     assert enc.base_grid == (14, 14) and enc.dim == 512  # ViT-B-16
+    # OpenAI's CLIP weights (the 'openai' tag) were trained with QuickGELU, which open_clip's
+    # ViT-B-16 config leaves off unless asked.
+    acts = {type(m).__name__ for m in enc.model.modules() if "GELU" in type(m).__name__}
+    assert acts == {"QuickGELU"}
     fm = enc.encode_image(make_obs(48, 64))  # -> 32 x 48: 2 x 3 patches
     assert fm.features.shape == (2, 3, 512)
     _assert_unit(fm.features)
