@@ -363,6 +363,7 @@ class RecordingRunnerFactory:
             finally:
                 logger.close()
 
+        run.warm_up = fn.warm_up  # type: ignore[attr-defined]  # the one-time loads, as without recording
         return run
 
 

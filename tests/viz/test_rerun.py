@@ -3,6 +3,7 @@ expected entities, one entry per step; ``r2f eval --record`` writes one per reco
 
 from __future__ import annotations
 
+import json
 import math
 import shutil
 import subprocess
@@ -110,3 +111,5 @@ def test_eval_record_writes_recordings_of_the_first_episodes(tmp_path: Path) -> 
     assert [p.name for p in recordings] == [f"{live['episode'].episode_id}.rrd"]
     _verify(recordings[0])
     assert _steps_by_entity(recordings[0])["/world/camera"] == set(range(4))
+    first = json.loads((out / "episodes.jsonl").read_text().splitlines()[0])
+    assert first["warmup_s"] > 0  # recording keeps the one-time loads off the first episode
