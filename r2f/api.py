@@ -16,6 +16,7 @@ from typing import Any
 
 from r2f.config import ExperimentConfig, experiment_config, save_config, to_yaml
 from r2f.eval.episodes import load_episodes, select_episodes
+from r2f.eval.lock import RunLock
 from r2f.experiment import EpisodeRunner, EpisodeRunnerFactory
 from r2f.types import Episode
 
@@ -147,26 +148,28 @@ def evaluate(
         ids = [e.episode_id for e in eps[:record]]
         runner = RecordingRunnerFactory(factory, ids, Path(rerun) if rerun is not None else folder / "rerun")
     folder.mkdir(parents=True, exist_ok=True)
-    saved = folder / "config.yaml"
-    if not saved.exists():  # a resumed run keeps its file; a different one is refused below
-        save_config(config, saved)
-    elif saved.read_text() != to_yaml(config):
-        log.info("%s differs from this run's configuration; the resume check decides", saved)
-    resumed_differently = saved.read_text() != to_yaml(config)
-    summary = run_evaluation(
-        eps,
-        PerProcess(runner),
-        folder,
-        workers=workers,
-        task=file_task,
-        policy=config.agent.policy,
-        encoder=config.agent.encoder.name,
-        progress=progress,
-        run_info=run_identity(config, episodes_file, all_eps),
-        retry_errors=retry_errors,
-        backend=backend,
-        ray_address=ray_address,
-    )
-    if resumed_differently:  # the resume was accepted: only the selection of episodes differed
-        save_config(config, saved)
+    with RunLock(folder):  # before config.yaml is written: two runs on one new folder cannot race
+        saved = folder / "config.yaml"
+        if not saved.exists():  # a resumed run keeps its file; a different one is refused below
+            save_config(config, saved)
+        elif saved.read_text() != to_yaml(config):
+            log.info("%s differs from this run's configuration; the resume check decides", saved)
+        resumed_differently = saved.read_text() != to_yaml(config)
+        summary = run_evaluation(
+            eps,
+            PerProcess(runner),
+            folder,
+            workers=workers,
+            task=file_task,
+            policy=config.agent.policy,
+            encoder=config.agent.encoder.name,
+            progress=progress,
+            run_info=run_identity(config, episodes_file, all_eps),
+            retry_errors=retry_errors,
+            backend=backend,
+            ray_address=ray_address,
+            locked=True,
+        )
+        if resumed_differently:  # the resume was accepted: only the selection of episodes differed
+            save_config(config, saved)
     return summary

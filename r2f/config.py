@@ -37,6 +37,7 @@ from r2f.agent import AgentConfig
 from r2f.checks import Checked, FieldError, check_tree, deferred, ranged
 from r2f.eval.metrics import AUTHORS_CODE_METRICS, HABITAT_METRICS, PAPER_METRICS, MetricsConfig
 from r2f.eval.validation import PlausibilityConfig
+from r2f.files import atomic_write
 from r2f.mapping.config import MappingConfig
 from r2f.mapping.ray_frontiers import RayFrontierConfig
 from r2f.policy.config import authors_policy_config
@@ -379,10 +380,7 @@ def to_yaml(config: ExperimentConfig) -> str:
 def save_config(config: ExperimentConfig, path: str | Path) -> Path:
     """Write ``config`` as YAML to ``path`` (atomically); returns the path."""
     p = Path(path)
-    tmp = p.with_name(p.name + ".tmp")
-    tmp.write_text(to_yaml(config))
-    tmp.replace(p)
-    return p
+    return atomic_write(p, to_yaml(config))
 
 
 def load_config(path: str | Path, overrides: Sequence[str] = ()) -> ExperimentConfig:

@@ -19,6 +19,7 @@ import stat
 import tempfile
 import zlib
 from pathlib import Path
+from typing import BinaryIO
 
 __all__ = [
     "MAX_INPUT_BYTES",
@@ -29,14 +30,21 @@ __all__ = [
     "require_regular",
 ]
 
-MAX_INPUT_BYTES = 512 * 1024**2
-"""The largest input (bytes, after decompression) read whole: episode and house files."""
+MAX_INPUT_BYTES = 256 * 1024**2
+"""The largest input (bytes, after decompression) read whole: episode and house files. A file
+of 100 generated houses inflates to about 5 MB; the bound keeps the peak memory of a gzip bomb
+under 1 GiB."""
 
 _CHUNK = 1 << 20
 
 
 class InputFileError(ValueError):
-    """An input file cannot be used; the message names the file and the problem."""
+    """An input file cannot be used: ``"{what} {path}: {problem}"``."""
+
+    def __init__(self, what: str, path: Path, problem: str) -> None:
+        super().__init__(f"{what} {path}: {problem}")
+        self.path = path
+        self.problem = problem
 
 
 def require_regular(path: Path, what: str = "file") -> None:
@@ -45,20 +53,24 @@ def require_regular(path: Path, what: str = "file") -> None:
     try:
         st = path.stat()
     except OSError as e:
-        raise InputFileError(f"{what} {path} cannot be read: {e.strerror or e}") from None
+        raise InputFileError(what, path, f"cannot read file: {e.strerror or e}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise InputFileError(what, path, "is a folder; give a file")
     if not stat.S_ISREG(st.st_mode):
-        kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file"
-        raise InputFileError(f"{what} {path} is {kind}; give a regular file")
+        raise InputFileError(what, path, "not a regular file (a FIFO or a device); give a file")
 
 
-def read_bounded(path: str | os.PathLike[str], limit: int = MAX_INPUT_BYTES, what: str = "file") -> bytes:
+def read_bounded(
+    path: str | os.PathLike[str], limit: int | None = None, what: str = "file"
+) -> bytes | bytearray:
     """The bytes of the regular file ``path``, gzip-inflated when it is gzip (by magic number),
-    at most ``limit`` bytes after inflation.
+    at most ``limit`` (default :data:`MAX_INPUT_BYTES`) bytes after inflation.
 
     Raises:
         InputFileError: not a regular file, unreadable, corrupt gzip, or larger than ``limit``.
     """
     p = Path(path)
+    limit = MAX_INPUT_BYTES if limit is None else limit
     require_regular(p, what)
     try:
         with open(p, "rb") as f:
@@ -67,41 +79,37 @@ def read_bounded(path: str | os.PathLike[str], limit: int = MAX_INPUT_BYTES, wha
             if head != b"\x1f\x8b":
                 data = f.read(limit + 1)
                 if len(data) > limit:
-                    raise InputFileError(f"{what} {p} is larger than {limit / 1024**2:.0f} MiB; split it")
+                    raise InputFileError(what, p, f"larger than {limit / 1024**2:.0f} MiB; split it")
                 return data
             return _inflate(f, p, limit, what)
     except OSError as e:
-        raise InputFileError(f"{what} {p} cannot be read: {e.strerror or e}") from None
+        raise InputFileError(what, p, f"cannot read file: {e.strerror or e}") from None
 
 
-def _inflate(f: object, p: Path, limit: int, what: str) -> bytes:
+def _inflate(f: BinaryIO, p: Path, limit: int, what: str) -> bytearray:
     out = bytearray()
-    d = zlib.decompressobj(wbits=31)  # gzip framing; members concatenated are handled below
-    while True:
-        chunk = f.read(_CHUNK)  # type: ignore[attr-defined]
-        if not chunk:
-            break
+    d = zlib.decompressobj(wbits=31)  # one gzip member; concatenated members follow in turn
+    member_open = False
+    while chunk := f.read(_CHUNK):
         while chunk:
             try:
                 out += d.decompress(chunk, limit + 1 - len(out))
             except zlib.error as e:
-                raise InputFileError(f"{what} {p} is not a valid gzip file ({e})") from None
+                raise InputFileError(what, p, f"not a valid gzip file ({e})") from None
+            member_open = True
             if len(out) > limit:
-                raise InputFileError(
-                    f"{what} {p} inflates to more than {limit / 1024**2:.0f} MiB; split it or raise the limit"
-                )
+                mib = limit / 1024**2
+                raise InputFileError(what, p, f"inflates to more than {mib:.0f} MiB; split it")
             if d.unconsumed_tail:
                 chunk = d.unconsumed_tail
             elif d.eof:
-                chunk = d.unused_data
-                d = zlib.decompressobj(wbits=31)
-                if not chunk.strip(b"\x00"):
-                    chunk = b""
+                chunk = d.unused_data if d.unused_data.strip(b"\x00") else b""  # zero padding ends it
+                d, member_open = zlib.decompressobj(wbits=31), False
             else:
                 chunk = b""
-    if not d.eof and (out or d.unconsumed_tail):
-        raise InputFileError(f"{what} {p} is not a valid gzip file (truncated)")
-    return bytes(out)
+    if member_open and not d.eof:
+        raise InputFileError(what, p, "not a valid gzip file (truncated)")
+    return out  # a bytearray: no second copy
 
 
 def atomic_write(path: str | os.PathLike[str], data: bytes | str) -> Path:
@@ -119,6 +127,8 @@ def atomic_write(path: str | os.PathLike[str], data: bytes | str) -> Path:
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(raw)
+            f.flush()
+            os.fsync(f.fileno())  # the rename never publishes a file whose bytes are not on disk
         os.replace(tmp, p)
     except BaseException as e:
         with contextlib.suppress(OSError):

@@ -38,7 +38,6 @@ import json
 import logging
 import math
 import os
-import zlib
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,6 +46,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from r2f.files import InputFileError, atomic_write, read_bounded
 from r2f.types import Episode, Goal
 
 log = logging.getLogger(__name__)
@@ -202,14 +202,9 @@ def goal_key(episode: Episode, task: Task) -> str:
 
 def _read_text(path: Path) -> str:
     try:
-        raw = path.read_bytes()
-    except OSError as e:
-        raise EpisodeFileError(path, f"cannot read file: {e}") from e
-    if path.name.endswith(".gz") or raw[:2] == b"\x1f\x8b":
-        try:
-            raw = gzip.decompress(raw)
-        except (OSError, EOFError, zlib.error) as e:
-            raise EpisodeFileError(path, f"not a valid gzip file: {e}") from e
+        raw = read_bounded(path, what="episode file")  # gzip inflated in chunks, up to a size limit
+    except InputFileError as e:
+        raise EpisodeFileError(path, e.problem) from None
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError as e:
@@ -537,11 +532,6 @@ def save_episodes(
     if p.name.endswith(".gz"):
         text = gzip.compress(text, mtime=0)
     p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_name(p.name + ".tmp")
-    try:
-        tmp.write_bytes(text)
-        os.replace(tmp, p)
-    finally:
-        tmp.unlink(missing_ok=True)  # a failed write leaves no temporary file behind
+    atomic_write(p, text)
     log.info("wrote %d episodes to %s", len(episodes), p)
     return p

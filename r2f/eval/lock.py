@@ -17,6 +17,7 @@ import json
 import logging
 import os
 import socket
+import tempfile
 import time
 from pathlib import Path
 from types import TracebackType
@@ -83,8 +84,11 @@ class RunLock:
 
     def _try_create(self) -> bool:
         me = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.time()}
-        tmp = self.path.with_name(f"{LOCK_FILE}.{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(me) + "\n", encoding="utf-8")
+        # A fresh, unpredictable name (O_EXCL): a planted link cannot redirect the write.
+        fd, name = tempfile.mkstemp(dir=self.path.parent, prefix=f".{LOCK_FILE}.", suffix=".tmp")
+        tmp = Path(name)
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(json.dumps(me) + "\n")
         try:
             os.link(tmp, self.path)
             return True

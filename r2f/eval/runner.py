@@ -35,6 +35,7 @@ builds its own simulator and agent on its first episode.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import ctypes
 import json
 import logging
@@ -61,6 +62,7 @@ from r2f.eval.lock import RunLock
 from r2f.eval.progress import Progress
 from r2f.eval.report import print_table, summarize
 from r2f.eval.threads import limit_threads, threads_per_worker
+from r2f.files import atomic_write
 from r2f.types import Episode
 
 log = logging.getLogger(__name__)
@@ -416,9 +418,7 @@ def _check_run_meta(out: Path, meta: dict[str, Any], has_records: bool) -> None:
 
 
 def _write_json_atomic(path: Path, data: Any) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(_clean(data), indent=2, allow_nan=False) + "\n")
-    os.replace(tmp, path)
+    atomic_write(path, json.dumps(_clean(data), indent=2, allow_nan=False) + "\n")
 
 
 # --------------------------------------------------------------------------- pool
@@ -582,6 +582,7 @@ def run_evaluation(
     retry_errors: bool = False,
     backend: str = "local",
     ray_address: str | None = None,
+    locked: bool = False,
 ) -> dict[str, Any]:
     """Run every episode not yet in ``out_dir/episodes.jsonl``; write and return the summary.
 
@@ -607,6 +608,7 @@ def run_evaluation(
         backend: ``"local"`` (this process or a process pool) or ``"ray"``
             (:mod:`r2f.eval.ray_backend`; this process still writes every record).
         ray_address: Ray cluster to join (``None``: start a local one).
+        locked: the caller holds ``out_dir``'s :class:`RunLock` (it wrote files there first).
 
     Returns:
         The summary dict (also written to ``out_dir/summary.json``).
@@ -632,7 +634,7 @@ def run_evaluation(
     if out.exists() and not out.is_dir():
         raise ValueError(f"output folder {out} is a file")
     out.mkdir(parents=True, exist_ok=True)
-    with RunLock(out):
+    with contextlib.nullcontext() if locked else RunLock(out):
         return _run_locked(
             episodes, keys, run_episode, out, workers=workers, task=task, policy=policy, encoder=encoder,
             progress=progress, show_table=show_table, extra_summary=extra_summary, run_info=run_info,
@@ -681,13 +683,7 @@ def _run_locked(
     if retry_errors and any(r.get("error") for r in existing):
         kept = [r for r in existing if not r.get("error")]
         log.info("retrying %d errored episodes", len(existing) - len(kept))
-        tmp = jsonl.with_name(jsonl.name + ".tmp")
-        with open(tmp, "w", encoding="utf-8") as f:
-            for r in kept:
-                f.write(json.dumps(r, allow_nan=False) + "\n")
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, jsonl)
+        atomic_write(jsonl, "".join(json.dumps(r, allow_nan=False) + "\n" for r in kept))
         existing = kept
     done: dict[tuple[str, str], EpisodeRecord] = {}
     for r in existing:

@@ -131,6 +131,8 @@ def check_input_file(path: Path, flag: str, suffixes: Sequence[str] = ()) -> Non
         raise UsageError(f"{flag} {path} does not exist")
     if path.is_dir():
         raise UsageError(f"{flag} {path} is a directory, expected a file")
+    if not path.is_file():  # a FIFO or a device would block the reader, or never end
+        raise UsageError(f"{flag} {path} is not a regular file; give a file")
     if not os.access(path, os.R_OK):
         raise UsageError(f"{flag} {path} is not readable")
     if suffixes and not _suffix_ok(path, suffixes):

@@ -19,7 +19,6 @@ is the box centre and ``rotation.y`` a yaw in degrees; objects nest
 from __future__ import annotations
 
 import functools
-import gzip
 import json
 import logging
 import math
@@ -30,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from r2f.files import read_bounded
 from r2f.geometry import wrap_angle
 from r2f.scene.assets import AssetDatabase, load_asset_database
 from r2f.scene.config import SceneConfig
@@ -79,14 +79,12 @@ def _is_jsonl(p: Path) -> bool:
 
 
 def _read_text(p: Path) -> str:
-    if not p.is_file():
+    if not p.exists():
         raise ValueError(f"scene file {p} does not exist")
+    raw = read_bounded(p, what="scene file")  # gzip inflated in chunks, up to a size limit
     try:
-        if p.name.lower().endswith(".gz"):
-            with gzip.open(p, "rt", encoding="utf-8") as f:
-                return f.read()
-        return p.read_text(encoding="utf-8")
-    except (OSError, EOFError, UnicodeDecodeError) as e:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as e:
         raise ValueError(f"scene file {p} cannot be read: {e}") from e
 
 
@@ -122,7 +120,7 @@ def read_house(ref: str | os.PathLike[str]) -> tuple[dict[str, Any], str]:
             "scene meshes (.glb, .basis.glb, .ply)"
         )
     if _is_jsonl(path):
-        if not path.is_file():
+        if not path.exists():
             raise ValueError(f"scene file {path} does not exist")
         lines = _jsonl_lines(str(path.resolve()), path.stat().st_mtime_ns)
         i = 0 if index is None else index
