@@ -225,7 +225,7 @@ def evaluate(
     retry_errors: Annotated[bool, typer.Option(help="Rerun the episodes recorded with an error.")] = False,
     backend: Annotated[str, typer.Option(help="local (process pool) or ray.")] = "local",
     address: Annotated[
-        str | None, typer.Option(help="Ray cluster address (auto, HOST:6379, ray://HOST:10001).")
+        str | None, typer.Option(help="Ray cluster address (auto or HOST:6379; ray://HOST:10001 needs ray[client]).")
     ] = None,
     preset: PresetOption = None,
     config: ConfigOption = None,
@@ -267,6 +267,10 @@ def evaluate(
     )
     if address is not None and backend != "ray":
         _fail("--address needs --backend ray")
+    if address is not None:
+        from r2f.eval.ray_backend import check_ray_address
+
+        _check(lambda: check_ray_address(address))
     cfg = _config(
         preset,
         config,

@@ -105,6 +105,7 @@ def run_on_ray(
     except ImportError as e:  # pragma: no cover - ray is in requirements.lock
         raise RuntimeError("the Ray backend needs the 'ray' package (see requirements.lock)") from e
     cfg = config or RayBackendConfig()
+    check_ray_address(address)  # ray.init has no timeout: an unreachable address would hang it
     started_here = False
     interrupted = False
     if not ray.is_initialized():
@@ -168,3 +169,45 @@ def run_on_ray(
         # summary is written first (a shutdown takes seconds).
         if started_here and not interrupted:
             ray.shutdown()
+
+
+RAY_CONNECT_TIMEOUT_S = 5.0
+"""How long (s) :func:`check_ray_address` waits for a cluster's port to answer."""
+
+
+def check_ray_address(address: str | None, timeout: float = RAY_CONNECT_TIMEOUT_S) -> None:
+    """Refuse a Ray address that cannot work, within ``timeout`` seconds: a ``ray://`` address
+    without the Ray client installed, a malformed ``HOST:PORT``, or a port that does not answer.
+    ``None`` (a local instance) and ``auto`` (the cluster started on this machine) pass.
+
+    Raises:
+        UsageError: naming the address and the fix.
+    """
+    from r2f.eval.validation import UsageError
+
+    if address is None or address == "auto":
+        return
+    target = address
+    if address.startswith("ray://"):
+        import importlib.util
+
+        if importlib.util.find_spec("grpc") is None:
+            raise UsageError(
+                f"--address {address}: ray:// addresses need the Ray client (pip install 'ray[client]'); "
+                "or give the cluster's HOST:6379"
+            )
+        target = address[len("ray://") :]
+    host, sep, port_text = target.rpartition(":")
+    if not sep or not host or not port_text.isdigit() or not 0 < int(port_text) < 65536:
+        raise UsageError(f"--address {address}: expected auto, HOST:PORT or ray://HOST:PORT")
+    import socket
+
+    try:
+        with socket.create_connection((host.strip("[]"), int(port_text)), timeout=timeout):
+            pass
+    except OSError as e:
+        why = "no answer" if isinstance(e, TimeoutError) else (e.strerror or type(e).__name__)
+        raise UsageError(
+            f"--address {address}: cannot reach a Ray cluster there within {timeout:g} s ({why}); "
+            "start one with 'ray start --head' or check the address"
+        ) from None

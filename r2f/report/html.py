@@ -433,8 +433,10 @@ def _figures(runs: Sequence[RunData], config: ReportConfig) -> list[tuple[str, s
 
 
 def _script_json(data: Any) -> str:
-    """JSON safe inside a <script> element."""
-    return json.dumps(data, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
+    """JSON safe inside a <script> element: no ``<``, ``>`` or ``&`` at all (escaped as
+    ``\\u003c`` ...), so neither ``</script>`` nor ``<!--`` can end or hide the element."""
+    text = json.dumps(data, separators=(",", ":"), allow_nan=False)
+    return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
 
 
 _CSS = """

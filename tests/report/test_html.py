@@ -72,3 +72,18 @@ def test_report_cli_and_errors(tmp_path: Path) -> None:
     assert res.exit_code == 2 and "has no episodes.jsonl" in res.output
     with pytest.raises(ValueError, match="at least one"):
         build_report([], tmp_path / "x.html")
+
+
+def test_hostile_ids_cannot_end_or_hide_the_embedded_data(tmp_path: Path) -> None:
+    records = synthetic_records(6, 0.5, seed=2)
+    hostile = ["<!--", "</script><script>alert(1)</script>", "a&b>c", "<!-- x -->"]
+    for r, eid in zip(records, hostile, strict=False):
+        r["episode_id"] = eid
+    run = write_run(tmp_path / "run", records)
+    config = ReportConfig(bootstrap=BootstrapConfig(n_resamples=20))
+    page = write_report([run], tmp_path / "report.html", config).read_text()
+    for script in re.findall(r'<script type="application/json" id="[a-z-]+">(.*?)</script>', page, re.S):
+        assert "<" not in script and ">" not in script and "&" not in script
+    table = _episode_table(page)
+    ids = {row[table["columns"].index("episode")] for row in table["rows"]}
+    assert set(hostile) <= ids  # the data decodes to the ids as they are
