@@ -175,14 +175,19 @@ def load_open_clip(config: NAClipConfig) -> tuple[nn.Module, Callable[[list[str]
     check_open_clip_weights(config)
     open_clip = _import_open_clip()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")  # read the cache checked above, never the hub
-    pretrained = config.checkpoint_path or config.pretrained
+    # The cached file itself, so that open_clip never asks the hub for it.
+    weights = open_clip_weight_files(config)[0].locate()
     model, _, _ = open_clip.create_model_and_transforms(
         config.model_name,
-        pretrained=pretrained,
-        cache_dir=config.hf_cache_dir,
+        pretrained=str(weights),
         force_quick_gelu=_quick_gelu(open_clip, config),
     )
-    return model, open_clip.get_tokenizer(config.model_name)
+    text_cfg = (open_clip.get_model_config(config.model_name) or {}).get("text_cfg", {})
+    # A Hugging Face tokenizer is read from the cache only (CLIP's own BPE ships with open_clip).
+    hf_only = {"cache_dir": config.hf_cache_dir, "local_files_only": True}
+    return model, open_clip.get_tokenizer(
+        config.model_name, **(hf_only if text_cfg.get("hf_tokenizer_name") else {})
+    )
 
 
 def _quick_gelu(open_clip: Any, config: NAClipConfig) -> bool:

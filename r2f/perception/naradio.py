@@ -284,7 +284,9 @@ def load_naradio(config: NARadioConfig) -> NARadioModel:
         backbone=build_backbone(ckpt, release),
         head=head,
         text=load_text_tower(model_name, text_file),
-        tokenizer=open_clip.get_tokenizer(model_name, cache_dir=config.hf_cache_dir),
+        # local_files_only: transformers never asks the hub (HF_HUB_OFFLINE is read only once,
+        # when huggingface_hub is first imported, so setting it here may come too late).
+        tokenizer=open_clip.get_tokenizer(model_name, cache_dir=config.hf_cache_dir, local_files_only=True),
     )
 
 
