@@ -225,7 +225,8 @@ def evaluate(
     retry_errors: Annotated[bool, typer.Option(help="Rerun the episodes recorded with an error.")] = False,
     backend: Annotated[str, typer.Option(help="local (process pool) or ray.")] = "local",
     address: Annotated[
-        str | None, typer.Option(help="Ray cluster address (auto or HOST:6379; ray://HOST:10001 needs ray[client]).")
+        str | None,
+        typer.Option(help="Ray cluster address (auto or HOST:6379; ray://HOST:10001 needs ray[client])."),
     ] = None,
     preset: PresetOption = None,
     config: ConfigOption = None,
