@@ -307,6 +307,47 @@ def _worker_run(episode: Episode) -> EpisodeRecord:
 # --------------------------------------------------------------------------- jsonl
 
 
+_NUMBER = (int, float)
+_JSON_NAMES = {str: "string", bool: "true or false", int: "integer", dict: "object"}
+RECORD_TYPES: dict[str, tuple[type, ...]] = {
+    "episode_id": (str,),
+    "scene_id": (str,),
+    "object_category": (str,),
+    "success": (bool,),
+    "stopped": (bool,),
+    "steps": (int,),
+    "spl": _NUMBER,
+    "path_length": _NUMBER,
+    "optimal_path_length": _NUMBER,
+    "distance_to_goal": _NUMBER,
+    "episode_s": _NUMBER,
+    "stop_reason": (str,),
+    "outcome": (str,),
+    "error": (str,),
+    "step_ms": (dict,),
+}
+"""The JSON types of the record fields that summaries and reports compute with (``None`` is
+allowed for every one: a field without a value)."""
+
+
+def record_type_problem(rec: EpisodeRecord) -> str | None:
+    """What is wrong with the types of ``rec``'s fields (:data:`RECORD_TYPES`), or None."""
+    for key, types in RECORD_TYPES.items():
+        v = rec.get(key)
+        if v is None:
+            continue
+        wrong = not isinstance(v, types) or (isinstance(v, bool) and bool not in types)
+        if wrong:
+            want = "a number" if types == _NUMBER else f"a JSON {_JSON_NAMES[types[0]]}"
+            got = json.dumps(v)[:40]
+            return f"field {key!r} of episode {rec.get('episode_id')!r} is {got}, expected {want}"
+        if isinstance(v, float) and not math.isfinite(v):
+            return f"field {key!r} of episode {rec.get('episode_id')!r} is {v}, expected a finite number"
+        if key == "steps" and v < 0:
+            return f"field 'steps' of episode {rec.get('episode_id')!r} is {v}, expected >= 0"
+    return None
+
+
 def read_records(path: str | os.PathLike[str], repair: bool = True) -> list[EpisodeRecord]:
     """Records of an ``episodes.jsonl``; a truncated last line is dropped.
 
@@ -343,6 +384,12 @@ def read_records(path: str | os.PathLike[str], repair: bool = True) -> list[Epis
                 log.warning("%s:%d: dropping truncated last line (%s)", p, lineno, e)
                 break
             raise ValueError(f"{p}:{lineno}: corrupt record: {e}") from e
+        problem = record_type_problem(rec)
+        if problem is not None:
+            raise ValueError(
+                f"{p}:{lineno}: {problem}; the file was edited or damaged: restore it, or start a "
+                "fresh --out folder"
+            )
         key = record_key(rec["scene_id"], rec["episode_id"])
         if key in seen:
             log.warning("%s:%d: duplicate record for episode %s, keeping the first", p, lineno, key)
