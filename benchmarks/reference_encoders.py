@@ -42,7 +42,8 @@ Which reference each preset follows, and why the others differ:
 
 It also checks the failure paths (a truncated checkpoint, one of another
 version, one without the SigLIP adaptor): each must stop the run before any
-episode with one error naming the file and the fix.
+episode with one error naming the file and the fix; and that r2f's download
+URLs and repositories are those of RADIO's ``radio/common.py`` and open_clip.
 """
 
 from __future__ import annotations
@@ -336,6 +337,50 @@ def resample(maps: np.ndarray, height: int, width: int) -> np.ndarray:
     )
 
 
+def download_names(radio_repo: Path) -> list[dict[str, Any]]:
+    """r2f's download URLs and file names against those in RADIO's ``radio/common.py`` and
+    open_clip's pretrained configs (what ``r2f weights fetch`` and ``list`` use)."""
+    import importlib
+
+    import open_clip
+
+    from r2f.perception.naradio import SIGLIP_HF_REPO, SIGLIP_OPEN_CLIP_MODEL, SIGLIP_TOKENIZER_HF_REPO
+    from r2f.perception.radio_model import RADIO_RELEASES
+
+    sys.path.insert(0, str(radio_repo))
+    try:
+        common = importlib.import_module("radio.common")
+    finally:
+        sys.path.remove(str(radio_repo))
+    out = [
+        {"what": f"{v} url", "ours": r.url, "reference": common.RESOURCE_MAP[v].url}
+        for v, r in RADIO_RELEASES.items()
+    ]
+    out += [
+        {"what": f"{v} patch size", "ours": r.patch_size, "reference": common.RESOURCE_MAP[v].patch_size}
+        for v, r in RADIO_RELEASES.items()
+    ]
+    siglip = open_clip.get_pretrained_cfg(*SIGLIP_OPEN_CLIP_MODEL) or {}
+    text_cfg = (open_clip.get_model_config(SIGLIP_OPEN_CLIP_MODEL[0]) or {}).get("text_cfg", {})
+    out.append(
+        {
+            "what": "SigLIP weights repo",
+            "ours": SIGLIP_HF_REPO,
+            "reference": siglip.get("hf_hub", "").rstrip("/"),
+        }
+    )
+    out.append(
+        {
+            "what": "SigLIP tokenizer repo",
+            "ours": SIGLIP_TOKENIZER_HF_REPO,
+            "reference": text_cfg.get("hf_tokenizer_name"),
+        }
+    )
+    for row in out:
+        row["ok"] = row["ours"] == row["reference"]
+    return out
+
+
 def failure_paths(root: Path, hub: Path, hf: Path) -> list[dict[str, Any]]:
     """Each damaged checkpoint must fail the readiness check with one error naming the file and the fix."""
     from r2f.perception.base import WeightsUnavailableError
@@ -457,6 +502,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "texts": TEXTS,
         "comparisons": cmp,
         "failure_paths": failure_paths(root, hub, hf),
+        "download_names": download_names(Path(args.radio_repo)),
         "seconds": round(time.perf_counter() - t0, 1),
     }
     if args.write_fixtures:
@@ -571,6 +617,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{c['name']:45s} {c['preset']:13s} {c['max_abs_diff']:.3g}{verdict}")
         for f in result["failure_paths"]:
             print(f"failure path {f['case']:16s} {'ok' if f['ok'] else 'NOT OK'}: {f['message']}")
+        for d in result["download_names"]:
+            print(f"download name {d['what']:24s} {'ok' if d['ok'] else 'DIFFERS'}: {d['ours']}")
     met = all(c["met"] is not False for c in result["comparisons"]) and all(
         f["ok"] for f in result["failure_paths"]
     )
