@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from r2f.checks import Checked, ranged
 from r2f.language.query import QueryConfig, TargetQuery, understand_query
 from r2f.perception.base import DenseEncoder
+from r2f.perception.label_noise import LabelNoiseConfig
 from r2f.perception.registry import canonical_name
 from r2f.planning.backends import OccupancyGridPlanner, PlannerBackend, SimulatorPlanner
 from r2f.planning.config import ControllerConfig, PlannerConfig
@@ -44,6 +45,10 @@ class EncoderConfig:
     Off (the default) = each id embeds its category name alone: room words did not help with
     MiniLM (benchmarks/RESULTS.md, "Tried and not adopted");
     :attr:`r2f.perception.label.LabelEncoderConfig.room_context`."""
+    noise: LabelNoiseConfig = field(default_factory=LabelNoiseConfig)
+    """``label`` only: the error model over the ground-truth labels (look-alike confusion, misses,
+    hallucinations, edge errors, score spread; :mod:`r2f.perception.label_noise`), e.g.
+    ``agent.encoder.noise.level=realistic``. ``clean`` (the default) = none."""
 
 
 @dataclass
@@ -91,6 +96,10 @@ class AgentConfig(Checked):
             raise ValueError(
                 f"agent.encoder.room_context applies to the 'label' encoder only, not {self.encoder.name!r}"
             )
+        if not self.encoder.noise.params().is_identity and canonical_name(self.encoder.name) != "label":
+            raise ValueError(
+                f"agent.encoder.noise applies to the 'label' encoder only, not {self.encoder.name!r}"
+            )
 
 
 class Agent:
@@ -137,9 +146,10 @@ class Agent:
             text, instruction=instruction and self.spec.reads_instructions, config=self.config.query
         )
 
-    def reset(self, query: TargetQuery, obs: Observation) -> None:
-        """Start an episode (after the simulator's reset) searching for ``query``."""
-        self.encoder.reset()
+    def reset(self, query: TargetQuery, obs: Observation, episode_key: int = 0) -> None:
+        """Start an episode (after the simulator's reset) searching for ``query``; ``episode_key``
+        seeds the label encoder's error model (:func:`r2f.perception.label_noise.episode_noise_key`)."""
+        self.encoder.reset(episode_key=episode_key)
         self.policy.reset(query)
         self.world.reset(list(query.forms), obs)
 

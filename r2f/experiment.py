@@ -31,6 +31,7 @@ from r2f.eval.outcomes import (
 from r2f.eval.report import STEP_PHASES, STEP_TOTALS
 from r2f.eval.validation import PlausibilityConfig, check_episode_geodesic, load_plausible_scene
 from r2f.perception.base import DenseEncoder
+from r2f.perception.label_noise import episode_noise_key
 from r2f.perception.registry import ENCODER_NAMES, canonical_name, check_encoder_ready, make_encoder
 from r2f.policy.registry import policy_spec
 from r2f.scene.model import Scene
@@ -47,8 +48,8 @@ def build_encoder(config: ExperimentConfig, sim: BuiltinSimulator) -> DenseEncod
     """The agent's dense encoder. The ``label`` perception mode reads the simulator's ground-truth
     category of each semantic id (``sim.category_of``) and, with ``agent.encoder.room_context`` or
     R2F's room prior (``agent.state_machine.room_prior``, which reads the encoder's room-type
-    channel), the room type of each structure id (``sim.room_type_of``), wired here and nowhere
-    else."""
+    channel), the room type of each structure id (``sim.room_type_of``), and for its error model
+    (``agent.encoder.noise``) each object's centre, wired here and nowhere else."""
     enc = config.agent.encoder
     name = enc.name
     kwargs: dict[str, Any] = {}
@@ -59,9 +60,11 @@ def build_encoder(config: ExperimentConfig, sim: BuiltinSimulator) -> DenseEncod
         kwargs = {
             "category_of": sim.category_of,
             "room_of": sim.room_type_of,
+            "centre_of": lambda inst: _object_centre(sim, inst),
             "config": LabelEncoderConfig(
                 room_context=enc.room_context,
                 room_channel=config.agent.room_prior_in_use,
+                noise=enc.noise,
             ),
         }
     elif enc.room_context:
@@ -72,6 +75,13 @@ def build_encoder(config: ExperimentConfig, sim: BuiltinSimulator) -> DenseEncod
         # The experiment preset picks the input handling (authors_code: the authors' 336x336 squash).
         kwargs = {"config": NARadioConfig.preset(config.preset)}
     return make_encoder(name, **kwargs)
+
+
+def _object_centre(sim: BuiltinSimulator, inst: int) -> np.ndarray | None:
+    """World centre of scene object ``inst`` (None: structure or unknown): the error model's
+    distances."""
+    obj = sim.scene.object_by_semantic_id(inst)
+    return None if obj is None else obj.center
 
 
 @dataclass
@@ -174,7 +184,8 @@ def run_episode(
     metrics.on_reset(obs.agent_position)  # L* through the simulator, with the metric's own definition
     if check_start is not None:
         check_start(episode, metrics.optimal_path_length)  # raises before the agent moves
-    agent.reset(agent.understand(episode.query, instruction=episode.instruction_text is not None), obs)
+    query = agent.understand(episode.query, instruction=episode.instruction_text is not None)
+    agent.reset(query, obs, episode_key=episode_noise_key(episode.scene_id, episode.episode_id))
     phases: dict[str, list[float]] = {k: [] for k in (*STEP_PHASES, *STEP_TOTALS)}
     stopped = False
     for step in range(metrics_config.max_steps):

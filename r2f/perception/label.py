@@ -19,6 +19,11 @@ Per frame:
    boundary blend their categories, like a ViT's) and renormalised;
 4. optional seeded Gaussian noise is added per patch, then renormalised.
 
+With an error model (``LabelEncoderConfig.noise`` other than ``clean``,
+:mod:`r2f.perception.label_noise`), step 1's per-pixel categories are corrupted first
+(look-alike confusion, misses, hallucinations, edge errors, score spread) and the patch
+features get its feature noise; ``clean`` takes the path above unchanged.
+
 Room context (``LabelEncoderConfig.room_context``, off by default): structure
 ids (a room's floor, ceiling, wall copies) are embedded with their room's type
 before the structure word, ``"bathroom floor"``, ``"kitchen wall"``, the room
@@ -48,6 +53,7 @@ from numpy.typing import NDArray
 
 from r2f.checks import Checked, ranged
 from r2f.perception.base import DenseEncoder, EncoderThresholds, l2_normalize
+from r2f.perception.label_noise import LabelNoise, LabelNoiseConfig, make_label_noise
 from r2f.perception.presets import LABEL_MINILM_THRESHOLDS
 from r2f.perception.text import MiniLMTextModel, TextModelConfig
 from r2f.types import FeatureMap, Observation
@@ -59,6 +65,10 @@ CategoryLookup = Callable[[int], str | None] | Mapping[int, str]
 
 RoomLookup = Callable[[int], str | None] | Mapping[int, str]
 """Structure id -> room type (``None`` or missing = no room: objects, unknown ids)."""
+
+CentreLookup = Callable[[int], NDArray[np.float64] | None]
+"""Instance id -> (3,) world centre of the object (``None`` = structure or unknown); read by the
+error model only (misses by distance)."""
 
 PROCTHOR_ROOM_TYPES = ("Bathroom", "Bedroom", "Kitchen", "LivingRoom")
 """ProcTHOR's ``roomType`` names (the generator writes the same four): the room-type vocabulary of
@@ -103,6 +113,8 @@ class LabelEncoderConfig(Checked):
     at 8): a patch's room is a majority vote, and the full image would cost ~1 ms per frame."""
     text: TextModelConfig = field(default_factory=TextModelConfig)
     """Text model settings."""
+    noise: LabelNoiseConfig = field(default_factory=LabelNoiseConfig)
+    """The error model (:mod:`r2f.perception.label_noise`); ``clean`` = none."""
 
     def check(self) -> None:
         if self.room_channel and len(set(self.room_types)) != len(self.room_types):
@@ -196,6 +208,8 @@ class LabelEncoder(DenseEncoder):
             ``Scene.category_of`` or a mapping); can be (re)set with :meth:`reset`.
         room_of: structure id -> room type (``Scene.room_type_of`` or a mapping), read only
             with ``config.room_context``; can be (re)set with :meth:`reset`.
+        centre_of: instance id -> world centre of the object, read only by the error model
+            (``config.noise``); can be (re)set with :meth:`reset`.
         config: encoder settings.
         text_model: a text model (the process-wide shared one by default; it loads its
             weights only for texts missing from the on-disk embedding cache).
@@ -209,6 +223,7 @@ class LabelEncoder(DenseEncoder):
         text_model: MiniLMTextModel | None = None,
         thresholds: EncoderThresholds | None = None,
         room_of: RoomLookup | None = None,
+        centre_of: CentreLookup | None = None,
     ) -> None:
         super().__init__()
         self.config = config or LabelEncoderConfig()
@@ -225,6 +240,14 @@ class LabelEncoder(DenseEncoder):
         self._background_row = self._row_for_text(self.config.background_text)
         self._room_index_of: dict[int, int] = {}  # instance id -> index into room_types, -1 none
         self._unknown_room_types: set[str] = set()
+        self._centre_of = centre_of
+        split = self.config.split_camel_case
+        self._noise: LabelNoise | None = make_label_noise(
+            self.config.noise,
+            self._name_of,
+            lambda inst: None if self._centre_of is None else self._centre_of(inst),
+            lambda name: self._row_for_text(category_text(name, split)),
+        )
 
     image_features_are_text = True  # patch features are means of category-text embeddings
 
@@ -245,15 +268,22 @@ class LabelEncoder(DenseEncoder):
         category_of: CategoryLookup | None = None,
         seed: int | None = None,
         room_of: RoomLookup | None = None,
+        centre_of: CentreLookup | None = None,
+        episode_key: int = 0,
         **kwargs: object,
     ) -> None:
-        """Start a new scene/episode: set ``category_of`` and ``room_of`` (ids are per scene) and
-        re-seed the noise."""
+        """Start a new scene/episode: set ``category_of``, ``room_of`` and ``centre_of`` (ids are
+        per scene) and re-seed the noise; ``episode_key`` seeds the error model's draws
+        (:func:`r2f.perception.label_noise.episode_noise_key`)."""
         super().reset(**kwargs)
         if category_of is not None:
             self._category_of = category_of
         if room_of is not None:
             self._room_of = room_of
+        if centre_of is not None:
+            self._centre_of = centre_of
+        if self._noise is not None:
+            self._noise.reset(episode_key)
         self._id_rows.clear()
         self._room_index_of.clear()
         self._lut = np.full(1, -1, dtype=np.int64)
@@ -366,12 +396,7 @@ class LabelEncoder(DenseEncoder):
         if not ok and self._resolve_new_ids(sem):
             ok, weights, used = _patch_row_weights(sem, self._lut, *index, len(self._table))
         if not ok:
-            rows = self._pixel_rows(semantic)
-            n_rows = len(self._table)
-            cells = (cell_rows[:, None] * gw + cell_cols[None, :]).reshape(-1)
-            counts = np.bincount(cells * n_rows + rows, minlength=gh * gw * n_rows).reshape(gh * gw, n_rows)
-            used = np.flatnonzero(counts.any(axis=0))
-            weights = counts[:, used].astype(np.float32)
+            weights, used = self._row_counts(self._pixel_rows(semantic), gh, gw, cell_rows, cell_cols)
         # The product is small (cells x used rows x 384): BLAS threads only add hand-off and
         # spinning (measured 10x the single-thread CPU time), and give the same result.
         with _one_blas_thread():
@@ -381,6 +406,34 @@ class LabelEncoder(DenseEncoder):
             sd = self.config.noise_std / np.sqrt(self.dim)
             feats += self._rng.normal(0.0, sd, size=feats.shape).astype(np.float32)
         return l2_normalize(feats).reshape(gh, gw, self.dim)
+
+    def _row_counts(
+        self,
+        rows: NDArray[np.int64],
+        gh: int,
+        gw: int,
+        cell_rows: NDArray[np.int64],
+        cell_cols: NDArray[np.int64],
+    ) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
+        """(pixel counts (cells, len(used)) float32, used table rows) of per-pixel rows (H*W,)."""
+        n_rows = len(self._table)
+        cells = (cell_rows[:, None] * gw + cell_cols[None, :]).reshape(-1)
+        counts = np.bincount(cells * n_rows + rows, minlength=gh * gw * n_rows).reshape(gh * gw, n_rows)
+        used = np.flatnonzero(counts.any(axis=0))
+        return counts[:, used].astype(np.float32), used
+
+    def encode_noisy(self, obs: Observation) -> NDArray[np.float32]:
+        """Patch features (h, w, 384) float32, unit norm, of ``obs.semantic`` through the error model."""
+        assert self._noise is not None and obs.semantic is not None
+        sem = np.ascontiguousarray(obs.semantic, dtype=np.int64)
+        hi, wi = sem.shape
+        gh, gw, cell_rows, cell_cols = self._cell_index(hi, wi)
+        rows = self._lut[sem + 1] if self._resolve_new_ids(sem) else self._pixel_rows(sem).reshape(hi, wi)
+        rows = self._noise.corrupt(sem, rows, obs, self._background_row)
+        weights, used = self._row_counts(rows.reshape(-1), gh, gw, cell_rows, cell_cols)
+        with _one_blas_thread():
+            feats = l2_normalize(weights @ self._table[used])
+        return l2_normalize(self._noise.perturb(feats, int(obs.step))).reshape(gh, gw, self.dim)
 
     def _encode_image(self, obs: Observation) -> FeatureMap:
         if obs.semantic is None:
@@ -393,7 +446,7 @@ class LabelEncoder(DenseEncoder):
                 "LabelEncoder: room_context or room_channel is on but there is no room_of lookup: "
                 "pass it at construction or to reset()"
             )
-        feats = self.encode_semantic(obs.semantic)
+        feats = self.encode_semantic(obs.semantic) if self._noise is None else self.encode_noisy(obs)
         hi, wi = int(obs.semantic.shape[0]), int(obs.semantic.shape[1])
         if not cfg.room_channel:
             return FeatureMap(feats, hi, wi)
