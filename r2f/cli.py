@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import math
 import os
 import sys
 import time
@@ -766,6 +767,50 @@ def bag_run(
         f"regions={len(result.summary['frontier_regions'])} detections={len(result.summary['detections'])} "
         f"goal={None if goal is None else goal['source']} wrote {out / 'bag_run.json'}"
     )
+
+
+@bench_app.command("perception")
+def bench_perception(
+    episodes: Annotated[Path, typer.Option(help="Episode file whose paths the frames are taken along.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Last line is one JSON object.")] = False,
+    limit: Annotated[int | None, typer.Option(help="First N episodes only.")] = None,
+    spacing: Annotated[float, typer.Option(help="Metres between frame positions along a path.")] = 0.5,
+    views: Annotated[int, typer.Option(help="Headings per position (along the path, then around).")] = 3,
+    preset: PresetOption = None,
+    config: ConfigOption = None,
+    set_: SetOption = None,
+) -> None:
+    """The encoder's error statistics along the episodes' shortest paths: IoU per target category
+    and mIoU, the goal detector's precision and recall at tau_g, instance recall by distance,
+    false-positive blobs per 100 frames, the look-alike share of false-positive pixels
+    (e.g. --set agent.encoder.noise.level=realistic)."""
+    _check(
+        lambda: check_input_file(episodes, "--episodes", (".json.gz", ".json")),
+        lambda: check_count(limit, "--limit", 1),
+        lambda: check_count(views, "--views", 1),
+    )
+    if not (math.isfinite(spacing) and spacing > 0):
+        _fail(f"--spacing must be a positive number of metres, got {spacing}")
+    cfg = _config(preset, config, set_, episodes=episodes)
+    chosen = _load_episodes(episodes)[:limit]
+    if not chosen:
+        _fail(f"{episodes} holds no episodes")
+    from benchmarks.output import write_result
+    from benchmarks.perception import run_perception_benchmark
+
+    _runner_factory(cfg)  # a missing encoder or bad name fails here, before any frame
+    result = run_perception_benchmark(cfg, chosen, spacing=spacing, views=views)
+    if as_json:
+        write_result(result, as_json=True)
+        return
+    flat = {k: v for k, v in result.items() if k not in ("per_category", "params")}
+    write_result(flat, as_json=False)
+    for name, row in result["per_category"].items():
+        typer.echo(f"  {name:<10} " + "  ".join(f"{k} {_fmt(v)}" for k, v in row.items()))
+
+
+def _fmt(v: Any) -> str:
+    return "-" if v is None else f"{v:.3f}" if isinstance(v, float) else str(v)
 
 
 @bench_app.command("startup")
