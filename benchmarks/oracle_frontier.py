@@ -32,9 +32,11 @@ from r2f.eval.episodes import load_episodes
 from r2f.eval.metrics import success_points
 from r2f.eval.runner import PerProcess, run_evaluation
 from r2f.experiment import EpisodeRunner, EpisodeRunnerFactory
-from r2f.policy.base import Candidate, ExplorationGoal, FrontierNavigationPolicy
-from r2f.policy.r2f_policy import nearest_goal
+from r2f.language.query import TargetQuery
+from r2f.policy.goals import GoalStrategy, nearest_goal
 from r2f.policy.registry import POLICIES, PolicyParts, PolicySpec, register
+from r2f.policy.state_machine import FrontierNavigationPolicy
+from r2f.policy.types import Candidate, ExplorationGoal
 from r2f.sim.navigation import NavGrid
 from r2f.types import Episode, Observation
 from r2f.world import WorldModel
@@ -48,16 +50,16 @@ GroundTruth = Callable[[], tuple[NavGrid, NDArray[np.float64]]]
 success points (M, 3)."""
 
 
-class OracleFrontierPolicy(FrontierNavigationPolicy):
+class OracleGoal(GoalStrategy):
     """The candidate of least path length + true distance onward to the goal (ground truth)."""
 
-    name = POLICY_NAME
-    ground_truth: GroundTruth | None = None
-    """Set by :class:`OracleEpisodeRunner` before each episode."""
-
-    def reset(self, query: Any = None) -> None:
-        super().reset(query)
+    def __init__(self) -> None:
+        self.ground_truth: GroundTruth | None = None
+        """Set by :class:`OracleEpisodeRunner` before each episode."""
         self._onward: tuple[NavGrid, NDArray[np.float64]] | None = None
+
+    def reset(self, query: TargetQuery | None) -> None:
+        self._onward = None
 
     def _onward_field(self) -> tuple[NavGrid, NDArray[np.float64]]:
         """The grid and (nz, nx) grid distance from every cell to the nearest success point."""
@@ -70,7 +72,7 @@ class OracleFrontierPolicy(FrontierNavigationPolicy):
             self._onward = (nav, nav.grid_distance_field_to(points))
         return self._onward
 
-    def choose_goal(
+    def choose(
         self, obs: Observation, world: WorldModel, candidates: list[Candidate]
     ) -> ExplorationGoal | None:
         if not candidates:
@@ -86,7 +88,9 @@ class OracleFrontierPolicy(FrontierNavigationPolicy):
 
 
 def _build(parts: PolicyParts) -> FrontierNavigationPolicy:
-    return OracleFrontierPolicy(parts.planner, parts.state_machine, parts.controller)
+    return FrontierNavigationPolicy(
+        parts.planner, OracleGoal(), parts.state_machine, parts.controller, name=POLICY_NAME
+    )
 
 
 if POLICY_NAME not in POLICIES:  # imported again in every spawn worker
@@ -107,9 +111,9 @@ class OracleEpisodeRunner:
             nav = sim.navgrid  # the episode's scene is loaded by now
             return nav, success_points(nav, centres, metrics.success_radius, metrics.success_point_spacing)
 
-        policy = self.runner.agent.policy
-        assert isinstance(policy, OracleFrontierPolicy)
-        policy.ground_truth = truth
+        goals = self.runner.agent.policy.goals
+        assert isinstance(goals, OracleGoal)
+        goals.ground_truth = truth
         return self.runner(episode)
 
 

@@ -108,3 +108,39 @@ def test_the_import_scan_sees_lazy_imports() -> None:
     """The scan behind the rule above reads imports inside functions (the r2f.testing fixtures
     themselves import run-time modules lazily)."""
     assert "r2f.perception.naradio" in _imports()["r2f.testing.radio"]
+
+
+POLICY_PARTS = (
+    "r2f.policy.types",
+    "r2f.policy.goals",
+    "r2f.policy.candidates",
+    "r2f.policy.explore",
+    "r2f.policy.approach",
+    "r2f.policy.final_leg",
+    "r2f.policy.recovery",
+    "r2f.policy.target_check",
+    "r2f.policy.state_machine",
+)
+"""The state machine and its mode handlers: composed by the policies, knowing none of them."""
+
+
+def test_policy_parts_know_no_policy_and_no_caller() -> None:
+    """The state machine and its handlers import neither a goal strategy or check of a particular
+    policy (R2F, the baselines, R2F-VLN, the registry) nor the layers that run policies (agent,
+    experiment, evaluation, CLI); the machine itself is the only module importing the handlers."""
+    imports = _imports()
+    assert all(m in imports for m in POLICY_PARTS)  # every part was read
+    policies = {
+        "r2f.policy.r2f_policy",
+        "r2f.policy.baselines",
+        "r2f.policy.landmark_check",
+        "r2f.policy.registry",
+    }
+    callers = ("r2f.agent", "r2f.experiment", "r2f.cli", "r2f.eval", "r2f.demo", "r2f.viz")
+    offenders = {
+        m: sorted(d for d in imports[m] if d in policies or d.startswith(callers)) for m in POLICY_PARTS
+    }
+    assert not {m: d for m, d in offenders.items() if d}
+    handlers = {"r2f.policy.explore", "r2f.policy.approach", "r2f.policy.recovery", "r2f.policy.candidates"}
+    users = {m for m, deps in _imports().items() if deps & handlers and m.startswith("r2f.")}
+    assert users == {"r2f.policy.state_machine"}, users

@@ -657,7 +657,7 @@ PHASE_OF_MODE: Mapping[str, str] = {
     "approach": "steps_approaching",
     "verify": "steps_verifying",
 }
-"""Policy mode (:class:`r2f.policy.base.Mode` value) -> the record field its steps count in."""
+"""Policy mode (:class:`r2f.policy.types.Mode` value) -> the record field its steps count in."""
 
 
 def phase_steps(modes: Sequence[str]) -> dict[str, int]:

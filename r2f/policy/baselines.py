@@ -1,6 +1,7 @@
-"""Baselines with R2F's perception, detector and controller; only goal selection differs.
+"""Baselines with R2F's perception, detector and state machine; only goal selection differs.
 
-* ``nearest-frontier``: Yamauchi's geometric exploration, the closest frontier by path length.
+* ``nearest-frontier``: Yamauchi's geometric exploration, the closest frontier by path length
+  (:class:`r2f.policy.goals.NearestGoal`).
 * ``value-map``: VLFM-style; the image-level query similarity is painted over the field of
   view into a 2D value map (confidence weighted) and the frontier of highest value wins.
 * ``random``: a uniformly random reachable frontier (seeded).
@@ -12,30 +13,18 @@ import numpy as np
 
 from r2f.planning.backends import PlannerBackend
 from r2f.planning.config import ControllerConfig
-from r2f.policy.base import Candidate, ExplorationGoal, FrontierNavigationPolicy
 from r2f.policy.config import PolicyConfig
-from r2f.policy.r2f_policy import nearest_goal
+from r2f.policy.goals import GoalStrategy, NearestGoal, nearest_goal
+from r2f.policy.state_machine import FrontierNavigationPolicy
+from r2f.policy.types import Candidate, ExplorationGoal
 from r2f.types import Observation
 from r2f.world import WorldModel
 
 
-class NearestFrontierPolicy(FrontierNavigationPolicy):
-    """Closest reachable frontier first (geometric only)."""
+class ValueMapGoal(GoalStrategy):
+    """The frontier with the highest value in a VLFM-style 2D value map."""
 
-    name = "nearest-frontier"
-
-    def choose_goal(
-        self, obs: Observation, world: WorldModel, candidates: list[Candidate]
-    ) -> ExplorationGoal | None:
-        return nearest_goal(candidates)
-
-
-class ValueMapPolicy(FrontierNavigationPolicy):
-    """Frontier with the highest value in a VLFM-style 2D value map."""
-
-    name = "value-map"
-
-    def choose_goal(
+    def choose(
         self, obs: Observation, world: WorldModel, candidates: list[Candidate]
     ) -> ExplorationGoal | None:
         if not candidates:
@@ -51,25 +40,46 @@ class ValueMapPolicy(FrontierNavigationPolicy):
         return ExplorationGoal(c.target, c.region_id, c.centroid, score=float(values[i]), reason="value")
 
 
-class RandomFrontierPolicy(FrontierNavigationPolicy):
-    """A uniformly random reachable frontier."""
+class RandomGoal(GoalStrategy):
+    """A uniformly random reachable frontier; the generator runs on across episodes."""
 
-    name = "random"
-
-    def __init__(
-        self,
-        planner: PlannerBackend,
-        config: PolicyConfig | None = None,
-        controller_config: ControllerConfig | None = None,
-        seed: int = 0,
-    ) -> None:
+    def __init__(self, seed: int = 0) -> None:
         self.rng = np.random.default_rng(seed)
-        super().__init__(planner, config, controller_config)
 
-    def choose_goal(
+    def choose(
         self, obs: Observation, world: WorldModel, candidates: list[Candidate]
     ) -> ExplorationGoal | None:
         if not candidates:
             return None
         c = candidates[int(self.rng.integers(len(candidates)))]
         return ExplorationGoal(c.target, c.region_id, c.centroid, reason="random")
+
+
+def nearest_frontier_policy(
+    planner: PlannerBackend,
+    config: PolicyConfig | None = None,
+    controller_config: ControllerConfig | None = None,
+) -> FrontierNavigationPolicy:
+    """The state machine with :class:`NearestGoal`."""
+    return FrontierNavigationPolicy(
+        planner, NearestGoal(), config, controller_config, name="nearest-frontier"
+    )
+
+
+def value_map_policy(
+    planner: PlannerBackend,
+    config: PolicyConfig | None = None,
+    controller_config: ControllerConfig | None = None,
+) -> FrontierNavigationPolicy:
+    """The state machine with :class:`ValueMapGoal` (the world model must keep a value map)."""
+    return FrontierNavigationPolicy(planner, ValueMapGoal(), config, controller_config, name="value-map")
+
+
+def random_policy(
+    planner: PlannerBackend,
+    config: PolicyConfig | None = None,
+    controller_config: ControllerConfig | None = None,
+    seed: int = 0,
+) -> FrontierNavigationPolicy:
+    """The state machine with :class:`RandomGoal`."""
+    return FrontierNavigationPolicy(planner, RandomGoal(seed), config, controller_config, name="random")

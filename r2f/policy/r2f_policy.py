@@ -1,13 +1,15 @@
 """The R2F policy: Semantic Ray Frontiers as explicit navigation goals (paper, Sec. III-E).
 
-Goal selection ranks frontier regions by S_m = max_b f_mb . t_q and drives to
-the best one that has semantic evidence; without evidence anywhere it falls
-back to the nearest frontier (Yamauchi); with no frontier left it terminates.
-Beyond the paper, an optional middle tier (``PolicyConfig.room_prior``) takes
-the nearest frontier that looks into a room where the target usually is.
+Goal selection (:class:`SemanticTiers`) ranks frontier regions by S_m = max_b f_mb . t_q and
+drives to the best one that has semantic evidence; without evidence anywhere it falls back to
+the nearest frontier (Yamauchi); with no frontier left the state machine terminates. Beyond the
+paper, an optional middle tier (``PolicyConfig.room_prior``) takes the nearest frontier that
+looks into a room where the target usually is.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -15,44 +17,37 @@ from numpy.typing import NDArray
 from r2f.language.query import TargetQuery
 from r2f.planning.backends import PlannerBackend
 from r2f.planning.config import ControllerConfig
-from r2f.policy.base import Candidate, ExplorationGoal, FrontierNavigationPolicy
 from r2f.policy.config import PolicyConfig
+from r2f.policy.goals import GoalStrategy, nearest_goal
+from r2f.policy.state_machine import FrontierNavigationPolicy
+from r2f.policy.types import Candidate, ExplorationGoal
 from r2f.types import Observation
 from r2f.world import WorldModel
 from r2f.world.room_prior import RoomPriors
 
-
-def nearest_goal(candidates: list[Candidate], reason: str = "nearest") -> ExplorationGoal | None:
-    """The candidate with the shortest path (``candidates`` are sorted nearest first)."""
-    if not candidates:
-        return None
-    c = candidates[0]
-    return ExplorationGoal(target=c.target, region_id=c.region_id, centroid=c.centroid, reason=reason)
+RegionBonus = Callable[[WorldModel, list[int]], NDArray[np.float64]]
+"""``(world, region ids (R,)) -> (R,)`` extra score added to S_m (R2F-VLN: landmark evidence)."""
 
 
-class R2FPolicy(FrontierNavigationPolicy):
-    """Highest-scoring semantic ray frontier first, nearest frontier as the fallback.
+class SemanticTiers(GoalStrategy):
+    """Highest-scoring semantic ray frontier first, then the room-prior tier, then the nearest.
 
     With ``PolicyConfig.evidence_margin`` set, a region counts as having semantic evidence
     only when its score stands that far above the median score of the current regions
     (most out-of-range rays see walls and floors, which score alike for any query).
     """
 
-    name = "r2f"
-
-    def __init__(
-        self,
-        planner: PlannerBackend,
-        config: PolicyConfig | None = None,
-        controller_config: ControllerConfig | None = None,
-    ) -> None:
-        cfg = config or PolicyConfig()
-        self.room_priors: RoomPriors | None = cfg.room_prior.load_table() if cfg.room_prior.enabled else None
+    def __init__(self, config: PolicyConfig, bonus: RegionBonus | None = None) -> None:
+        self.config = config
+        self.bonus = bonus
+        self.room_priors: RoomPriors | None = (
+            config.room_prior.load_table() if config.room_prior.enabled else None
+        )
+        self.query: TargetQuery | None = None
         self._room_probabilities: tuple[tuple[str, ...], NDArray[np.float64] | None] | None = None
-        super().__init__(planner, cfg, controller_config)
 
-    def reset(self, query: TargetQuery | None = None) -> None:
-        super().reset(query)
+    def reset(self, query: TargetQuery | None) -> None:
+        self.query = query
         self._room_probabilities = None
 
     def room_probabilities(self, room_types: tuple[str, ...]) -> NDArray[np.float64] | None:
@@ -108,11 +103,7 @@ class R2FPolicy(FrontierNavigationPolicy):
             score=float(p[k]), reason="room-prior",
         )  # fmt: skip
 
-    def region_bonus(self, world: WorldModel, region_ids: list[int]) -> np.ndarray:
-        """Extra score per region added to S_m (zero here; R2F-VLN adds landmark evidence)."""
-        return np.zeros(len(region_ids))
-
-    def choose_goal(
+    def choose(
         self, obs: Observation, world: WorldModel, candidates: list[Candidate]
     ) -> ExplorationGoal | None:
         if not candidates:
@@ -122,7 +113,8 @@ class R2FPolicy(FrontierNavigationPolicy):
         if margin is not None and len(scores) >= 2:  # a lone region is the only choice anyway
             floor = float(np.median([v[0] for v in scores.values()])) + margin
             scores = {k: v for k, v in scores.items() if v[0] >= floor}
-        bonus = self.region_bonus(world, [c.region_id for c in candidates])
+        ids = [c.region_id for c in candidates]
+        bonus = self.bonus(world, ids) if self.bonus is not None else np.zeros(len(ids))
         best: tuple[float, Candidate] | None = None
         for cand, b in zip(candidates, bonus, strict=True):
             s = scores.get(cand.region_id)
@@ -143,3 +135,13 @@ class R2FPolicy(FrontierNavigationPolicy):
             score=total,
             reason="semantic",
         )
+
+
+def r2f_policy(
+    planner: PlannerBackend,
+    config: PolicyConfig | None = None,
+    controller_config: ControllerConfig | None = None,
+) -> FrontierNavigationPolicy:
+    """The state machine with R2F's :class:`SemanticTiers`."""
+    cfg = config or PolicyConfig()
+    return FrontierNavigationPolicy(planner, SemanticTiers(cfg), cfg, controller_config, name="r2f")

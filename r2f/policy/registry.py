@@ -12,8 +12,8 @@ from dataclasses import dataclass
 from r2f.perception.base import DenseEncoder
 from r2f.planning.backends import PlannerBackend
 from r2f.planning.config import ControllerConfig
-from r2f.policy.base import FrontierNavigationPolicy
 from r2f.policy.config import PolicyConfig
+from r2f.policy.state_machine import FrontierNavigationPolicy
 from r2f.policy.vln import VLNConfig
 
 __all__ = ["POLICIES", "PolicyParts", "PolicySpec", "make_policy", "policy_names", "policy_spec", "register"]
@@ -86,33 +86,33 @@ def make_policy(name: str, parts: PolicyParts) -> FrontierNavigationPolicy:
 
 
 def _r2f(p: PolicyParts) -> FrontierNavigationPolicy:
-    from r2f.policy.r2f_policy import R2FPolicy
+    from r2f.policy.r2f_policy import r2f_policy
 
-    return R2FPolicy(p.planner, p.state_machine, p.controller)
+    return r2f_policy(p.planner, p.state_machine, p.controller)
 
 
 def _r2f_vln(p: PolicyParts) -> FrontierNavigationPolicy:
-    from r2f.policy.vln import R2FVLNPolicy
+    from r2f.policy.landmark_check import r2f_vln_policy
 
-    return R2FVLNPolicy(p.planner, p.encoder, p.state_machine, p.controller, p.vln)
+    return r2f_vln_policy(p.planner, p.encoder, p.state_machine, p.controller, p.vln)
 
 
 def _nearest(p: PolicyParts) -> FrontierNavigationPolicy:
-    from r2f.policy.baselines import NearestFrontierPolicy
+    from r2f.policy.baselines import nearest_frontier_policy
 
-    return NearestFrontierPolicy(p.planner, p.state_machine, p.controller)
+    return nearest_frontier_policy(p.planner, p.state_machine, p.controller)
 
 
 def _value_map(p: PolicyParts) -> FrontierNavigationPolicy:
-    from r2f.policy.baselines import ValueMapPolicy
+    from r2f.policy.baselines import value_map_policy
 
-    return ValueMapPolicy(p.planner, p.state_machine, p.controller)
+    return value_map_policy(p.planner, p.state_machine, p.controller)
 
 
 def _random(p: PolicyParts) -> FrontierNavigationPolicy:
-    from r2f.policy.baselines import RandomFrontierPolicy
+    from r2f.policy.baselines import random_policy
 
-    return RandomFrontierPolicy(p.planner, p.state_machine, p.controller, seed=p.seed)
+    return random_policy(p.planner, p.state_machine, p.controller, seed=p.seed)
 
 
 register(

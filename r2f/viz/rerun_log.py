@@ -40,7 +40,7 @@ from r2f.types import Action, Observation
 
 if TYPE_CHECKING:
     from r2f.agent import Agent
-    from r2f.policy.base import FrontierNavigationPolicy
+    from r2f.policy.state_machine import FrontierNavigationPolicy
     from r2f.world import WorldModel
 
 log = logging.getLogger(__name__)

@@ -37,7 +37,7 @@ DEFAULT_TABLE = "room_priors.json"
 class RoomPriorConfig(Checked):
     """R2F's room-prior tier: between a glimpse of the target and the nearest frontier.
 
-    Goal choice with the tier on (:class:`r2f.policy.r2f_policy.R2FPolicy`): a region with
+    Goal choice with the tier on (:class:`r2f.policy.r2f_policy.SemanticTiers`): a region with
     semantic evidence first (a glimpse, with the ``ours`` preset); else the nearest frontier
     region that looks into a room where the target usually is (:meth:`RoomPriors.region_prior`
     at least ``min_probability``); else the nearest frontier. Reads the feature maps' room-type

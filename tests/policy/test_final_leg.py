@@ -11,7 +11,8 @@ import pytest
 from r2f.language.query import TargetQuery
 from r2f.policy.config import FinalLegConfig, PolicyConfig
 from r2f.policy.final_leg import bend_turns
-from r2f.policy.r2f_policy import R2FPolicy
+from r2f.policy.r2f_policy import r2f_policy
+from r2f.policy.state_machine import FrontierNavigationPolicy
 from r2f.types import Action
 from r2f.world.target import TargetConfig
 from tests.policy.test_state_machine import FakeDetection, FakeWorld, Kinematics, StraightLinePlanner, run
@@ -69,8 +70,8 @@ def sofa_world() -> FakeWorld:
     return world
 
 
-def stop_position(final_leg: FinalLegConfig) -> tuple[np.ndarray, R2FPolicy]:
-    policy = R2FPolicy(SofaPlanner(), PolicyConfig(initial_spin=False, final_leg=final_leg))
+def stop_position(final_leg: FinalLegConfig) -> tuple[np.ndarray, FrontierNavigationPolicy]:
+    policy = r2f_policy(SofaPlanner(), PolicyConfig(initial_spin=False, final_leg=final_leg))
     policy.reset(TargetQuery("sofa", ("sofa",)))
     kin = Kinematics()
     actions = run(policy, sofa_world(), kin, 80)
@@ -89,7 +90,7 @@ def test_last_leg_walks_to_the_side_of_a_long_sofa_seen_end_on() -> None:
     assert policy.trace.stop_reason.endswith("after the last leg")
     assert planar(with_leg, SOFA_CENTRE) <= 1.0
     # The grown centre: the map's footprint within cluster_radius (2 m) of the anchor.
-    centre = policy.target.footprint_centre(sofa_occupied, 0.0)
+    centre = policy.approach.target.footprint_centre(sofa_occupied, 0.0)
     assert centre is not None and np.allclose(centre[[0, 2]], [0.0, -3.0], atol=0.06)
 
 
@@ -109,7 +110,7 @@ def test_no_last_leg_when_it_does_not_help(final_leg: FinalLegConfig, why: str) 
 
 def test_no_last_leg_without_a_map_footprint_beyond_the_detected_part() -> None:
     """A small object the detector saw whole (nothing more occupied around it): STOP at once."""
-    policy = R2FPolicy(
+    policy = r2f_policy(
         SofaPlanner(), PolicyConfig(initial_spin=False, final_leg=FinalLegConfig(enabled=True))
     )
     policy.reset(TargetQuery("sofa", ("sofa",)))
@@ -119,14 +120,14 @@ def test_no_last_leg_without_a_map_footprint_beyond_the_detected_part() -> None:
     assert actions[-1] is Action.STOP and "last leg" not in policy.trace.stop_reason
 
 
-def worst_case_stop(**leg: Any) -> tuple[np.ndarray, R2FPolicy]:
+def worst_case_stop(**leg: Any) -> tuple[np.ndarray, FrontierNavigationPolicy]:
     """Stop at the sofa with the ``worst-case`` leg (the map plays no part) and the category prior."""
     config = PolicyConfig(
         initial_spin=False,
         final_leg=FinalLegConfig(enabled=True, rule="worst-case", **leg),
         target=TargetConfig(category_footprint_prior=True),
     )
-    policy = R2FPolicy(SofaPlanner(), config)
+    policy = r2f_policy(SofaPlanner(), config)
     policy.reset(TargetQuery("sofa", ("sofa",)))
     world = sofa_world()
     world.occupied_at = lambda p: np.zeros(len(np.asarray(p).reshape(-1, 3)), bool)  # type: ignore[attr-defined]
@@ -143,8 +144,8 @@ def test_worst_case_leg_stands_beside_a_long_sofa_seen_end_on() -> None:
     beside the sofa, under 1.1 m."""
     position, policy = worst_case_stop()
     assert policy.trace.stop_reason.endswith("after the last leg")
-    deep = policy.target.deep_centre()
-    prior = policy.target.footprint_prior
+    deep = policy.approach.target.deep_centre()
+    prior = policy.approach.target.footprint_prior
     assert deep is not None and prior is not None and prior.long_high is not None
     assert deep[2] == pytest.approx(-2.0 - prior.long_high / 2.0, abs=0.05)
     worst = max(planar(position, policy.target_point), planar(position, deep))  # type: ignore[arg-type]
@@ -158,8 +159,8 @@ def test_box_centres_leg_also_stands_beside_a_long_sofa_seen_end_on() -> None:
     short side, or along the long one), and the leg hedges both and the visible centre."""
     position, policy = worst_case_stop(centres="box")
     assert policy.trace.stop_reason.endswith("after the last leg")
-    centres = policy.target.box_centres()
-    prior = policy.target.footprint_prior
+    centres = policy.approach.target.box_centres()
+    prior = policy.approach.target.footprint_prior
     assert centres is not None and prior is not None and prior.long_high is not None
     assert centres[:, 2].min() == pytest.approx(-2.0 - prior.long_high / 2.0, abs=0.05)
     assert abs(position[0]) > 0.5  # beside the sofa, not off its end
@@ -190,8 +191,8 @@ def test_nudge_steps_to_lower_the_larger_distance_where_the_leg_says_close_enoug
     assert "last leg" not in plain.trace.stop_reason
     assert policy.trace.stop_reason.endswith("after the last leg")
 
-    def larger(position: np.ndarray, p: R2FPolicy) -> float:
-        deep = p.target.deep_centre()
+    def larger(position: np.ndarray, p: FrontierNavigationPolicy) -> float:
+        deep = p.approach.target.deep_centre()
         assert deep is not None and p.target_point is not None
         return max(planar(position, p.target_point), planar(position, deep))
 
@@ -236,11 +237,11 @@ def test_behind_only_growth_ignores_furniture_beside_the_object() -> None:
         table = (p[:, 0] >= 0.55) & (p[:, 0] <= 1.3) & (p[:, 2] >= -2.6) & (p[:, 2] <= -1.2)
         return sofa_occupied(p) | (table & (p[:, 1] > 0.0) & (p[:, 1] < 0.6))
 
-    policy = R2FPolicy(SofaPlanner(), PolicyConfig(initial_spin=False))
+    policy = r2f_policy(SofaPlanner(), PolicyConfig(initial_spin=False))
     policy.reset(TargetQuery("sofa", ("sofa",)))
     run(policy, sofa_world(), Kinematics(), 1)
-    every = policy.target.footprint_centre(with_side_table, 0.0)
-    behind = policy.target.hidden_footprint_centre(with_side_table, 0.0)
+    every = policy.approach.target.footprint_centre(with_side_table, 0.0)
+    behind = policy.approach.target.hidden_footprint_centre(with_side_table, 0.0)
     assert every is not None and behind is not None
     assert every[0] > 0.25 and every[2] > -3.0  # pulled sideways and forward by the table
     assert np.allclose(behind[[0, 2]], [0.0, -3.0], atol=0.06)  # the sofa alone, to 2 m from the anchor
@@ -250,11 +251,12 @@ def test_behind_only_growth_ignores_furniture_beside_the_object() -> None:
 def test_r2f_vln_takes_the_last_leg_only_when_asked(vln_final_leg: bool) -> None:
     from r2f.perception.label import LabelEncoder
     from r2f.perception.text import MiniLMTextModel
-    from r2f.policy.vln import R2FVLNPolicy, VLNConfig
+    from r2f.policy.landmark_check import r2f_vln_policy
+    from r2f.policy.vln import VLNConfig
 
     encoder = LabelEncoder(category_of={0: "Sofa"}, text_model=MiniLMTextModel.shared())
     leg = FinalLegConfig(enabled=True, rule="worst-case")
-    policy = R2FVLNPolicy(
+    policy = r2f_vln_policy(
         SofaPlanner(), encoder, PolicyConfig(final_leg=leg), vln_config=VLNConfig(final_leg=vln_final_leg)
     )
     assert policy.config.final_leg.enabled is vln_final_leg

@@ -13,10 +13,12 @@ import pytest
 
 from r2f.language.query import understand_query
 from r2f.perception.label import LabelEncoder
-from r2f.policy.base import Mode
 from r2f.policy.config import PolicyConfig
+from r2f.policy.landmark_check import r2f_vln_policy
+from r2f.policy.state_machine import FrontierNavigationPolicy
+from r2f.policy.types import Mode
 from r2f.policy.verification import LandmarkMap, LandmarkMapConfig, LandmarkVerifier, VerificationConfig
-from r2f.policy.vln import R2FVLNPolicy, VLNConfig
+from r2f.policy.vln import VLNConfig
 from r2f.types import Action, CameraIntrinsics, FeatureMap, Observation
 from tests.policy.test_state_machine import FakeWorld, StraightLinePlanner
 
@@ -85,60 +87,60 @@ def test_target_points_group_into_instances_and_voxels() -> None:
 def test_landmark_words_whose_label_text_differs(
     encoder: LabelEncoder, instruction: str, label: str, passes: bool
 ) -> None:
-    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False))
+    policy = r2f_vln_policy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False))
     policy.reset(understand_query(instruction, instruction=True))
-    assert len(policy.landmark_embeddings) == 1
+    assert len(policy.verification.landmark_embeddings) == 1
     patch = encoder.encode_text([label])[0]
-    score = float((policy.landmark_embeddings[0] @ patch).max())
-    assert (score >= policy.spatial_verifier.config.tau_l) is passes, score
+    score = float((policy.verification.landmark_embeddings[0] @ patch).max())
+    assert (score >= policy.verification.spatial_verifier.config.tau_l) is passes, score
     if label in ("house plant", "shelving unit"):
         # These two pass only with the spatial threshold: the sweep's tau_l alone misses them.
-        assert score < policy.verifier.config.tau_l
+        assert score < policy.verification.verifier.config.tau_l
 
 
 def test_rejected_candidate_is_retried_when_new_landmark_evidence_arrives(encoder: LabelEncoder) -> None:
-    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False))
+    policy = r2f_vln_policy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False))
     policy.reset(understand_query("the bed near the lamp", instruction=True))
-    lm = policy.landmark_map
+    lm = policy.verification.landmark_map
     target = np.array([3.0, 0.5, -4.0])
     k = lm.add_target_points(_blob(tuple(target)))[0]
-    policy.current_instance = k
+    policy.verification.current_instance = k
     policy.reject_candidate(target)  # verified without a lamp in sight: rejected
     assert lm.instances[k].rejected and policy.mode is Mode.SELECT_GOAL
-    assert any(np.allclose(q, target) for q in policy.rejected)
-    assert policy._rank_instances() == []
-    assert not policy._approach_supported_instance()
+    assert any(np.allclose(q, target) for q in policy.approach.rejected)
+    assert policy.verification.support.rank() == []
+    assert not policy.verification.approach_supported_instance()
     # A lamp seen elsewhere does not bring it back ...
     lm.add_landmark_points(0, np.array([[12.0, 1.0, 5.0]]), np.array([1.0]))
-    assert not policy._approach_supported_instance()
+    assert not policy.verification.approach_supported_instance()
     # ... a lamp seen 1.5 m from it does: the agent goes back, the detector may fire there again.
     lm.add_landmark_points(0, np.array([[4.5, 1.0, -4.0]]), np.array([1.0]))
-    assert policy._rank_instances() == [k]
-    assert policy._approach_supported_instance()
-    assert policy.mode is Mode.APPROACH and policy.current_instance == k
+    assert policy.verification.support.rank() == [k]
+    assert policy.verification.approach_supported_instance()
+    assert policy.mode is Mode.APPROACH and policy.verification.current_instance == k
     assert not lm.instances[k].rejected and lm.instances[k].visits == 2
-    assert not any(np.linalg.norm((q - target)[[0, 2]]) < 1.0 for q in policy.rejected)
+    assert not any(np.linalg.norm((q - target)[[0, 2]]) < 1.0 for q in policy.approach.rejected)
     # After max_visits (2) it is never retried again.
     policy.reject_candidate(target)
     lm.add_landmark_points(0, np.array([[2.0, 1.0, -3.0]]), np.array([1.0]))
-    assert policy._rank_instances() == []
+    assert policy.verification.support.rank() == []
 
 
 def test_ranking_prefers_the_instance_the_map_supports(encoder: LabelEncoder) -> None:
-    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False))
+    policy = r2f_vln_policy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False))
     policy.reset(understand_query("the bed near the lamp and the dresser", instruction=True))
-    lm = policy.landmark_map
+    lm = policy.verification.landmark_map
     a = lm.add_target_points(_blob((0.0, 0.5, -3.0)))[0]
     b = lm.add_target_points(_blob((0.0, 0.5, -9.0)))[0]
     lm.add_landmark_points(0, np.array([[1.0, 1.0, -9.5]]), np.array([1.0]))
-    assert policy._rank_instances() == [b]
+    assert policy.verification.support.rank() == [b]
     lm.add_landmark_points(0, np.array([[1.0, 1.0, -3.5]]), np.array([1.0]))
     lm.add_landmark_points(1, np.array([[-1.0, 0.6, -3.0]]), np.array([1.0]))
-    assert policy._rank_instances() == [a, b]  # two landmarks beat one
+    assert policy.verification.support.rank() == [a, b]  # two landmarks beat one
     # The detector fires at b: the agent goes to a, which the map supports better.
     world_point = lm.instances[b].anchor()
-    policy.on_candidate(None, None, world_point, True)  # type: ignore[arg-type]
-    assert policy.mode is Mode.APPROACH and policy.current_instance == a
+    policy.verification.on_detection(None, None, world_point, True)  # type: ignore[arg-type]
+    assert policy.mode is Mode.APPROACH and policy.verification.current_instance == a
 
 
 def _frame(
@@ -176,16 +178,16 @@ def _world(encoder: LabelEncoder, fm: FeatureMap, query: str) -> SimpleNamespace
 
 @pytest.mark.parametrize("exclude", [False, True])
 def test_target_lookalike_patches_are_no_landmark_evidence(encoder: LabelEncoder, exclude: bool) -> None:
-    """"the tv next to a tv stand": the television itself scores "tv stand" above the spatial
+    """ "the tv next to a tv stand": the television itself scores "tv stand" above the spatial
     threshold; with ``exclude_target_lookalikes`` only the stand's patch is landmark evidence."""
     vln = VLNConfig(exclude_target_lookalikes=exclude)
-    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
+    policy = r2f_vln_policy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
     policy.reset(understand_query("the tv next to a tv stand", instruction=True))
     obs, fm = _frame(encoder, [["television", "tv stand"], ["wall", "floor"]])
-    tv_as_stand = float((policy.landmark_embeddings[0] @ fm.features[0, 0]).max())
-    assert tv_as_stand >= policy.spatial_verifier.config.tau_l  # the look-alike the rule is for
-    policy._update_landmark_map(obs, _world(encoder, fm, "tv"))  # type: ignore[arg-type]
-    evidence = policy.landmark_map.landmarks[0]
+    tv_as_stand = float((policy.verification.landmark_embeddings[0] @ fm.features[0, 0]).max())
+    assert tv_as_stand >= policy.verification.spatial_verifier.config.tau_l  # the look-alike the rule is for
+    policy.verification.update_landmark_map(obs, _world(encoder, fm, "tv"))  # type: ignore[arg-type]
+    evidence = policy.verification.landmark_map.landmarks[0]
     assert len(evidence) == (1 if exclude else 2)
     # The stand's patch (top right) is always kept: right of the camera axis, 2 m ahead.
     best = evidence.points[np.argmax(evidence.scores)]
@@ -195,70 +197,81 @@ def test_target_lookalike_patches_are_no_landmark_evidence(encoder: LabelEncoder
 
 def test_better_supported_instance_is_preferred_to_the_confirmed_one(encoder: LabelEncoder) -> None:
     vln = VLNConfig(prefer_better_supported=True)
-    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
+    policy = r2f_vln_policy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
     policy.reset(understand_query("the bed near the lamp and the dresser", instruction=True))
-    lm = policy.landmark_map
+    lm = policy.verification.landmark_map
     a = lm.add_target_points(_blob((0.0, 0.5, -3.0)))[0]
     b = lm.add_target_points(_blob((0.0, 0.5, -9.0)))[0]
     lm.add_landmark_points(0, np.array([[1.0, 1.0, -3.5]]), np.array([1.0]))  # lamp near a
-    policy.current_instance = a
-    assert policy._supported(a).confirmed  # the paper's rule: one landmark is enough
-    assert policy._better_supported_instance(1) is None  # b has none
+    policy.verification.current_instance = a
+    assert policy.verification.support.supported(a).confirmed  # the paper's rule: one landmark is enough
+    assert (
+        policy.verification.support.better_supported(policy.verification.current_instance, 1) is None
+    )  # b has none
     lm.add_landmark_points(0, np.array([[1.0, 1.0, -9.5]]), np.array([1.0]))
-    assert policy._better_supported_instance(1) is None  # b ties with a: a stays
+    assert (
+        policy.verification.support.better_supported(policy.verification.current_instance, 1) is None
+    )  # b ties with a: a stays
     lm.add_landmark_points(1, np.array([[-1.0, 0.6, -9.0]]), np.array([0.9]))
-    assert policy._better_supported_instance(1) == b  # lamp and dresser beat the lamp alone
-    assert policy._better_supported_instance(2) is None
+    assert (
+        policy.verification.support.better_supported(policy.verification.current_instance, 1) == b
+    )  # lamp and dresser beat the lamp alone
+    assert policy.verification.support.better_supported(policy.verification.current_instance, 2) is None
     lm.instances[b].visits = vln.max_visits
-    assert policy._better_supported_instance(1) is None  # no visits left at b
+    assert (
+        policy.verification.support.better_supported(policy.verification.current_instance, 1) is None
+    )  # no visits left at b
 
 
 def test_rejection_clears_the_unsupported_neighbours(encoder: LabelEncoder) -> None:
     """A dining set: chairs 0.7 m apart share their surroundings; one look-around rejects them
     all, and a landmark seen later next to one of them brings it back."""
     vln = VLNConfig(clear_radius=1.5)
-    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
+    policy = r2f_vln_policy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
     policy.reset(understand_query("the chair near the lamp and the plant", instruction=True))
-    lm = policy.landmark_map
+    lm = policy.verification.landmark_map
     a = lm.add_target_points(_blob((0.0, 0.5, -3.0), spread=0.2))[0]
     b = lm.add_target_points(_blob((0.7, 0.5, -3.0), spread=0.2))[0]
     c = lm.add_target_points(_blob((0.0, 0.5, -4.3), spread=0.2))[0]
     far = lm.add_target_points(_blob((0.0, 0.5, -8.0), spread=0.2))[0]
     assert len(lm.instances) == 4
     lm.add_landmark_points(1, np.array([[-2.0, 0.5, -5.0]]), np.array([1.0]))  # plant near c only
-    assert policy._supported(c).confirmed and not policy._supported(b).confirmed
-    policy.current_instance = a
-    policy._reject_unsupported_neighbours()
+    assert (
+        policy.verification.support.supported(c).confirmed
+        and not policy.verification.support.supported(b).confirmed
+    )
+    policy.verification.current_instance = a
+    policy.verification.reject_unsupported_neighbours()
     policy.reject_candidate(lm.instances[a].anchor())
     assert lm.instances[a].rejected and lm.instances[b].rejected
     assert not lm.instances[c].rejected  # supported: it is not rejected with a
     assert not lm.instances[far].rejected  # beyond clear_radius
-    assert policy._is_rejected(lm.instances[b].anchor())  # the detector does not fire there
-    assert policy._rank_instances() == [c]
+    assert policy.approach.is_rejected(lm.instances[b].anchor())  # the detector does not fire there
+    assert policy.verification.support.rank() == [c]
     lm.add_landmark_points(0, np.array([[1.5, 1.0, -2.0]]), np.array([1.0]))  # a lamp next to b
-    assert b in policy._rank_instances()
+    assert b in policy.verification.support.rank()
 
 
 def test_neighbours_are_kept_without_clear_radius(encoder: LabelEncoder) -> None:
-    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False))
+    policy = r2f_vln_policy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False))
     policy.reset(understand_query("the chair near the lamp", instruction=True))
-    lm = policy.landmark_map
+    lm = policy.verification.landmark_map
     a = lm.add_target_points(_blob((0.0, 0.5, -3.0), spread=0.2))[0]
     b = lm.add_target_points(_blob((0.7, 0.5, -3.0), spread=0.2))[0]
-    policy.current_instance = a
-    policy._reject_unsupported_neighbours()
+    policy.verification.current_instance = a
+    policy.verification.reject_unsupported_neighbours()
     assert not lm.instances[b].rejected
 
 
 @pytest.mark.parametrize("nearest", [False, True])
 def test_instance_nearest_its_landmark_goes_first(encoder: LabelEncoder, nearest: bool) -> None:
-    """"the chair next to the laptop": every chair of a dining set is within the radius of the
+    """ "the chair next to the laptop": every chair of a dining set is within the radius of the
     laptop on the table; with ``prefer_nearest_to_landmarks`` the one nearest it ranks first and
     is preferred to a confirmed neighbour farther from it."""
     vln = VLNConfig(prefer_nearest_to_landmarks=nearest)
-    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
+    policy = r2f_vln_policy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
     policy.reset(understand_query("the chair next to the laptop", instruction=True))
-    lm = policy.landmark_map
+    lm = policy.verification.landmark_map
     far_chair = lm.add_target_points(_blob((0.0, 0.5, -3.0), spread=0.2))[0]
     near_chair = lm.add_target_points(_blob((1.3, 0.5, -3.0), spread=0.2))[0]
     other_room = lm.add_target_points(_blob((1.0, 0.5, -9.0), spread=0.2))[0]
@@ -267,15 +280,21 @@ def test_instance_nearest_its_landmark_goes_first(encoder: LabelEncoder, nearest
     lm.add_landmark_points(0, np.array([[-1.1, 0.8, -3.0]]), np.array([0.95]))
     lm.add_landmark_points(0, np.array([[1.8, 0.8, -3.0]]), np.array([1.0]))
     lm.add_landmark_points(0, np.array([[1.0, 0.8, -8.8]]), np.array([0.99]))  # 0.2 m from its chair
-    assert all(policy._supported(k).confirmed for k in (far_chair, near_chair, other_room))
-    policy.current_instance = far_chair
+    assert all(
+        policy.verification.support.supported(k).confirmed for k in (far_chair, near_chair, other_room)
+    )
+    policy.verification.current_instance = far_chair
     if nearest:
-        assert policy._rank_instances() == [other_room, near_chair, far_chair]
-        assert policy._nearer_instance(1) == near_chair  # the other room is beyond the radius
-        policy.current_instance = near_chair
-        assert policy._nearer_instance(1) is None  # already the nearest: stop here
+        assert policy.verification.support.rank() == [other_room, near_chair, far_chair]
+        assert (
+            policy.verification.support.nearer_instance(policy.verification.current_instance, 1) == near_chair
+        )  # the other room is beyond the radius
+        policy.verification.current_instance = near_chair
+        assert (
+            policy.verification.support.nearer_instance(policy.verification.current_instance, 1) is None
+        )  # already the nearest: stop here
     else:  # summed similarity: the exact sightings first
-        assert policy._rank_instances() == [near_chair, far_chair, other_room]
+        assert policy.verification.support.rank() == [near_chair, far_chair, other_room]
 
 
 @pytest.mark.parametrize("min_voxels", [0, 5])
@@ -285,24 +304,24 @@ def test_instance_of_a_few_target_voxels_is_not_stopped_at_without_a_closer_look
     """The detector fired on 2 voxels next to a lamp: with ``min_instance_voxels`` the agent sweeps
     there instead of stopping on the map's support alone; a real instance of many voxels stops."""
     vln = VLNConfig(min_instance_voxels=min_voxels)
-    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
+    policy = r2f_vln_policy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
     policy.reset(understand_query("the bed near the lamp", instruction=True))
-    lm = policy.landmark_map
+    lm = policy.verification.landmark_map
     k = lm.add_target_points(np.array([[0.0, 0.5, -2.0], [0.25, 0.5, -2.0]]))[0]
     lm.add_landmark_points(0, np.array([[1.0, 1.0, -2.0]]), np.array([1.0]))
-    assert len(lm.instances[k].points) == 2 and policy._supported(k).confirmed
+    assert len(lm.instances[k].points) == 2 and policy.verification.support.supported(k).confirmed
     obs, fm = _frame(encoder, [["bed", "lamp"], ["wall", "floor"]])
     world = _world(encoder, fm, "bed")
-    policy.current_instance = k
+    policy.verification.current_instance = k
     policy.begin_approach(lm.instances[k].anchor(), True)
-    action = policy.at_target(obs, world, "target reached")  # type: ignore[arg-type]
+    action = policy.verification.at_target(obs, world, "target reached")  # type: ignore[arg-type]
     if min_voxels == 0:
         assert action is Action.STOP and policy.trace.stop_reason.endswith("landmarks verified")
     else:
         assert action is not Action.STOP and policy.mode is Mode.VERIFY
-        assert policy._too_few_target_voxels()
+        assert policy.verification.support.too_few_target_voxels(policy.verification.current_instance)
         lm.add_target_points(_blob((0.1, 0.5, -2.0), n=5, spread=0.4))  # the bed shows up close by
-        assert not policy._too_few_target_voxels()
+        assert not policy.verification.support.too_few_target_voxels(policy.verification.current_instance)
 
 
 def _vln_world(
@@ -318,7 +337,7 @@ def _vln_world(
     return world
 
 
-def _verify_until_done(policy: R2FVLNPolicy, obs: Observation, world: FakeWorld) -> list[Action]:
+def _verify_until_done(policy: FrontierNavigationPolicy, obs: Observation, world: FakeWorld) -> list[Action]:
     """Step the policy while it verifies (the sweep and the look-around); the actions it took,
     the last one being the first action after verification."""
     actions = []
@@ -333,59 +352,68 @@ def _verify_until_done(policy: R2FVLNPolicy, obs: Observation, world: FakeWorld)
 def test_weak_support_is_set_aside_until_nothing_is_left_to_explore(
     encoder: LabelEncoder, strong: bool
 ) -> None:
-    """"the bed near the lamp": a patch that scores the lamp between the spatial threshold and
+    """ "the bed near the lamp": a patch that scores the lamp between the spatial threshold and
     tau_l (a look-alike) next to a bed. Without ``strong_landmark_to_stop`` the map confirms the
     bed at once; with it, the agent sweeps and looks around, sets the bed aside as tentative,
     explores on, and settles for it only when no frontier is left."""
     vln = VLNConfig(strong_landmark_to_stop=strong, inspect_weak_landmarks=False)
     cfg = PolicyConfig(initial_spin=False, no_goal_turns=0)
-    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, cfg, vln_config=vln)
+    policy = r2f_vln_policy(StraightLinePlanner(), encoder, cfg, vln_config=vln)
     policy.reset(understand_query("the bed near the lamp", instruction=True))
-    weak_tau, full_tau = policy.spatial_verifier.config.tau_l, policy.verifier.config.tau_l
+    weak_tau, full_tau = (
+        policy.verification.spatial_verifier.config.tau_l,
+        policy.verification.verifier.config.tau_l,
+    )
     weak = 0.5 * (weak_tau + full_tau)
-    lm = policy.landmark_map
+    lm = policy.verification.landmark_map
     k = lm.add_target_points(_blob((0.0, 0.5, -2.0)))[0]
     lm.add_landmark_points(0, np.array([[1.2, 1.0, -2.0]]), np.array([weak]))
-    assert policy._supported(k).confirmed  # the spatial threshold admits it
+    assert policy.verification.support.supported(k).confirmed  # the spatial threshold admits it
     obs, fm = _frame(encoder, [["bed", "wall"], ["wall", "floor"]])
     world = _vln_world(encoder, fm, "bed", {0: np.array([0.0, 0.0, 8.0])})  # one frontier behind
-    policy.current_instance = k
+    policy.verification.current_instance = k
     policy.begin_approach(lm.instances[k].anchor(), True)
-    action = policy.at_target(obs, world, "target reached")  # type: ignore[arg-type]
+    action = policy.verification.at_target(obs, world, "target reached")  # type: ignore[arg-type]
     if not strong:
         assert action is Action.STOP and policy.trace.stop_reason.endswith("landmarks verified")
         return
     assert action is not Action.STOP and policy.mode is Mode.VERIFY
-    assert policy._rank_instances() == []  # weak support ranks no instance for an approach
+    assert policy.verification.support.rank() == []  # weak support ranks no instance for an approach
     actions = [action, *_verify_until_done(policy, obs, world)]
-    turns = len(policy.verifier.sweep_plan()) + vln.look_around_turns
+    turns = len(policy.verification.verifier.sweep_plan()) + vln.look_around_turns
     assert len(actions) == turns + 1 and Action.STOP not in actions
     assert policy.mode is Mode.TRACK_GOAL  # exploring the frontier
     inst = lm.instances[k]
-    assert inst.tentative and inst.rejected and not policy.accept_weak
-    assert "tentative" in policy.verifications[-1].reason
+    assert inst.tentative and inst.rejected and not policy.verification.support.accept_weak
+    assert "tentative" in policy.verification.verifications[-1].reason
     # A strong sighting elsewhere does not bring it back; nothing left to explore does.
     lm.add_landmark_points(0, np.array([[9.0, 1.0, 9.0]]), np.array([1.0]))
-    assert policy._rank_instances() == []
+    assert policy.verification.support.rank() == []
     world.regions = {}
     policy.mode = Mode.SELECT_GOAL
     policy.act(obs, world)  # type: ignore[arg-type]
-    assert policy.mode is Mode.APPROACH and policy.current_instance == k and policy.accept_weak
-    action = policy.at_target(obs, world, "target reached")  # type: ignore[arg-type]
+    assert (
+        policy.mode is Mode.APPROACH
+        and policy.verification.current_instance == k
+        and policy.verification.support.accept_weak
+    )
+    action = policy.verification.at_target(obs, world, "target reached")  # type: ignore[arg-type]
     assert action is Action.STOP and policy.trace.stop_reason.endswith("landmarks verified")
 
 
 def test_strong_support_stops_with_the_rule_on(encoder: LabelEncoder) -> None:
     """The exact landmark (similarity 1 >= tau_l), or two weakly supported landmarks, stop at once."""
-    policy = R2FVLNPolicy(
+    policy = r2f_vln_policy(
         StraightLinePlanner(),
         encoder,
         PolicyConfig(initial_spin=False),
         vln_config=VLNConfig(strong_landmark_to_stop=True),
     )
     policy.reset(understand_query("the bed near the lamp and the dresser", instruction=True))
-    weak = 0.5 * (policy.spatial_verifier.config.tau_l + policy.verifier.config.tau_l)
-    lm = policy.landmark_map
+    weak = 0.5 * (
+        policy.verification.spatial_verifier.config.tau_l + policy.verification.verifier.config.tau_l
+    )
+    lm = policy.verification.landmark_map
     a = lm.add_target_points(_blob((0.0, 0.5, -2.0)))[0]
     b = lm.add_target_points(_blob((0.0, 0.5, -9.0)))[0]
     c = lm.add_target_points(_blob((9.0, 0.5, -9.0)))[0]
@@ -393,13 +421,13 @@ def test_strong_support_stops_with_the_rule_on(encoder: LabelEncoder) -> None:
     lm.add_landmark_points(0, np.array([[1.0, 1.0, -9.0]]), np.array([weak]))  # look-alikes at b
     lm.add_landmark_points(1, np.array([[-1.0, 1.0, -9.0]]), np.array([weak]))
     lm.add_landmark_points(0, np.array([[9.0, 1.0, -8.0]]), np.array([weak]))  # one at c
-    assert all(policy._supported(k).confirmed for k in (a, b, c))
-    assert sorted(policy._rank_instances()) == [a, b]  # c's single weak landmark is not enough
+    assert all(policy.verification.support.supported(k).confirmed for k in (a, b, c))
+    assert sorted(policy.verification.support.rank()) == [a, b]  # c's single weak landmark is not enough
     obs, fm = _frame(encoder, [["bed", "wall"], ["wall", "floor"]])
     world = _vln_world(encoder, fm, "bed", {})
-    policy.current_instance = a
+    policy.verification.current_instance = a
     policy.begin_approach(lm.instances[a].anchor(), True)
-    assert policy.at_target(obs, world, "target reached") is Action.STOP  # type: ignore[arg-type]
+    assert policy.verification.at_target(obs, world, "target reached") is Action.STOP  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize("spacing", [0.0, 1.5])
@@ -409,49 +437,55 @@ def test_no_second_look_around_next_to_an_earlier_one(encoder: LabelEncoder, spa
     (its surroundings were just looked at), and at an instance next to the look-around spot the
     sweep alone decides; a lamp seen next to the second chair later brings it back."""
     vln = VLNConfig(revisit_spacing=spacing)
-    policy = R2FVLNPolicy(
+    policy = r2f_vln_policy(
         StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False, no_goal_turns=0), vln_config=vln
     )
     policy.reset(understand_query("the chair near the lamp", instruction=True))
-    lm = policy.landmark_map
+    lm = policy.verification.landmark_map
     first = lm.add_target_points(_blob((0.0, 0.5, -1.0), spread=0.1))[0]
     (second,) = lm.add_target_points(_blob((1.0, 0.5, -1.0), spread=0.1))
     (far,) = lm.add_target_points(_blob((0.0, 0.5, -8.0), spread=0.1))
     assert len(lm.instances) == 3
     obs, fm = _frame(encoder, [["chair", "wall"], ["wall", "floor"]])  # the agent at the origin
     world = _vln_world(encoder, fm, "chair", {0: np.array([0.0, 0.0, 8.0])})
-    policy.current_instance = first
+    policy.verification.current_instance = first
     policy.begin_approach(lm.instances[first].anchor(), True)
-    actions = [policy.at_target(obs, world, "target reached"), *_verify_until_done(policy, obs, world)]  # type: ignore[arg-type]
-    sweep = len(policy.verifier.sweep_plan())
+    actions = [
+        policy.verification.at_target(obs, world, "target reached"),
+        *_verify_until_done(policy, obs, world),
+    ]  # type: ignore[arg-type]
+    sweep = len(policy.verification.verifier.sweep_plan())
     assert len(actions) == sweep + vln.look_around_turns + 1  # the first look-around is always done
     assert lm.instances[first].rejected
     # A beyond-range detection sent the agent off; its target, once measured, is the second chair.
-    policy.current_instance = None
+    policy.verification.current_instance = None
     policy.begin_approach(lm.instances[second].anchor(), True)
     policy.act(obs, world)  # type: ignore[arg-type]
     assert (policy.mode is Mode.APPROACH) is (spacing == 0.0)
     assert lm.instances[second].rejected is (spacing > 0.0)
     lm.instances[second].rejected = False
-    policy.rejected.clear()
+    policy.approach.rejected.clear()
     policy.mode = Mode.TRACK_GOAL
-    policy.on_candidate(obs, world, lm.instances[second].anchor(), True)  # type: ignore[arg-type]
+    policy.verification.on_detection(obs, world, lm.instances[second].anchor(), True)  # type: ignore[arg-type]
     if spacing == 0.0:
-        assert policy.mode is Mode.APPROACH and policy.current_instance == second
+        assert policy.mode is Mode.APPROACH and policy.verification.current_instance == second
         return
     assert policy.mode is not Mode.APPROACH and lm.instances[second].rejected
-    policy.on_candidate(obs, world, lm.instances[far].anchor(), True)  # type: ignore[arg-type]
-    assert policy.mode is Mode.APPROACH and policy.current_instance == far  # far from the spot
+    policy.verification.on_detection(obs, world, lm.instances[far].anchor(), True)  # type: ignore[arg-type]
+    assert policy.mode is Mode.APPROACH and policy.verification.current_instance == far  # far from the spot
     # Back next to the spot (an instance the map does not support): the sweep alone decides.
-    policy.current_instance = second
+    policy.verification.current_instance = second
     lm.instances[second].rejected = False
     policy.begin_approach(lm.instances[second].anchor(), True)
-    policy.looked_around = False
-    actions = [policy.at_target(obs, world, "target reached"), *_verify_until_done(policy, obs, world)]  # type: ignore[arg-type]
+    policy.verification.looked_around = False
+    actions = [
+        policy.verification.at_target(obs, world, "target reached"),
+        *_verify_until_done(policy, obs, world),
+    ]  # type: ignore[arg-type]
     assert len(actions) == sweep + 1
     # A lamp seen 1 m from the second chair: the map now supports it, it ranks for an approach.
     lm.add_landmark_points(0, np.array([[2.0, 1.0, -1.0]]), np.array([1.0]))
-    assert second in policy._rank_instances()
+    assert second in policy.verification.support.rank()
 
 
 @pytest.mark.parametrize("by_voxels", [False, True])
@@ -459,14 +493,14 @@ def test_equally_supported_instances_rank_by_target_voxels(encoder: LabelEncoder
     """A real bed and a 2-voxel "bed" seen later, both next to the plant: with
     ``prefer_more_target_voxels`` the real one goes first; without it the later one does."""
     vln = VLNConfig(prefer_more_target_voxels=by_voxels)
-    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
+    policy = r2f_vln_policy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
     policy.reset(understand_query("the bed near the plant", instruction=True))
-    lm = policy.landmark_map
+    lm = policy.verification.landmark_map
     (bed,) = lm.add_target_points(_blob((0.0, 0.5, -3.0), n=6, spread=0.25))
     (speck,) = lm.add_target_points(np.array([[2.5, 0.5, -3.0], [2.6, 0.5, -3.0]]))
     lm.add_landmark_points(0, np.array([[1.2, 0.8, -3.0]]), np.array([1.0]))
     assert len(lm.instances[bed].points) > 4 and len(lm.instances[speck].points) == 2
-    assert policy._rank_instances() == ([bed, speck] if by_voxels else [speck, bed])
+    assert policy.verification.support.rank() == ([bed, speck] if by_voxels else [speck, bed])
 
 
 @pytest.mark.parametrize("seen_close", [True, False])
@@ -477,33 +511,45 @@ def test_weak_landmark_is_looked_at_from_closer(encoder: LabelEncoder, seen_clos
     is not rejected: the detector may still fire on the bed)."""
     vln = VLNConfig(strong_landmark_to_stop=True, inspect_weak_landmarks=True)
     cfg = PolicyConfig(initial_spin=False, no_goal_turns=0)
-    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, cfg, vln_config=vln)
+    policy = r2f_vln_policy(StraightLinePlanner(), encoder, cfg, vln_config=vln)
     policy.reset(understand_query("the bed near the lamp", instruction=True))
-    weak = 0.5 * (policy.spatial_verifier.config.tau_l + policy.verifier.config.tau_l)
-    lm = policy.landmark_map
+    weak = 0.5 * (
+        policy.verification.spatial_verifier.config.tau_l + policy.verification.verifier.config.tau_l
+    )
+    lm = policy.verification.landmark_map
     (k,) = lm.add_target_points(_blob((0.0, 0.5, -2.0), spread=0.2))
     lamp = np.array([2.0, 1.0, -2.0])
     lm.add_landmark_points(0, lamp[None], np.array([weak]))
     obs, fm = _frame(encoder, [["bed", "wall"], ["wall", "floor"]])
     world = _vln_world(encoder, fm, "bed", {0: np.array([0.0, 0.0, 8.0])})
-    policy.current_instance = k
+    policy.verification.current_instance = k
     policy.begin_approach(lm.instances[k].anchor(), True)
-    policy.at_target(obs, world, "target reached")  # type: ignore[arg-type]
+    policy.verification.at_target(obs, world, "target reached")  # type: ignore[arg-type]
     _verify_until_done(policy, obs, world)
-    assert policy.mode is Mode.APPROACH and policy.inspecting and policy.current_instance == k
+    assert (
+        policy.mode is Mode.APPROACH
+        and policy.verification.inspecting
+        and policy.verification.current_instance == k
+    )
     assert policy.target_point is not None and np.allclose(policy.target_point, lamp)
     assert lm.instances[k].inspected and not lm.instances[k].tentative
     if seen_close:
         lm.add_landmark_points(0, lamp[None], np.array([1.0]))  # the lamp, from close by
         policy.act(obs, world)  # type: ignore[arg-type]
-        assert not policy.inspecting and policy.mode is Mode.APPROACH and policy.current_instance == k
+        assert (
+            not policy.verification.inspecting
+            and policy.mode is Mode.APPROACH
+            and policy.verification.current_instance == k
+        )
         assert policy.target_point is not None
         assert np.linalg.norm((policy.target_point - lm.instances[k].centroid)[[0, 2]]) < 0.5
-        action = policy.at_target(obs, world, "target reached")  # type: ignore[arg-type]
+        action = policy.verification.at_target(obs, world, "target reached")  # type: ignore[arg-type]
         assert action is Action.STOP and policy.trace.stop_reason.endswith("landmarks verified")
         return
-    policy.at_target(obs, world, "target reached")  # type: ignore[arg-type]  # at the lamp's place
-    assert not policy.inspecting and policy.mode is Mode.TRACK_GOAL
+    policy.verification.at_target(obs, world, "target reached")  # type: ignore[arg-type]  # at the lamp's place
+    assert not policy.verification.inspecting and policy.mode is Mode.TRACK_GOAL
     assert lm.instances[k].tentative and lm.instances[k].rejected
-    assert not any(np.linalg.norm((q - lamp)[[0, 2]]) < 1.0 for q in policy.rejected)
-    assert not policy._begin_inspection(policy._supported(k))  # once per instance
+    assert not any(np.linalg.norm((q - lamp)[[0, 2]]) < 1.0 for q in policy.approach.rejected)
+    assert not policy.verification.begin_inspection(
+        policy.verification.support.supported(k)
+    )  # once per instance

@@ -15,10 +15,10 @@ from r2f.language.query import TargetQuery
 from r2f.planning.backends import PlannerBackend
 from r2f.planning.config import ControllerConfig, StallEscapeConfig
 from r2f.planning.lattice import escape_actions
-from r2f.policy.base import Mode
-from r2f.policy.baselines import NearestFrontierPolicy
+from r2f.policy.baselines import nearest_frontier_policy
 from r2f.policy.config import PolicyConfig
-from r2f.policy.r2f_policy import R2FPolicy
+from r2f.policy.r2f_policy import r2f_policy
+from r2f.policy.types import Mode
 from r2f.types import Action, CameraIntrinsics, Observation
 
 INTR = CameraIntrinsics.from_hfov(64, 48, 79.0)
@@ -164,14 +164,14 @@ def run(
             world.detection = detection(step)
         a = policy.act(kin.obs(), world)
         actions.append(a)
-        if a is Action.STOP or (until_rejected and policy.rejected):
+        if a is Action.STOP or (until_rejected and policy.approach.rejected):
             break
         kin.apply(a)
     return actions
 
 
 def test_initial_spin_then_terminate_without_frontiers() -> None:
-    policy = NearestFrontierPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=True, no_goal_turns=5))
+    policy = nearest_frontier_policy(StraightLinePlanner(), PolicyConfig(initial_spin=True, no_goal_turns=5))
     policy.reset(TargetQuery("chair", ("chair",)))
     actions = run(policy, FakeWorld({}), Kinematics(), 100)
     assert actions[:24] == [Action.TURN_LEFT] * 24  # a full circle of 15 deg turns
@@ -185,7 +185,7 @@ def test_initial_spin_then_terminate_without_frontiers() -> None:
 def test_tracks_nearest_frontier_and_invalidates_it_on_arrival() -> None:
     far, near = np.array([0.0, 0.0, -6.0]), np.array([3.0, 0.0, 0.0])
     world = FakeWorld({0: far, 1: near})
-    policy = NearestFrontierPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False, no_goal_turns=0))
+    policy = nearest_frontier_policy(StraightLinePlanner(), PolicyConfig(initial_spin=False, no_goal_turns=0))
     policy.reset(TargetQuery("chair", ("chair",)))
     kin = Kinematics()
     run(policy, world, kin, 40)
@@ -202,7 +202,7 @@ def test_r2f_prefers_semantic_evidence_over_distance() -> None:
     far, near = np.array([0.0, 0.0, -6.0]), np.array([3.0, 0.0, 0.0])
     world = FakeWorld({0: far, 1: near})
     world.ray_frontiers.table = {0: (0.8, 5, np.array([0.0, 0.0, -1.0])), 1: (0.2, 3, np.array([1.0, 0, 0]))}
-    policy = R2FPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False))
+    policy = r2f_policy(StraightLinePlanner(), PolicyConfig(initial_spin=False))
     policy.reset(TargetQuery("chair", ("chair",)))
     policy.act(Kinematics().obs(), world)
     goal = policy.trace.goals[0]
@@ -220,7 +220,7 @@ def test_distance_weight_trades_score_for_path_length(weight: float, chosen: int
     far, near = np.array([0.0, 0.0, -6.0]), np.array([3.0, 0.0, 0.0])
     world = FakeWorld({0: far, 1: near})
     world.ray_frontiers.table = {0: (0.8, 5, np.array([0.0, 0.0, -1.0])), 1: (0.2, 3, np.array([1.0, 0, 0]))}
-    policy = R2FPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False, distance_weight=weight))
+    policy = r2f_policy(StraightLinePlanner(), PolicyConfig(initial_spin=False, distance_weight=weight))
     policy.reset(TargetQuery("chair", ("chair",)))
     policy.act(Kinematics().obs(), world)
     goal = policy.trace.goals[0]
@@ -233,7 +233,7 @@ def test_arrival_turns_towards_preferred_bin() -> None:
     world = FakeWorld({0: region})
     # Best bin looks to the agent's left (-X at yaw 0 towards -Z).
     world.ray_frontiers.table = {0: (0.9, 1, np.array([-1.0, 0.0, 0.0]))}
-    policy = R2FPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False, no_goal_turns=0))
+    policy = r2f_policy(StraightLinePlanner(), PolicyConfig(initial_spin=False, no_goal_turns=0))
     policy.reset(TargetQuery("chair", ("chair",)))
     kin = Kinematics()
     actions = run(policy, world, kin, 30)
@@ -246,7 +246,7 @@ def test_arrival_turns_towards_preferred_bin() -> None:
 
 def test_detection_switches_to_approach_and_stops_near_target() -> None:
     world = FakeWorld({0: np.array([0.0, 0.0, -8.0])})
-    policy = R2FPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False))
+    policy = r2f_policy(StraightLinePlanner(), PolicyConfig(initial_spin=False))
     policy.reset(TargetQuery("chair", ("chair",)))
     kin = Kinematics()
     run(policy, world, kin, 3)
@@ -261,7 +261,7 @@ def test_detection_switches_to_approach_and_stops_near_target() -> None:
 
 def test_unhit_frames_do_not_trigger_and_rejected_targets_do_not_retrigger() -> None:
     world = FakeWorld({0: np.array([0.0, 0.0, -8.0])})
-    policy = R2FPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False))
+    policy = r2f_policy(StraightLinePlanner(), PolicyConfig(initial_spin=False))
     policy.reset(TargetQuery("chair", ("chair",)))
     kin = Kinematics()
     target = np.array([1.0, 0.0, -3.0])
@@ -276,7 +276,7 @@ def test_unhit_frames_do_not_trigger_and_rejected_targets_do_not_retrigger() -> 
 
 def test_stall_triggers_recovery_and_abandons_goal_after_two() -> None:
     world = FakeWorld({0: np.array([0.0, 0.0, -5.0])})
-    policy = NearestFrontierPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False, no_goal_turns=0))
+    policy = nearest_frontier_policy(StraightLinePlanner(), PolicyConfig(initial_spin=False, no_goal_turns=0))
     policy.reset(TargetQuery("chair", ("chair",)))
     kin = Kinematics()
     actions: list[Action] = []
@@ -308,7 +308,7 @@ def test_a_stall_with_the_escape_on_follows_the_searched_way_then_the_recovery(
     world = FakeWorld({0: np.array([0.0, 0.0, -5.0])})
     cc = ControllerConfig(stall_window=window, stall_escape=StallEscapeConfig(enabled=True))
     cfg = PolicyConfig(initial_spin=False, no_goal_turns=0, bump_sweep=sweep)
-    policy = NearestFrontierPolicy(StraightLinePlanner(), cfg, cc)
+    policy = nearest_frontier_policy(StraightLinePlanner(), cfg, cc)
     policy.reset(TargetQuery("chair", ("chair",)))
     kin = Kinematics()
     expected: list[Action] | None = None
@@ -340,7 +340,7 @@ def test_a_goal_given_up_for_stalls_is_not_chosen_again_when_its_frontier_regrow
     ahead, behind = np.array([0.0, 0.0, -5.0]), np.array([0.0, 0.0, 7.0])
     world = FakeWorld({0: ahead, 1: behind})
     cfg = PolicyConfig(initial_spin=False, no_goal_turns=0, avoid_stalled_goals=avoid)
-    policy = NearestFrontierPolicy(StraightLinePlanner(), cfg)
+    policy = nearest_frontier_policy(StraightLinePlanner(), cfg)
     policy.reset(TargetQuery("chair", ("chair",)))
     kin = Kinematics()
     for _ in range(200):
@@ -351,18 +351,18 @@ def test_a_goal_given_up_for_stalls_is_not_chosen_again_when_its_frontier_regrow
             kin.apply(a)
     assert policy.trace.goal_switches == 1 and policy.goal is None
     world.regions[2] = ahead + np.array([0.1, 0.0, 0.0])  # the frontier regrows after invalidation
-    while policy.queue:  # the recovery under way
+    while policy.recovery.queue:  # the recovery under way
         kin.apply(policy.act(kin.obs(), world))
     policy.act(kin.obs(), world)
     assert policy.goal is not None
     assert policy.goal.region_id == (1 if avoid else 2)
-    assert len(policy.stalled_goals) == int(avoid)
+    assert len(policy.frontiers.stalled_goals) == int(avoid)
 
 
 def test_beyond_range_estimate_is_not_a_stop() -> None:
     """A detection without valid depth gives only a direction estimate: reaching it is not success."""
     world = FakeWorld({0: np.array([0.0, 0.0, -8.0])})
-    policy = R2FPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False, no_goal_turns=0))
+    policy = r2f_policy(StraightLinePlanner(), PolicyConfig(initial_spin=False, no_goal_turns=0))
     policy.reset(TargetQuery("chair", ("chair",)))
     kin = Kinematics()
     estimate = np.array([0.0, 0.0, -3.0])
@@ -372,14 +372,14 @@ def test_beyond_range_estimate_is_not_a_stop() -> None:
     world.detection = FakeDetection()  # the target never shows up in depth
     actions = run(policy, world, kin, 30)
     assert policy.trace.stop_reason != "target reached"
-    assert any(np.allclose(q, estimate) for q in policy.rejected)
+    assert any(np.allclose(q, estimate) for q in policy.approach.rejected)
     assert Action.STOP not in actions[:-1]
 
 
 def test_approach_goes_to_the_centre_of_the_target_patches() -> None:
     """A large object: the first detection sees its near edge, the target patches span its top."""
     world = FakeWorld({0: np.array([0.0, 0.0, -8.0])})
-    policy = R2FPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False))
+    policy = r2f_policy(StraightLinePlanner(), PolicyConfig(initial_spin=False))
     policy.reset(TargetQuery("bed", ("bed",)))
     kin = Kinematics()
     edge = np.array([0.0, 0.5, -2.0])
@@ -403,7 +403,7 @@ def test_unmeasured_detection_is_not_moved_by_partial_depth_patches() -> None:
     """Target patches measured on a nearer occluder do not replace a beyond-range estimate;
     the first measured argmax patch anchors the target."""
     world = FakeWorld({0: np.array([0.0, 0.0, -8.0])})
-    policy = R2FPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False))
+    policy = r2f_policy(StraightLinePlanner(), PolicyConfig(initial_spin=False))
     policy.reset(TargetQuery("tv", ("tv",)))
     kin = Kinematics()
     estimate = np.array([0.0, 1.5, -4.0])
@@ -434,7 +434,7 @@ def test_floor_frontier_fallback_before_terminating() -> None:
             return np.array([[0.0, 0.0, -0.5], [0.0, 0.0, -3.0], [4.0, 0.0, 0.0]])
 
     world = FloorWorld({})
-    policy = NearestFrontierPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False, no_goal_turns=2))
+    policy = nearest_frontier_policy(StraightLinePlanner(), PolicyConfig(initial_spin=False, no_goal_turns=2))
     policy.reset(TargetQuery("toilet", ("toilet",)))
     kin = Kinematics()
     actions = run(policy, world, kin, 80)
@@ -451,7 +451,7 @@ def test_r2f_ignores_score_differences_below_the_evidence_margin() -> None:
     world = FakeWorld({0: far, 1: near, 2: other})
     d = np.array([0.0, 0.0, -1.0])
     world.ray_frontiers.table = {0: (0.33, 1, d), 1: (0.31, 1, d), 2: (0.30, 1, d)}
-    policy = R2FPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False, evidence_margin=0.05))
+    policy = r2f_policy(StraightLinePlanner(), PolicyConfig(initial_spin=False, evidence_margin=0.05))
     policy.reset(TargetQuery("toilet", ("toilet",)))
     policy.act(Kinematics().obs(), world)
     assert policy.trace.goals[0].region_id == 1 and policy.trace.goals[0].reason == "nearest"
@@ -468,7 +468,7 @@ def test_regrown_frontier_at_a_reached_spot_is_not_revisited(revisit_radius: flo
     reached, far = np.array([3.0, 0.0, 0.0]), np.array([0.0, 0.0, -6.0])
     world = FakeWorld({0: reached})
     cfg = PolicyConfig(initial_spin=False, no_goal_turns=4, revisit_radius=revisit_radius)
-    policy = NearestFrontierPolicy(StraightLinePlanner(), cfg)
+    policy = nearest_frontier_policy(StraightLinePlanner(), cfg)
     policy.reset(TargetQuery("chair", ("chair",)))
     kin = Kinematics()
     for _ in range(80):
@@ -488,7 +488,7 @@ def test_approach_target_spans_the_sparsely_seen_far_side() -> None:
     """The far half of a bed is seen by few patches: the 2-98 percentile extent still reaches it
     (its middle is the bed's centre), where the 10-90 extent would stop at the dense near half."""
     world = FakeWorld({0: np.array([0.0, 0.0, -8.0])})
-    policy = R2FPolicy(StraightLinePlanner(), PolicyConfig(initial_spin=False))
+    policy = r2f_policy(StraightLinePlanner(), PolicyConfig(initial_spin=False))
     policy.reset(TargetQuery("bed", ("bed",)))
     near = np.array([[x, 0.5, z] for x in np.linspace(-0.5, 0.5, 11) for z in np.linspace(-2.5, -2.0, 26)])
     far = np.array([[x, 0.5, z] for x in np.linspace(-0.5, 0.5, 11) for z in np.linspace(-3.5, -2.55, 6)])
@@ -522,7 +522,7 @@ def window_wall_grid() -> tuple[np.ndarray, np.ndarray, float, float]:
     return g, np.array([-5.0, -5.0]), 0.1, 0.0
 
 
-@pytest.mark.parametrize("policy_cls", [NearestFrontierPolicy, R2FPolicy])
+@pytest.mark.parametrize("policy_cls", [nearest_frontier_policy, r2f_policy])
 def test_frontier_seen_through_a_window_is_not_chosen(policy_cls: Any) -> None:
     """The nearest frontier lies outside, beyond the window's wall: the body cannot get there, so
     the farther frontier inside the house is the goal; with validity off, the outside one wins."""
@@ -544,14 +544,14 @@ def test_outside_frontier_stays_a_last_resort() -> None:
     terminating (it may be a real opening the map has not resolved)."""
     world = FakeWorld({0: np.array([-1.0, 1.0, -0.5])})
     world.grid = window_wall_grid()
-    policy = NearestFrontierPolicy(HousePlanner(), PolicyConfig(initial_spin=False))
+    policy = nearest_frontier_policy(HousePlanner(), PolicyConfig(initial_spin=False))
     policy.reset(TargetQuery("chair", ("chair",)))
     kin = Kinematics((1.0, 0.0, 0.0))
     run(policy, world, kin, policy.config.no_goal_turns)
     assert [g.region_id for g in policy.trace.goals] == [0]
 
 
-@pytest.mark.parametrize("policy_cls", [NearestFrontierPolicy, R2FPolicy])
+@pytest.mark.parametrize("policy_cls", [nearest_frontier_policy, r2f_policy])
 def test_connected_rule_skips_the_window_frontier(policy_cls: Any) -> None:
     """The outside frontier's free air is cut off from the agent by the wall's occupied cells in
     the own map: the inside one is the goal."""
@@ -589,7 +589,7 @@ def test_connected_rule_walks_to_the_joined_floor_frontier_before_the_window() -
         world.grid = room_beyond_range_grid()
         cfg = PolicyConfig(initial_spin=False)
         cfg.frontier_validity.connected = connected
-        policy = NearestFrontierPolicy(HousePlanner(), cfg)
+        policy = nearest_frontier_policy(HousePlanner(), cfg)
         policy.reset(TargetQuery("chair", ("chair",)))
         policy.act(Kinematics((1.0, 0.0, 0.0)).obs(), world)
         goal = policy.trace.goals[0]
@@ -613,7 +613,7 @@ def test_approach_cap_from_the_first_depth_measurement(from_measurement: bool) -
         approach_cap_from_measurement=from_measurement,
         approach_cap_counts_progress=False,
     )
-    policy = R2FPolicy(StraightLinePlanner(), cfg)
+    policy = r2f_policy(StraightLinePlanner(), cfg)
     policy.reset(TargetQuery("toilet", ("toilet",)))
     kin = Kinematics()
 
@@ -626,9 +626,13 @@ def test_approach_cap_from_the_first_depth_measurement(from_measurement: bool) -
     gap = float(np.linalg.norm((kin.position - target)[[0, 2]]))
     if from_measurement:
         assert actions[-1] is Action.STOP and policy.trace.stop_reason.startswith("target reached")
-        assert gap <= cfg.stop_distance and not policy.rejected
+        assert gap <= cfg.stop_distance and not policy.approach.rejected
     else:
-        assert len(actions) == 21 and len(policy.rejected) == 1 and np.allclose(policy.rejected[0], target)
+        assert (
+            len(actions) == 21
+            and len(policy.approach.rejected) == 1
+            and np.allclose(policy.approach.rejected[0], target)
+        )
         assert gap == pytest.approx(3.0)
 
 
@@ -650,11 +654,11 @@ class DetourPlanner(StraightLinePlanner):
 
 def approach_seen_target(
     planner: PlannerBackend, cfg: PolicyConfig, category: str, target: np.ndarray, steps: int
-) -> tuple[R2FPolicy, Kinematics, list[Action]]:
+) -> tuple[r2f_policy, Kinematics, list[Action]]:
     """R2F from the origin with ``target`` (3,) detected (measured) in every frame, until STOP, the
     first rejected candidate or ``steps`` actions: the policy, the final kinematics, the actions."""
     world = FakeWorld({0: np.array([0.0, 0.0, 8.0])})
-    policy = R2FPolicy(planner, cfg)
+    policy = r2f_policy(planner, cfg)
     policy.reset(TargetQuery(category, (category,)))
     world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=target, target_points=target[None])
     kin = Kinematics()
@@ -675,10 +679,10 @@ def test_approach_cap_counts_only_steps_that_gained_no_path(counts_progress: boo
     policy, kin, actions = approach_seen_target(DetourPlanner(), cfg, "sofa", target, 120)
     if counts_progress:
         assert actions[-1] is Action.STOP and policy.trace.stop_reason.startswith("target reached")
-        assert len(actions) > 50 and not policy.rejected
+        assert len(actions) > 50 and not policy.approach.rejected
         assert np.linalg.norm((kin.position - target)[[0, 2]]) <= cfg.stop_distance
     else:
-        assert len(actions) == 31 and len(policy.rejected) == 1
+        assert len(actions) == 31 and len(policy.approach.rejected) == 1
 
 
 class CircuitPlanner(DetourPlanner):
@@ -707,10 +711,10 @@ def test_approach_cap_beside_a_measured_target_stops_instead_of_rejecting(accept
     gap = float(np.linalg.norm((kin.position - target)[[0, 2]]))
     assert len(actions) == cfg.max_approach_steps + 1 and 0.9 < gap <= 1.5
     if accept_distance >= gap:
-        assert actions[-1] is Action.STOP and not policy.rejected
+        assert actions[-1] is Action.STOP and not policy.approach.rejected
         assert policy.trace.stop_reason == "target reached (approach cap, close to it)"
     else:
-        assert actions[-1] is not Action.STOP and len(policy.rejected) == 1
+        assert actions[-1] is not Action.STOP and len(policy.approach.rejected) == 1
 
 
 class BedPlanner(StraightLinePlanner):
@@ -742,7 +746,7 @@ def bed_face_points() -> np.ndarray:
 def test_bed_seen_only_by_its_face_stops_within_the_success_radius() -> None:
     centre = np.array([0.0, 0.5, -3.2])  # the 2.4 m deep box's centre: success counts from here
     world = FakeWorld({0: np.array([0.0, 0.0, 8.0])})
-    policy = R2FPolicy(
+    policy = r2f_policy(
         BedPlanner(), PolicyConfig(initial_spin=False, stop_distance=0.25, approach_hidden_centre=True)
     )
     policy.reset(TargetQuery("bed", ("bed",)))
@@ -752,11 +756,11 @@ def test_bed_seen_only_by_its_face_stops_within_the_success_radius() -> None:
     )
     actions = run(policy, world, kin, 40)
     assert actions[-1] is Action.STOP and policy.trace.stop_reason.startswith("target reached")
-    assert policy.target.hidden_centre is not None
-    assert np.allclose(policy.target.hidden_centre[[0, 2]], [0.0, -3.0], atol=0.05)
+    assert policy.approach.target.hidden_centre is not None
+    assert np.allclose(policy.approach.target.hidden_centre[[0, 2]], [0.0, -3.0], atol=0.05)
     assert np.linalg.norm((kin.position - centre)[[0, 2]]) <= 1.5
     # The paper-era rule (0.5 m from the middle of the visible face) stopped outside it.
-    old = R2FPolicy(
+    old = r2f_policy(
         BedPlanner(), PolicyConfig(initial_spin=False, stop_distance=0.5, approach_hidden_centre=False)
     )
     old.reset(TargetQuery("bed", ("bed",)))
@@ -776,14 +780,14 @@ def test_hidden_centre_is_approached_only_beyond_the_minimum_shift(
         score=0.9, fired=True, hit=True, point=np.array([0.0, 0.6, -2.0]), target_points=bed_face_points()
     )
     cfg = PolicyConfig(initial_spin=False, approach_hidden_centre=True, hidden_centre_min_shift=min_shift)
-    policy = R2FPolicy(BedPlanner(), cfg)
+    policy = r2f_policy(BedPlanner(), cfg)
     policy.reset(TargetQuery("bed", ("bed",)))
     run(policy, world, Kinematics(), 1)
     assert policy.mode is Mode.APPROACH
-    assert policy.target.hidden_centre is not None
-    shift = np.linalg.norm((policy.target.hidden_centre - policy.target_point)[[0, 2]])
+    assert policy.approach.target.hidden_centre is not None
+    shift = np.linalg.norm((policy.approach.target.hidden_centre - policy.target_point)[[0, 2]])
     assert shift == pytest.approx(1.0, abs=0.05)
-    assert (policy._approach_point is not None) == hidden_used
+    assert (policy.approach.goal_point is not None) == hidden_used
 
 
 class WallPlanner(StraightLinePlanner):
@@ -801,11 +805,11 @@ def test_screen_on_a_wall_is_approached_from_the_front() -> None:
     world = FakeWorld({0: np.array([0.0, 0.0, 8.0])})
     world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=screen[0], target_points=screen)
     for planner, behind in ((WallPlanner(), False), (StraightLinePlanner(), True)):
-        policy = R2FPolicy(planner, PolicyConfig(initial_spin=False, approach_hidden_centre=True))
+        policy = r2f_policy(planner, PolicyConfig(initial_spin=False, approach_hidden_centre=True))
         policy.reset(TargetQuery("tv", ("tv",)))
         run(policy, world, Kinematics(), 1)
         assert policy.mode is Mode.APPROACH
-        assert (policy._approach_point is not None and policy._approach_point[2] < -2.05) == behind
+        assert (policy.approach.goal_point is not None and policy.approach.goal_point[2] < -2.05) == behind
 
 
 @pytest.mark.parametrize(("behind", "ahead", "chosen_with_turn_cost"), [(2.0, 2.5, 1), (1.0, 5.0, 0)])
@@ -821,14 +825,14 @@ def test_turn_cost_prefers_the_frontier_ahead_unless_the_one_behind_is_much_near
             {0: -behind * forward + np.array([0, 1.0, 0]), 1: ahead * forward + np.array([0, 1.0, 0])}
         )
         cfg = PolicyConfig(initial_spin=False, turn_cost=turn_cost)
-        policy = NearestFrontierPolicy(StraightLinePlanner(), cfg)
+        policy = nearest_frontier_policy(StraightLinePlanner(), cfg)
         policy.reset(TargetQuery("chair", ("chair",)))
         policy.act(Kinematics().obs(), world)
         assert policy.trace.goals[0].region_id == chosen, (turn_cost, behind, ahead)
 
 
 def test_point_along_a_polyline() -> None:
-    from r2f.policy.base import point_along
+    from r2f.policy.candidates import point_along
 
     start = np.zeros(3)
     path = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0, 2.0]])
@@ -854,7 +858,7 @@ def test_approach_cap_counts_stall_recovery_when_asked() -> None:
         world = FakeWorld({0: np.array([0.0, 0.0, 8.0])})
         world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=np.array([0.0, 0.5, -3.0]))
         cfg = PolicyConfig(initial_spin=False, caps_count_scripted_actions=counts)
-        policy = NearestFrontierPolicy(StraightLinePlanner(), cfg)
+        policy = nearest_frontier_policy(StraightLinePlanner(), cfg)
         policy.reset(TargetQuery("chair", ("chair",)))
         kin = WedgedKinematics()
         steps = 0
@@ -866,7 +870,7 @@ def test_approach_cap_counts_stall_recovery_when_asked() -> None:
             world.detection = FakeDetection(score=0.0)
             steps += 1
         ends[counts] = steps
-        assert len(policy.rejected) == 1
+        assert len(policy.approach.rejected) == 1
     recovery = len(policy.controller_config.recovery_actions)
     assert ends[True] <= cfg.max_approach_steps + recovery  # a recovery under way is finished
     assert ends[False] > cfg.max_approach_steps + recovery
@@ -888,7 +892,7 @@ def test_bump_sweep_leaves_a_gap_between_two_headings(sweep: bool) -> None:
     goal = 6.0 * heading_vector(math.radians(-82.0))
     world = FakeWorld({0: goal + np.array([0.0, 1.0, 0.0])})
     cfg = PolicyConfig(initial_spin=False, no_goal_turns=0, bump_sweep=sweep)
-    policy = NearestFrontierPolicy(StraightLinePlanner(), cfg)
+    policy = nearest_frontier_policy(StraightLinePlanner(), cfg)
     policy.reset(TargetQuery("chair", ("chair",)))
     kin = GapKinematics(yaw=math.radians(-90.0))
     actions = run(policy, world, kin, 14)  # within the stall window: no recovery yet

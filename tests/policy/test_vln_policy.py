@@ -7,9 +7,10 @@ import pytest
 
 from r2f.language.query import understand_query
 from r2f.perception.label import LabelEncoder
-from r2f.policy.base import Mode
 from r2f.policy.config import PolicyConfig
-from r2f.policy.vln import R2FVLNPolicy, VLNConfig
+from r2f.policy.landmark_check import r2f_vln_policy
+from r2f.policy.types import Mode
+from r2f.policy.vln import VLNConfig
 from r2f.types import Action, FeatureMap
 from tests.policy.test_state_machine import FakeDetection, FakeWorld, Kinematics, StraightLinePlanner, run
 
@@ -35,7 +36,7 @@ def _world_seeing(encoder: LabelEncoder, text: str) -> FakeWorld:
 @pytest.mark.parametrize(("seen", "confirmed"), [("lamp", True), ("sofa", False)])
 def test_landmarks_are_verified_at_the_target(encoder: LabelEncoder, seen: str, confirmed: bool) -> None:
     # The sweep's frames decide here (the paper's verification); the spatial one has its own tests.
-    policy = R2FVLNPolicy(
+    policy = r2f_vln_policy(
         StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=VLNConfig(spatial=False)
     )
     query = understand_query("the bed near the lamp", instruction=True)
@@ -47,17 +48,17 @@ def test_landmarks_are_verified_at_the_target(encoder: LabelEncoder, seen: str, 
     target = np.array([0.0, 0.5, -2.0])
     world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=target)
     actions = run(policy, world, kin, 60)
-    sweep = policy.verifier.sweep_plan()
-    assert policy.verifications, "the sweep ran at the target"
+    sweep = policy.verification.verifier.sweep_plan()
+    assert policy.verification.verifications, "the sweep ran at the target"
     n = len(sweep)
     assert any(actions[i : i + n] == sweep for i in range(len(actions) - n + 1))
     if confirmed:
         assert actions[-1] is Action.STOP
         assert policy.trace.stop_reason.endswith("landmarks verified")
-        assert policy.verifications[-1].confirmed
+        assert policy.verification.verifications[-1].confirmed
     else:
-        assert not policy.verifications[0].confirmed
-        assert any(np.allclose(q, target) for q in policy.rejected)
+        assert not policy.verification.verifications[0].confirmed
+        assert any(np.allclose(q, target) for q in policy.approach.rejected)
         assert policy.mode is not Mode.DONE or policy.trace.stop_reason == "no frontier left"
 
 
@@ -68,7 +69,7 @@ def test_r2f_vln_keeps_the_instance_only_when_asked(encoder: LabelEncoder, vln_k
     from r2f.world.target import TargetConfig
 
     cfg = PolicyConfig(initial_spin=False, target=TargetConfig(keep_instance=True))
-    policy = R2FVLNPolicy(StraightLinePlanner(), encoder, cfg, vln_config=VLNConfig(keep_instance=vln_keep))
+    policy = r2f_vln_policy(StraightLinePlanner(), encoder, cfg, vln_config=VLNConfig(keep_instance=vln_keep))
     policy.reset(understand_query("the chair near the lamp", instruction=True))
     assert policy.config.target.keep_instance is vln_keep
-    assert policy.target.config.keep_instance is vln_keep
+    assert policy.approach.target.config.keep_instance is vln_keep

@@ -276,18 +276,18 @@ def test_build_script_summarises_the_houses_objects(tmp_path: Path) -> None:
 def test_policy_gives_the_estimate_the_query_categorys_prior() -> None:
     from r2f.language.query import TargetQuery
     from r2f.policy.config import PolicyConfig
-    from r2f.policy.r2f_policy import R2FPolicy
+    from r2f.policy.r2f_policy import r2f_policy
     from tests.policy.test_state_machine import StraightLinePlanner
 
     on = PolicyConfig(target=TargetConfig(category_footprint_prior=True))
-    policy = R2FPolicy(StraightLinePlanner(), on)
+    policy = r2f_policy(StraightLinePlanner(), on)
     policy.reset(TargetQuery("bed", ("bed",)))
-    assert policy.target.footprint_prior == default_footprint_priors().get("bed")
+    assert policy.approach.target.footprint_prior == default_footprint_priors().get("bed")
     policy.reset(TargetQuery("a zebra", ("zebra",)))
-    assert policy.target.footprint_prior is None
-    off = R2FPolicy(StraightLinePlanner(), PolicyConfig())
+    assert policy.approach.target.footprint_prior is None
+    off = r2f_policy(StraightLinePlanner(), PolicyConfig())
     off.reset(TargetQuery("bed", ("bed",)))
-    assert off.footprint_priors is None and off.target.footprint_prior is None
+    assert off.approach.footprint_priors is None and off.approach.target.footprint_prior is None
 
 
 def _build_script_main():  # type: ignore[no-untyped-def]

@@ -13,7 +13,7 @@ from r2f.language.query import TargetQuery
 from r2f.perception.label import LabelEncoder, LabelEncoderConfig
 from r2f.perception.text import MiniLMTextModel
 from r2f.policy.config import PolicyConfig
-from r2f.policy.r2f_policy import R2FPolicy
+from r2f.policy.r2f_policy import r2f_policy
 from r2f.scene.procthor import load_scene
 from r2f.world.room_prior import RoomPriorConfig, RoomPriors, default_room_priors
 from tests.policy.test_state_machine import StraightLinePlanner
@@ -56,16 +56,16 @@ def test_base_rate_and_the_lift_threshold() -> None:
     assert p.base_rate(["toilet"]) == pytest.approx(0.99 * 10 / 35)
     assert p.base_rate(["chair"]) == pytest.approx((0.4 * 20 + 0.6 * 5) / 35)
     assert p.base_rate(["zebra"]) is None
-    policy = R2FPolicy(
+    policy = r2f_policy(
         StraightLinePlanner(), PolicyConfig(room_prior=RoomPriorConfig(enabled=True, min_lift=2.0))
     )
-    policy.room_priors = p
+    policy.goals.room_priors = p
     policy.reset(TargetQuery("chair", ("chair",)))  # 2 x 0.314: above any chair room's 0.6
-    assert policy.room_prior_threshold() == pytest.approx(2.0 * 11 / 35)
+    assert policy.goals.room_prior_threshold() == pytest.approx(2.0 * 11 / 35)
     policy.reset(TargetQuery("toilet", ("toilet",)))  # 2 x 0.283 < 0.99: the bathroom qualifies
-    assert policy.room_prior_threshold() == pytest.approx(2.0 * 0.99 * 10 / 35)
+    assert policy.goals.room_prior_threshold() == pytest.approx(2.0 * 0.99 * 10 / 35)
     policy.reset(TargetQuery("zebra", ("zebra",)))
-    assert policy.room_prior_threshold() == 0.5  # min_probability alone
+    assert policy.goals.room_prior_threshold() == 0.5  # min_probability alone
 
 
 def test_bad_tables_name_the_problem(tmp_path: Path) -> None:
@@ -116,16 +116,16 @@ def test_build_script_counts_the_share_of_rooms_holding_each_category(tmp_path: 
 
 def test_policy_reads_the_probabilities_of_its_query() -> None:
     cfg = PolicyConfig(room_prior=RoomPriorConfig(enabled=True))
-    policy = R2FPolicy(StraightLinePlanner(), cfg)
+    policy = r2f_policy(StraightLinePlanner(), cfg)
     policy.reset(TargetQuery("toilet", ("toilet",)))
-    probs = policy.room_probabilities(("Bathroom", "Bedroom"))
+    probs = policy.goals.room_probabilities(("Bathroom", "Bedroom"))
     assert probs is not None and probs[0] > 0.9 and probs[1] < 0.1
-    assert policy.room_probabilities(()) is None  # no room channel yet
+    assert policy.goals.room_probabilities(()) is None  # no room channel yet
     policy.reset(TargetQuery("a zebra", ("zebra",)))
-    assert policy.room_probabilities(("Bathroom",)) is None
-    off = R2FPolicy(StraightLinePlanner(), PolicyConfig())
+    assert policy.goals.room_probabilities(("Bathroom",)) is None
+    off = r2f_policy(StraightLinePlanner(), PolicyConfig())
     off.reset(TargetQuery("toilet", ("toilet",)))
-    assert off.room_priors is None and off.room_probabilities(("Bathroom",)) is None
+    assert off.goals.room_priors is None and off.goals.room_probabilities(("Bathroom",)) is None
 
 
 # ----------------------------------------------------------------------------- label encoder channel
@@ -290,7 +290,7 @@ def test_room_prior_rules_choose_between_near_unknown_and_far_likely_regions(
     world = FakeWorld({0: np.array([3.0, 0, 0]), 1: np.array([0.0, 0, 6.0]), 2: np.array([-9.0, 0, 0])})
     world.ray_frontiers = RoomRays()
     cfg = PolicyConfig(initial_spin=False, room_prior=RoomPriorConfig(enabled=True, rule=rule))  # type: ignore[arg-type]
-    policy = R2FPolicy(StraightLinePlanner(), cfg)
+    policy = r2f_policy(StraightLinePlanner(), cfg)
     policy.reset(TargetQuery(query, (query,)))
     policy.act(Kinematics().obs(), world)
     goal = policy.trace.goals[0]
@@ -299,15 +299,16 @@ def test_room_prior_rules_choose_between_near_unknown_and_far_likely_regions(
 
 @pytest.mark.parametrize("vln_room_prior", [False, True])
 def test_r2f_vln_uses_the_tier_only_when_asked(vln_room_prior: bool) -> None:
-    from r2f.policy.vln import R2FVLNPolicy, VLNConfig
+    from r2f.policy.landmark_check import r2f_vln_policy
+    from r2f.policy.vln import VLNConfig
 
     encoder = LabelEncoder(category_of={0: "Bed"}, text_model=MiniLMTextModel.shared())
     cfg = PolicyConfig(room_prior=RoomPriorConfig(enabled=True))
-    policy = R2FVLNPolicy(
+    policy = r2f_vln_policy(
         StraightLinePlanner(), encoder, cfg, vln_config=VLNConfig(room_prior=vln_room_prior)
     )
     policy.reset(TargetQuery("toilet", ("toilet",)))
-    assert (policy.room_probabilities(("Bathroom",)) is not None) is vln_room_prior
+    assert (policy.goals.room_probabilities(("Bathroom",)) is not None) is vln_room_prior
 
 
 def test_the_tier_runs_with_map_planning_only_when_asked() -> None:
