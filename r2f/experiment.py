@@ -172,8 +172,7 @@ def run_episode(
     (from the ground-truth semantic image, which the agent never reads), ``recent_travel_m`` and
     ``outcome`` with ``stop_target`` and ``stop_target_category`` (what the policy stopped for,
     :func:`r2f.eval.outcomes.stop_target`); from the policy's trace the phase step counts, the
-    goal counts, ``goal_switches``
-    ``stall_recoveries`` and ``stall_escapes``.
+    goal counts, ``goal_switches`` and ``stall_recoveries``.
     """
     t_start = time.perf_counter()
     obs = sim.reset(episode)
@@ -242,7 +241,6 @@ def run_episode(
         room_prior_goals=sum(1 for g in goals if g.reason == "room-prior"),
         goal_switches=getattr(trace, "goal_switches", 0),
         stall_recoveries=getattr(trace, "stall_recoveries", 0),
-        stall_escapes=getattr(trace, "stall_escapes", 0),
     )
     kind, category = stop_target(_scene_objects(sim), episode, _stop_point(agent) if stopped else None,
                                  outcome_cfg.stop_match_m)  # fmt: skip

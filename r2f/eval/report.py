@@ -86,7 +86,7 @@ def _aggregate(records: Sequence[Mapping[str, Any]], vln: bool) -> dict[str, Any
         out["mean_distance_to_goal"] = _mean(dtg)
     for key in (
         "steps_exploring", "steps_approaching", "steps_verifying", "goals", "goal_switches",
-        "turn_steps", "blocked_forward_steps", "stall_recoveries", "stall_escapes",
+        "turn_steps", "blocked_forward_steps", "stall_recoveries",
     ):  # fmt: skip
         if any(key in r for r in ok):
             out[f"mean_{key}"] = _mean([_num(r, key) for r in ok])

@@ -74,38 +74,6 @@ def _default_recovery() -> list[Action]:
 
 
 @dataclass
-class StallEscapeConfig(Checked):
-    """After a stall, the fewest turns and whole free forward steps back onto the path beyond the
-    agent (:func:`r2f.planning.lattice.escape_actions`), before the fixed recovery sequence.
-
-    In a doorway the body only just fits, the navigable band can be a few centimetres wide: no
-    discrete heading gives a free forward step along the path from where the agent stands, the
-    bump sweep turns between blocked headings, and the recovery (turn round, two steps, turn
-    back) returns to the same spot. A breadth-first search over the poses the actions reach
-    finds the way through.
-    """
-
-    enabled: bool = False
-    """Search on a stall (a goal's or an approach's) and follow the sequence found; the
-    recovery sequence (``ControllerConfig.recovery_actions``) when none is found or the goal was
-    given up. Off: it saved steps in the episodes it changed but cost SR on the development set
-    (benchmarks/RESULTS.md)."""
-    ahead: float = ranged(0.5, ge=0.0, le=100.0)
-    """The search ends on the path at least this far (m, along it) beyond the agent's own
-    projection onto it, or at the path's end when that is nearer: past the gap, two steps on."""
-    reach: float = ranged(0.1, gt=0.0, le=100.0)
-    """... within this distance (m) of the path (twice the built-in navmesh's cell)."""
-    sample_spacing: float = ranged(0.025, gt=0.0, le=10.0)
-    """Spacing (m) of the points checked along a forward step (the built-in simulator checks
-    every half cell, 0.025 m at its 0.05 m grid)."""
-    max_actions: int = ranged(24, ge=1, le=10**4)
-    """Longest sequence searched (a half turn both ways and a few steps; the 17 actions of
-    125-0 fit)."""
-    max_poses: int = ranged(50000, ge=1, le=10**8)
-    """Poses expanded at most before giving up (about 10 ms per thousand layers' worth)."""
-
-
-@dataclass
 class ControllerConfig(Checked):
     """Settings of :class:`r2f.planning.controller.WaypointController` and
     :class:`r2f.planning.controller.StallDetector`."""
@@ -168,8 +136,6 @@ class ControllerConfig(Checked):
     written measured worse on the development set (benchmarks/RESULTS.md, "Tried and not
     adopted")."""
 
-    stall_escape: StallEscapeConfig = field(default_factory=StallEscapeConfig)
-    """Before the recovery sequence, a searched way back onto the path (off by default)."""
 
     @property
     def tolerance_rad(self) -> float:

@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from r2f.geometry import planar_path_length
 from r2f.language.query import TargetQuery
 from r2f.planning.controller import turn_actions_towards
-from r2f.policy.final_leg import FinalLeg, bend_turns, grown_centre_leg, nudge_leg, worst_case_leg
+from r2f.policy.final_leg import FinalLeg, bend_turns, grown_centre_leg, worst_case_leg
 from r2f.policy.types import Mode
 from r2f.types import Action, Observation
 from r2f.world import WorldModel
@@ -85,10 +85,6 @@ class Approach:
         if det is None or m.mode in (Mode.DONE, Mode.VERIFY):
             return
         point = det.estimated_point()
-        if m.config.target.map_footprint:
-            # The target estimate grows the object's footprint from the own map.
-            self.target.occupied_at = world.occupied_at
-            self.target.floor_y = world.floor_y
         if m.mode is Mode.APPROACH:
             if det.hit:
                 self.refine(det)
@@ -204,10 +200,10 @@ class Approach:
             return self._give_up(obs, world)
         if m.stall.update(obs.agent_position):
             m.stall.reset()
-            path, m.path = m.path, None
+            m.path = None
             if self._close_enough_to_stop(dist):
                 return self._stop_at_target(obs, world, "target reached (stalled close to it)")
-            return m.recovery.recover(obs, path, m.trace)
+            return m.recovery.recover(m.trace)
         if replan:
             m.path = m.planner.plan(obs.agent_position, goal, precise=self.precise)
             if m.path is None:
@@ -290,10 +286,6 @@ class Approach:
                 pc.accept_distance,
                 pc.max_planning_candidates,
             )
-            if path is None and cfg.nudge > 0:
-                nudge = nudge_leg(planner, self.target, world, obs.agent_position, cfg)
-                # One step: walk on while a forward step still gets nearer the stand.
-                return None if nudge is None else (nudge, 0.0)
         else:
             path = grown_centre_leg(planner, self.target, world, obs.agent_position, cfg, pc.accept_distance)
         return None if path is None else (path, pc.precise_goal_radius)

@@ -14,8 +14,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from r2f.planning.backends import PlannerBackend
-from r2f.planning.config import ControllerConfig
-from r2f.planning.controller import heading_error
 from r2f.policy.config import PolicyConfig
 from r2f.policy.types import Candidate, PolicyTrace
 from r2f.types import Observation
@@ -23,30 +21,12 @@ from r2f.world import WorldModel
 from r2f.world.frontier_validity import connected_to_agent, segments_blocked
 
 
-def point_along(
-    start: NDArray[np.float64], path: NDArray[np.float64], distance: float
-) -> NDArray[np.float64]:
-    """The point (3,) ``distance`` (m, planar) along the polyline ``start`` -> ``path`` (N, 3)
-    (its last point when the polyline is shorter)."""
-    pts = np.vstack([np.asarray(start, dtype=np.float64).reshape(1, 3), np.asarray(path, dtype=np.float64)])
-    seg = np.linalg.norm(np.diff(pts[:, [0, 2]], axis=0), axis=1)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    if distance >= cum[-1]:
-        return pts[-1].copy()
-    k = int(np.searchsorted(cum, distance, side="right")) - 1
-    t = (distance - cum[k]) / seg[k] if seg[k] > 0 else 0.0
-    return np.asarray(pts[k] + t * (pts[k + 1] - pts[k]))
-
-
 class FrontierCandidates:
     """Valid frontier regions with their navigable projections (see the module docstring)."""
 
-    def __init__(
-        self, planner: PlannerBackend, config: PolicyConfig, controller_config: ControllerConfig
-    ) -> None:
+    def __init__(self, planner: PlannerBackend, config: PolicyConfig) -> None:
         self.planner = planner
         self.config = config
-        self.controller_config = controller_config
         self.reset()
 
     def reset(self) -> None:
@@ -85,29 +65,7 @@ class FrontierCandidates:
                 cand.path_length = float(length)
             out = [c for c in out if math.isfinite(c.path_length)]
             out.sort(key=lambda c: c.path_length)
-        if len(out) > 1 and self.config.turn_cost:
-            out = self._quickest_first(obs, out)
         return out
-
-    def _quickest_first(self, obs: Observation, cands: list[Candidate]) -> list[Candidate]:
-        """``cands`` (nearest first) re-ordered by estimated steps (``PolicyConfig.turn_cost``)."""
-        step = self.controller_config.forward_step
-        turn = math.radians(self.controller_config.turn_angle_deg)
-        max_turns = math.pi / turn
-        window = cands[0].path_length + max_turns * step
-        for i, cand in enumerate(cands):
-            turns = max_turns  # unplanned: as if behind the agent (they cannot win anyway)
-            if i < self.config.max_planning_candidates and cand.path_length <= window:
-                path = self.planner.plan(obs.agent_position, cand.target)
-                if path is not None and len(path) > 0:
-                    ahead = point_along(obs.agent_position, path, self.config.turn_cost_lookahead)
-                    direction = ahead - obs.agent_position
-                    if np.linalg.norm(direction[[0, 2]]) > 1e-6:
-                        turns = abs(heading_error(obs.agent_yaw, direction)) / turn
-                    else:
-                        turns = 0.0
-            cand.steps = cand.path_length / step + turns
-        return sorted(cands, key=lambda c: c.steps)
 
     def _reachable(self, world: WorldModel, cands: list[Candidate], trace: PolicyTrace) -> list[Candidate]:
         """The candidates whose floor segment from projection to centroid crosses no mapped

@@ -24,8 +24,6 @@ class FinalLegConfig:
     (:meth:`r2f.world.target.TargetEstimate.footprint_centre`), and walks to the reachable point
     nearest that centre; ``worst-case`` (the ``ours`` preset) takes the depth not seen from the
     category's footprint statistics and walks to where the centre is nearest whatever that depth.
-    Growing the estimate during the whole approach instead (``TargetConfig.map_footprint``) moved
-    every approach and cost SPL in every category.
     """
 
     enabled: bool = False
@@ -55,23 +53,6 @@ class FinalLegConfig:
     stop farther from what was seen is the approach's own). Points tried: projections onto the floor
     of ``stand_points_per_ring`` points on rings round the middle of the two centres, every
     ``ring_step`` out to ``accept_distance``."""
-    centres: Literal["view", "box"] = "view"
-    """``worst-case``: where the object's centre may lie, besides the visible centre. ``view``:
-    the deep centre (:meth:`r2f.world.target.TargetEstimate.deep_centre`), the hidden depth laid
-    along the view, its length by whether the visible face is narrower than the category's long
-    sides. ``box``: the centres of :func:`r2f.world.target.box_centres`, the category's high sides
-    laid on the axes of the least-perimeter rectangle round the visible points each way they fit.
-    Traced on the six tuning and validation beds stopped 1.51-1.57 m from
-    their centres at 56b43cb: three were seen obliquely (the view-axis depth went diagonally, or an
-    oblique face 2.65 m wide was taken for a long side and given the short depth) and one was a
-    king-size bed whose 1.9 m face was taken for a side; the box centres lay within 0.05-0.25 m of
-    the true ones. Off: on the tuning split (benchmarks/RESULTS.md, session 13) SR -0.4 points
-    [-1.1, +0.0], SPL -0.6 [-1.3, -0.0] (with ``min_gain`` 0.15: -0.7, -0.8): the estimates are
-    better, but the hypotheses spread wider, so legs are taken beside objects already within
-    reach (10 SPL losses, 4 wins), and none of the traced stops was fixed; the first version
-    (both ways always, no visible centre, ``min_gain`` 0.15) fixed 1 and 2 of them but lost 6
-    successes per part, sofas seen along their front taken end-on and legs away from the visible
-    centre."""
     stand_points_per_ring: int = 16
     """``worst-case``: points tried per ring (evenly spaced angles)."""
     ring_step: float = 0.3
@@ -95,33 +76,14 @@ class FinalLegConfig:
     side, not a trip to furniture the growth joined by mistake."""
     extra_steps: int = 12
     """Steps allowed beyond the leg's length in forward steps (turns) before STOP anyway."""
-    nudge: float = 0.0
-    """``worst-case``: where that rule finds no leg (the agent already stands within ``distance``
-    of both centre hypotheses, or no stand it tries helps) while the agent stands within
-    ``distance`` of the visible centre, still step to the reachable stand this far (m) from it
-    whose larger distance to them is at least ``nudge_gain`` less, then STOP
-    (:func:`r2f.policy.final_leg.nudge_leg`); 0 disables. Too-far stops stood 0.05-0.34 m
-    from the success region in 11 of 15 cases (benchmarks/RESULTS.md, session 14): the
-    hidden-centre estimate had put the agent within ``distance`` already. The larger distance to
-    the two hypotheses bounds the distance to any centre on the segment between them (distance
-    is convex), so the step lowers that bound. Off: with 0.25 on the development set (534
-    episodes; benchmarks/RESULTS.md, session 14) SR +0.2 points [+0.0, +0.6] (one too-far bed
-    fixed), SPL -0.5 [-0.7, -0.2]: the step was taken in 170 episodes, nearly all already
-    successes, and not at four of the five remaining too-far beds of the validation part, where no
-    stand one step away lowered the larger distance by 0.1 m (the hypotheses did not point the way
-    to the true centre)."""
-    nudge_gain: float = 0.1
-    """``nudge``: the least reduction (m) of the larger distance worth the step."""
 
     def __post_init__(self) -> None:
-        for name in ("distance", "min_gain", "max_path", "nudge", "nudge_gain"):
+        for name in ("distance", "min_gain", "max_path"):
             value = getattr(self, name)
             if not value >= 0:
                 raise ValueError(f"FinalLegConfig.{name} must be >= 0 m, got {value}")
         if self.extra_steps < 0:
             raise ValueError(f"FinalLegConfig.extra_steps must be >= 0, got {self.extra_steps}")
-        if self.centres not in ("view", "box"):
-            raise ValueError(f"FinalLegConfig.centres must be view or box, got {self.centres!r}")
         if self.rule not in ("grown-centre", "worst-case"):
             raise ValueError(f"FinalLegConfig.rule must be grown-centre or worst-case, got {self.rule!r}")
         if self.stand_points_per_ring < 1:
@@ -197,7 +159,7 @@ class PolicyConfig:
     approach_hidden_centre: bool = False
     """Approach the estimated centre of a large object's hidden footprint (the square-footprint
     prior, :class:`r2f.world.target.TargetConfig`) instead of the middle of its visible face,
-    when the detour to it is short (:meth:`FrontierNavigationPolicy._approach_goal`). Off here (the
+    when the detour to it is short (:class:`r2f.policy.approach.Approach`). Off here (the
     paper stops at the visible face); on in the ``ours`` preset together with
     ``target.category_footprint_prior`` and ``hidden_centre_min_shift``: whole tuning split SR +0.0
     points [-1.5, +1.5] (2 too-far stops fixed, 2 made), validation part SR +1.1 [+0.0, +2.6] (3
@@ -246,13 +208,6 @@ class PolicyConfig:
     beyond range ends at the first measurement (or rejects an estimate reached without the
     target showing up in depth), so an approach takes at most twice ``max_approach_steps``
     (measured together with ``approach_cap_counts_progress``; False is the original cap)."""
-    caps_count_scripted_actions: bool = False
-    """Whether ``max_approach_steps`` and ``max_steps_per_goal`` count the scripted actions
-    (stall recovery: 26 actions each) taken for the approach or goal, not only the steps the
-    handler decides. False is the original rule, under which an agent wedged during an approach
-    spent 135 steps on a 60-step cap (tuning split 108-0, recovery after recovery in place).
-    Off: on the whole tuning split (R2F glimpse + ``frontier_validity.connected``) it changed 3
-    episodes, SR -0.4 points [-1.9, +0.7], SPL -0.1 [-0.5, +0.3] (108-0 became a success)."""
     rejected_radius: float = 1.0
     """A detection within this distance (m) of a rejected candidate does not retrigger."""
     bump_motion: float = 0.01
@@ -274,25 +229,6 @@ class PolicyConfig:
     min_floor_frontier_distance: float = 1.5
     """2D frontier cells closer than this (m) are ignored by the fallback: the floor right around
     the agent is below the camera's field of view and stays unknown."""
-    turn_cost: bool = False
-    """Rank candidate frontiers by the steps it takes to reach them, not by metres: the path
-    length in forward steps plus the turns in place to face the path's first heading (the point
-    ``turn_cost_lookahead`` along it). A turn costs a step like a move, and the step budget is what
-    big houses run out of: after a frontier vanishes the nearest one by metres is often behind
-    the agent (traces of the tuning split's step-budget runs: ~100 of 500 steps were such
-    re-orientation turns). Only frontiers within half a turn's worth of steps of the nearest are
-    planned (no farther one can win); the rest keep their order. R2F's semantic choice is
-    unchanged; its nearest-frontier fallback and ties take the quickest. Off (benchmarks/RESULTS.md,
-    sessions 12 and 13): R2F on the tuning and validation parts together (534 episodes) SR +0.0
-    points [-1.3, +1.3], SPL +0.9 [+0.0, +1.9]; nearest-frontier SR -0.6 [-1.9, +0.7] (6 made, 9
-    lost), SPL +1.6 [+0.5, +2.7]. The rule fixed before that measurement (keep it only if
-    nearest-frontier's SR falls by less than 0.5 points) took it out again. On an older state
-    machine (R2F glimpse + ``frontier_validity.connected``, first 164 tuning episodes) it had lost
-    SR, -3.0 points [-7.3, +0.6], SPL -0.9 [-3.0, +1.3] ("Step-budget failures"): leaving the
-    frontier beside or behind for the one ahead sends the agent back for it later."""
-    turn_cost_lookahead: float = 0.75
-    """Distance (m) along a candidate's planned path to the point whose bearing gives the
-    heading the agent must turn to (beyond the controller's 0.5 m pure-pursuit look-ahead)."""
     max_planning_candidates: int = 8
     """At most this many candidate goals are tried (projection + planning) per selection."""
     distance_weight: float = 0.0
@@ -305,7 +241,7 @@ class PolicyConfig:
         # Distances in metres (and the similarity-unit weights) must be finite and >= 0; NaN fails.
         for name in (
             "goal_snap_max", "min_goal_distance", "revisit_radius", "stop_distance", "accept_distance",
-            "rejected_radius", "bump_motion", "min_floor_frontier_distance", "turn_cost_lookahead",
+            "rejected_radius", "bump_motion", "min_floor_frontier_distance",
             "distance_weight", "hidden_centre_min_shift",
         ):  # fmt: skip
             value = getattr(self, name)

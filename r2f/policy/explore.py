@@ -164,13 +164,11 @@ class Explore:
             return m.select_goal(obs, world)
         if m.stall.update(obs.agent_position):
             self.stalls_on_goal += 1
-            path = m.path
             if self.stalls_on_goal >= cfg.max_stalls_per_goal:
                 self._abandon(world, "stalled")
-                path = None
             m.stall.reset()
             m.path = None
-            return m.recovery.recover(obs, path, m.trace)
+            return m.recovery.recover(m.trace)
         if m.path is None or self.steps_on_goal % cfg.replan_every == 0:
             path = m.planner.plan(obs.agent_position, self.goal.target)
             if path is None:

@@ -4,7 +4,7 @@ An approach ends where the planner's path to the detected object ends, the reach
 nearest what the camera saw of it. Success counts from the object's centre, which for a long bed
 seen by its foot lies out of reach from there. Each rule below returns the path (N, 3) of a short
 walk to a better stand, or None when none helps; the state machine
-(:class:`r2f.policy.base.FrontierNavigationPolicy`) follows it and STOPs at its end.
+(:class:`r2f.policy.approach.Approach`) follows it and STOPs at its end.
 """
 
 from __future__ import annotations
@@ -30,7 +30,6 @@ __all__ = [
     "centre_hypotheses",
     "grown_centre_leg",
     "larger_distance",
-    "nudge_leg",
     "worst_case_leg",
 ]
 
@@ -101,8 +100,8 @@ def worst_case_leg(
     max_candidates: int,
 ) -> NDArray[np.float64] | None:
     """``worst-case``: the path to the reachable point whose largest distance to the centres the
-    object may have (the visible centre and, by ``cfg.centres``, :meth:`TargetEstimate.deep_centre`
-    with the own map of ``world`` or :meth:`TargetEstimate.box_centres`) is least, or None when
+    object may have (the visible centre and :meth:`TargetEstimate.deep_centre` with the own map of
+    ``world``) is least, or None when
     the agent (3,) stands within ``cfg.distance`` of them all already, or farther than that from
     the visible centre, or no stand within ``cfg.max_path`` lowers its largest distance by
     ``cfg.min_gain``.
@@ -152,57 +151,18 @@ def worst_case_leg(
 def centre_hypotheses(
     target: TargetEstimate, world: WorldModel, cfg: FinalLegConfig
 ) -> NDArray[np.float64] | None:
-    """Where the object's centre may lie, planar (K, 2): the visible centre first, then by
-    ``cfg.centres`` the deep centre or the box centres; None without a measured target or a
-    footprint prior of its category (which keeps the view rule)."""
+    """Where the object's centre may lie, planar (2, 2): the visible centre, then the deep centre
+    (:meth:`TargetEstimate.deep_centre`); None without a measured target or a footprint prior of
+    its category."""
     visible = target.point
     if visible is None:
         return None
-    hidden = target.box_centres() if cfg.centres == "box" else None
+    hidden = target.deep_centre(world.occupied_at)
     if hidden is None:
-        hidden = target.deep_centre(world.occupied_at)
-        if hidden is None:
-            return None
+        return None
     return np.vstack([visible[None], np.reshape(hidden, (-1, 3))])[:, [0, 2]]
 
 
 def larger_distance(points_xz: NDArray[np.float64], ends: NDArray[np.float64]) -> NDArray[np.float64]:
     """The largest planar distance (M,) from each of ``points_xz`` (M, 2) to the ``ends`` (K, 2)."""
     return np.asarray(np.linalg.norm(points_xz[:, None, :] - ends[None], axis=2).max(axis=1))
-
-
-def nudge_leg(
-    planner: PlannerBackend,
-    target: TargetEstimate,
-    world: WorldModel,
-    agent: NDArray[np.float64],
-    cfg: FinalLegConfig,
-) -> NDArray[np.float64] | None:
-    """``FinalLegConfig.nudge``, where the worst-case leg found none: the path (N, 3) to the
-    reachable stand ``cfg.nudge`` from the agent (3,) whose larger distance to the centre
-    hypotheses (:func:`centre_hypotheses`) is least, when it is at least ``cfg.nudge_gain`` below
-    the agent's own, the agent stands within ``cfg.distance`` of the visible centre and the path
-    is no longer than twice the nudge; else None."""
-    ends = centre_hypotheses(target, world, cfg)
-    if cfg.nudge <= 0 or ends is None or float(np.linalg.norm(ends[0] - agent[[0, 2]])) > cfg.distance:
-        return None
-    here = float(larger_distance(agent[None, [0, 2]], ends)[0])
-    angles = np.linspace(0.0, 2.0 * np.pi, cfg.stand_points_per_ring, endpoint=False)
-    ring = agent[[0, 2]] + cfg.nudge * np.stack([np.cos(angles), np.sin(angles)], axis=1)
-    points = np.stack([ring[:, 0], np.full(len(ring), float(agent[1])), ring[:, 1]], axis=1)
-    free = planner.navigable(points)
-    if not free.any():
-        return None
-    stands = points[free]
-    risk = larger_distance(stands[:, [0, 2]], ends)
-    best = int(np.argmin(risk))
-    if risk[best] > here - cfg.nudge_gain:
-        return None
-    path = planner.plan(agent, stands[best], precise=True)
-    if path is None or len(path) == 0:
-        return None
-    if float(larger_distance(path[-1:, [0, 2]], ends)[0]) > here - cfg.nudge_gain:
-        return None
-    if planar_path_length(np.vstack([agent[None], path])) > 2.0 * cfg.nudge:
-        return None
-    return path

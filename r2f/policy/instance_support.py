@@ -61,10 +61,6 @@ class InstanceSupport:
         for i in range(n_landmarks):
             per[:, i] = flat[:, owner == i].max(axis=1)
         seen = per >= self.spatial_verifier.config.tau_l
-        if self.config.exclude_target_lookalikes and seen.any():
-            q = np.asarray(world.query_embedding, dtype=np.float32)
-            target_sim = (np.asarray(fm.features, dtype=np.float32).reshape(h * w, -1) @ q.T).max(axis=1)
-            seen &= per > target_sim[:, None]
         if seen.any():
             points, valid = patch_world_points(
                 obs, fm, world.detector.config.r_max, self.config.min_valid_depth_fraction
@@ -102,17 +98,9 @@ class InstanceSupport:
         spots = np.asarray(self.look_around_spots)
         return bool((np.linalg.norm((spots - point)[:, [0, 2]], axis=1) <= r).any())
 
-    def landmark_distance(self, k: int, passed: NDArray[np.bool_]) -> float:
-        """Summed planar distance from instance ``k`` to its nearest sighting of each landmark in
-        ``passed`` (those within the radius)."""
-        d = self.landmark_map.instance_distances(k, self.spatial_verifier.config.tau_l)
-        return float(d[passed].sum())
-
-    def support_key(self, k: int, res: VerificationResult) -> tuple[int, float]:
-        """Ranking key of instance ``k`` (larger is better): landmarks passing, then nearness to
-        them (``prefer_nearest_to_landmarks``) or their summed similarity."""
-        if self.config.prefer_nearest_to_landmarks:
-            return int(res.passed.sum()), -self.landmark_distance(k, res.passed)
+    def support_key(self, res: VerificationResult) -> tuple[int, float]:
+        """Ranking key of an instance's support (larger is better): landmarks passing, then their
+        summed similarity."""
         finite = res.scores[np.isfinite(res.scores)]
         return int(res.passed.sum()), float(finite.sum()) if finite.size else 0.0
 
@@ -129,66 +117,9 @@ class InstanceSupport:
                 continue
             res = self.supported(k)
             if self.strong(res):
-                out.append((self.support_key(k, res), len(inst.points) if by_voxels else 0, k))
+                out.append((self.support_key(res), len(inst.points) if by_voxels else 0, k))
         out.sort(reverse=True)
         return [k for *_, k in out]
-
-    def nearer_instance(self, k: int, n_passed: int) -> int | None:
-        """``prefer_nearest_to_landmarks``: a known instance within the relation radius of
-        instance ``k``, with visits left, at least ``n_passed`` landmarks supported and nearer to
-        them than ``k`` (the nearest such), or None."""
-        lm = self.landmark_map
-        res_k = self.supported(k)
-        own = self.landmark_distance(k, res_k.passed)
-        centre = lm.instances[k].centroid
-        best: tuple[float, int] | None = None
-        for j, inst in enumerate(lm.instances):
-            if j == k or inst.visits >= self.config.max_visits:
-                continue
-            if float(np.linalg.norm((inst.centroid - centre)[[0, 2]])) > lm.config.relation_radius:
-                continue
-            res = self.supported(j)
-            if int(res.passed.sum()) < n_passed:
-                continue
-            d = self.landmark_distance(j, res.passed & res_k.passed)
-            if d < own and (best is None or d < best[0]):
-                best = (d, j)
-        return None if best is None else best[1]
-
-    def better_supported(self, k: int | None, n_passed: int) -> int | None:
-        """A known instance other than ``k`` with more than ``n_passed`` landmarks supported and
-        visits left (the best such), or None."""
-        best: tuple[int, float, int] | None = None
-        for j, inst in enumerate(self.landmark_map.instances):
-            if j == k or inst.visits >= self.config.max_visits:
-                continue
-            res = self.supported(j)
-            n = int(res.passed.sum())
-            if n > n_passed:
-                key = (*self.support_key(j, res), j)
-                if best is None or key[:2] > best[:2]:
-                    best = key
-        return None if best is None else int(best[2])
-
-    def too_few_target_voxels(self, k: int | None) -> bool:
-        """``min_instance_voxels``: whether instance ``k`` has too few target voxels."""
-        n = self.config.min_instance_voxels
-        return n > 0 and k is not None and len(self.landmark_map.instances[k].points) < n
-
-    def unsupported_neighbours(self, k: int) -> list[int]:
-        """``clear_radius``: the known instances other than ``k``, not rejected, within the radius
-        of it and not supported by the map."""
-        r = self.config.clear_radius
-        lm = self.landmark_map
-        centre = lm.instances[k].centroid
-        out: list[int] = []
-        for j, inst in enumerate(lm.instances):
-            if j == k or inst.rejected:
-                continue
-            if float(np.linalg.norm((inst.centroid - centre)[[0, 2]])) > r or self.supported(j).confirmed:
-                continue
-            out.append(j)
-        return out
 
 
 def patch_world_points(

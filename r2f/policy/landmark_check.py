@@ -172,17 +172,6 @@ class LandmarkCheck(TargetCheck):
         inst.evidence_at_rejection = self.landmark_map.version
         inst.visits = max(inst.visits, 1)
 
-    def reject_unsupported_neighbours(self) -> None:
-        """``clear_radius``: reject, with the current instance, the unsupported known instances
-        around it (their surroundings were just looked at)."""
-        k = self.current_instance
-        if self.config.clear_radius <= 0.0 or k is None:
-            return
-        for j in self.support.unsupported_neighbours(k):
-            self._mark_rejected(j)
-            self.machine.approach.rejected.append(self.landmark_map.instances[j].anchor())
-            log.debug("instance %d rejected with its neighbour %d", j, k)
-
     def _abandon_approach_near_look_around(self) -> None:
         """``revisit_spacing``: an approach that started from a detection without a known instance
         (a beyond-range estimate) is given up once its measured target lies on a known instance
@@ -237,7 +226,7 @@ class LandmarkCheck(TargetCheck):
         if not tentative:
             return None
         self.support.accept_weak = True
-        best = max(tentative, key=lambda k: self.support.support_key(k, self.support.supported(k)))
+        best = max(tentative, key=lambda k: self.support.support_key(self.support.supported(k)))
         self._begin_instance_approach(best, "the best tentative instance, no frontier left")
         return self.machine.approach_step(obs, world)
 
@@ -371,7 +360,7 @@ class LandmarkCheck(TargetCheck):
             if k != self.current_instance:
                 self.current_instance = k
                 self.landmark_map.instances[k].visits += 1
-            if self.support.strong(self.support.supported(k)) and not self.support.too_few_target_voxels(k):
+            if self.support.strong(self.support.supported(k)):
                 # The map already holds the evidence: no sweep needed.
                 return self._finish_verification(obs, world, point)
         self._begin_verification(point, keep_evidence=True)
@@ -455,10 +444,6 @@ class LandmarkCheck(TargetCheck):
             result = dataclasses.replace(
                 result, confirmed=False, reason=result.reason + ", only weak support: tentative"
             )
-        if self.spatial and result.confirmed and self.support.too_few_target_voxels(self.current_instance):
-            result = dataclasses.replace(
-                result, confirmed=False, reason=result.reason + ", too few target voxels"
-            )
         self.verifications.append(result)
         log.debug("verification at %s: %s", point, result.reason)
         self.candidate = None
@@ -472,21 +457,8 @@ class LandmarkCheck(TargetCheck):
             if weak:
                 assert self.current_instance is not None
                 self.landmark_map.instances[self.current_instance].tentative = True
-            elif self.spatial:
-                self.reject_unsupported_neighbours()
             m.reject_candidate(point)
             return m.select_goal(obs, world)
-        if self.spatial and self.config.prefer_better_supported:
-            better = self.support.better_supported(self.current_instance, int(result.passed.sum()))
-            if better is not None:
-                self._begin_instance_approach(better, "more landmarks than the confirmed one")
-                return m.approach_step(obs, world)
-        if self.spatial and self.config.prefer_nearest_to_landmarks:
-            assert self.current_instance is not None
-            nearer = self.support.nearer_instance(self.current_instance, int(result.passed.sum()))
-            if nearer is not None:
-                self._begin_instance_approach(nearer, "nearer the landmarks than the confirmed one")
-                return m.approach_step(obs, world)
         if self.config.verify_at_detection:
             m.begin_approach(point, self.candidate_measured)
             return m.approach_step(obs, world)

@@ -80,23 +80,10 @@ class SemanticTiers(GoalStrategy):
         prior = RoomPriors.region_prior(weights, probs, cfg.min_rays)
         rows = [index.get(c.region_id, -1) for c in candidates]
         p = np.array([prior[i] if i >= 0 else 0.0 for i in rows])
-        if cfg.rule == "expected-cost":
-            enough = max(cfg.min_rays, np.finfo(np.float64).tiny)
-            saw_room: NDArray[np.bool_] = np.any(weights >= enough, axis=1)
-            base = self.room_priors.base_rate(self.query.forms) if self.query is not None else None
-            unseen = np.array([i < 0 or not saw_room[i] for i in rows])
-            p = np.where(unseen, base or 0.0, p)
-            lengths = np.array([c.path_length for c in candidates])
-            with np.errstate(divide="ignore"):
-                cost = np.where(p > 0.0, lengths / np.maximum(p, 1e-300), np.inf)
-            if not np.isfinite(cost).any():
-                return None
-            k = int(np.argmin(cost))  # first minimum: ties go to the nearer (candidates nearest first)
-        else:
-            ok = np.flatnonzero((p >= self.room_prior_threshold()) & (p > 0.0))
-            if ok.size == 0:
-                return None
-            k = int(ok[0])  # nearest first
+        ok = np.flatnonzero((p >= self.room_prior_threshold()) & (p > 0.0))
+        if ok.size == 0:
+            return None
+        k = int(ok[0])  # nearest first
         cand = candidates[k]
         return ExplorationGoal(
             target=cand.target, region_id=cand.region_id, centroid=cand.centroid,

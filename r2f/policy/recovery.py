@@ -4,7 +4,6 @@ State (per episode, :meth:`Recovery.reset`):
 
 * ``queue``: scripted actions still to emit (initial spin, stall recovery, look-at turns);
 * ``last_action``, ``last_position`` (3,): what the agent did and where it stood, to tell a bump;
-* ``planned_sequence``: the queued actions are a searched escape, emitted as planned;
 * ``blocked_headings``: headings that bumped at the current spot (``PolicyConfig.bump_sweep``).
 """
 
@@ -16,10 +15,8 @@ from collections import deque
 import numpy as np
 from numpy.typing import NDArray
 
-from r2f.planning.backends import PlannerBackend
 from r2f.planning.config import ControllerConfig
 from r2f.planning.controller import BlockedHeadings, WaypointController, heading_error, yaw_facing
-from r2f.planning.lattice import escape_actions
 from r2f.policy.config import PolicyConfig
 from r2f.policy.types import Mode, PolicyTrace
 from r2f.types import Action, Observation
@@ -28,10 +25,7 @@ from r2f.types import Action, Observation
 class Recovery:
     """The scripted-action queue, the bump rules and the stall recovery (module docstring)."""
 
-    def __init__(
-        self, planner: PlannerBackend, config: PolicyConfig, controller_config: ControllerConfig
-    ) -> None:
-        self.planner = planner
+    def __init__(self, config: PolicyConfig, controller_config: ControllerConfig) -> None:
         self.config = config
         self.controller_config = controller_config
         self.blocked_headings = BlockedHeadings(controller_config.turn_angle_deg, config.bump_motion)
@@ -41,7 +35,6 @@ class Recovery:
         self.queue: deque[Action] = deque()
         self.last_action: Action | None = None
         self.last_position: NDArray[np.float64] | None = None
-        self.planned_sequence = False
         self.blocked_headings.reset()
         if self.config.initial_spin:
             n = round(360.0 / self.controller_config.turn_angle_deg)
@@ -62,21 +55,13 @@ class Recovery:
         self.last_position = np.asarray(obs.agent_position, dtype=np.float64).copy()
         if self.config.bump_sweep:
             self.blocked_headings.update(obs.agent_position, obs.agent_yaw, bumped)
-        # A searched action sequence (the stall escape) is followed as planned: re-steering its
-        # first action would shift every later one.
-        planned, self.planned_sequence = self.planned_sequence, False
         sweep = (
-            not planned
-            and self.config.bump_sweep
+            self.config.bump_sweep
             and self.blocked_headings.any
             and mode in (Mode.TRACK_GOAL, Mode.APPROACH)
             and action in (Action.MOVE_FORWARD, Action.TURN_LEFT, Action.TURN_RIGHT)
         )
-        if (
-            not planned
-            and controller.target is not None
-            and (sweep or (action is Action.MOVE_FORWARD and bumped))
-        ):
+        if controller.target is not None and (sweep or (action is Action.MOVE_FORWARD and bumped)):
             carrot = controller.carrot(obs.agent_position[[0, 2]])
             direction = np.array([carrot[0], 0.0, carrot[1]]) - obs.agent_position
             if sweep:
@@ -88,30 +73,10 @@ class Recovery:
         self.last_action = action
         return action
 
-    def recover(self, obs: Observation, path: NDArray[np.float64] | None, trace: PolicyTrace) -> Action:
-        """After a stall on the way along ``path`` (N, 3) (None: the goal was given up): queue the
-        searched way back onto it (:class:`r2f.planning.config.StallEscapeConfig`) when enabled
-        and found, else the controller's recovery sequence; its first action."""
-        cc = self.controller_config
-        if cc.stall_escape.enabled and path is not None and len(path):
-            floor_y = float(obs.agent_position[1])
-
-            def navigable(xz: NDArray[np.float64]) -> NDArray[np.bool_]:
-                return self.planner.navigable(
-                    np.stack([xz[:, 0], np.full(len(xz), floor_y), xz[:, 1]], axis=1)
-                )
-
-            actions = escape_actions(
-                obs.agent_position[[0, 2]], obs.agent_yaw, np.asarray(path)[:, [0, 2]], navigable,
-                cc.forward_step, cc.turn_angle_deg, cc.stall_escape,
-            )  # fmt: skip
-            if actions:
-                trace.stall_escapes += 1
-                self.queue.extend(actions)
-                self.planned_sequence = True
-                return self.queue.popleft()
-        # Unlike the escape, the recovery's first action is left to the bump rules: emitting it
-        # as written measured worse (ControllerConfig.recovery_actions).
+    def recover(self, trace: PolicyTrace) -> Action:
+        """After a stall: queue the controller's recovery sequence; its first action, which is
+        left to the bump rules (emitting it as written measured worse,
+        ``ControllerConfig.recovery_actions``)."""
         trace.stall_recoveries += 1
-        self.queue.extend(cc.recovery_actions)
+        self.queue.extend(self.controller_config.recovery_actions)
         return self.queue.popleft()

@@ -61,8 +61,8 @@ class FrontierNavigationPolicy:
         self.goals = goals
         self.controller = WaypointController(self.controller_config)
         self.stall = StallDetector(self.controller_config)
-        self.frontiers = FrontierCandidates(planner, self.config, self.controller_config)
-        self.recovery = Recovery(planner, self.config, self.controller_config)
+        self.frontiers = FrontierCandidates(planner, self.config)
+        self.recovery = Recovery(self.config, self.controller_config)
         self.explore = Explore(self)
         self.approach = Approach(self)
         self.verification = check or TargetCheck()
@@ -92,11 +92,6 @@ class FrontierNavigationPolicy:
         self.approach.check_detection(obs, world)
         queue = self.recovery.queue
         if queue and self.mode is not Mode.VERIFY:
-            if self.config.caps_count_scripted_actions:
-                if self.mode is Mode.APPROACH:
-                    self.approach.steps += 1
-                elif self.mode is Mode.TRACK_GOAL:
-                    self.explore.steps_on_goal += 1
             return self._emit(queue.popleft())
         if self.mode is Mode.SELECT_GOAL:
             action = self.select_goal(obs, world)

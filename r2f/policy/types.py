@@ -49,8 +49,6 @@ class Candidate:
     centroid: NDArray[np.float64]
     target: NDArray[np.float64]
     path_length: float = math.inf
-    steps: float = math.inf
-    """Estimated actions to reach ``target`` (``PolicyConfig.turn_cost``), else inf."""
 
 
 @dataclass
@@ -73,6 +71,3 @@ class PolicyTrace:
     """Stalls answered with the controller's recovery sequence
     (:attr:`r2f.planning.config.ControllerConfig.recovery_actions`), each costing its length in
     steps."""
-    stall_escapes: int = 0
-    """Stalls answered with a searched way back onto the path
-    (:class:`r2f.planning.config.StallEscapeConfig`)."""

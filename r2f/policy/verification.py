@@ -343,16 +343,6 @@ class PointEvidence:
             return None
         return np.asarray(self.points[near[int(np.argmax(self.scores[near]))]], dtype=np.float64)
 
-    def nearest_distance(self, anchors: NDArray[np.float64], min_score: float) -> float:
-        """Planar distance from the nearest of the (M, 3) ``anchors`` to the nearest point scoring
-        at least ``min_score`` (``inf`` when there is none)."""
-        keep = self.scores >= min_score
-        if not keep.any() or len(anchors) == 0:
-            return math.inf
-        xz, a = self.points[keep][:, [0, 2]], anchors[:, [0, 2]]
-        return float(np.linalg.norm(xz[:, None, :] - a[None, :, :], axis=2).min())
-
-
 @dataclass
 class TargetInstance:
     """A place where the target category was seen: its surface points (voxelised, (K, 3)).
@@ -457,12 +447,6 @@ class LandmarkMap:
         r = self.config.relation_radius if radius is None else radius
         a = np.asarray(anchors, dtype=np.float64).reshape(-1, 3)
         return np.array([lm.best_near(a, r) for lm in self.landmarks], dtype=np.float32)
-
-    def instance_distances(self, k: int, min_score: float) -> NDArray[np.float64]:
-        """(n,) planar distance from instance ``k``'s centroid to the nearest point of each
-        landmark scoring at least ``min_score`` (``inf`` where there is none)."""
-        c = self.instances[k].centroid[None, :]
-        return np.array([lm.nearest_distance(c, min_score) for lm in self.landmarks], dtype=np.float64)
 
     def instance_support(self, k: int) -> NDArray[np.float32]:
         """(n,) :meth:`support` of instance ``k`` (at its centroid)."""

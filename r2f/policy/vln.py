@@ -1,9 +1,4 @@
-"""R2F-VLN's settings beyond R2F's (the policy: :mod:`r2f.policy.landmark_check`).
-
-Optional rules, off by default (benchmarks/RESULTS.md, "R2F-VLN on the whole tuning split"):
-``exclude_target_lookalikes``, ``prefer_better_supported``, ``prefer_nearest_to_landmarks``,
-``min_instance_voxels`` and ``clear_radius``.
-"""
+"""R2F-VLN's settings beyond R2F's (the policy: :mod:`r2f.policy.landmark_check`)."""
 
 from __future__ import annotations
 
@@ -75,32 +70,6 @@ class VLNConfig:
     min_valid_depth_fraction: float = 0.5
     """A patch enters the landmark map only when this fraction of its pixels has in-range depth
     (a patch on a far object's edge must not put the landmark on the wall behind it)."""
-    exclude_target_lookalikes: bool = False
-    """Spatial verification: a patch is landmark evidence only when it is more similar to the
-    landmark than to the target phrase. A landmark word close to the target's ("stool" ~ "chair"
-    0.82 in all-MiniLM-L6-v2 space, and WordNet's variant "toilet" of "stool") otherwise finds
-    its landmark on every instance of the target, so any distractor is "next to" it."""
-    prefer_better_supported: bool = False
-    """Spatial verification: before stopping at a confirmed instance, approach another known
-    instance that strictly more landmarks support (and that has visits left): the instruction
-    describes one instance, and the one with more of its landmarks around it is that one more
-    likely."""
-    prefer_nearest_to_landmarks: bool = False
-    """Spatial verification: among instances that the same number of landmarks supports, the one
-    whose supporting landmark sightings are nearest (summed planar distance from its centroid)
-    ranks first (instead of the summed similarity, which ties at 1.0 for exact label matches),
-    and before stopping, a known instance within ``landmark_map.relation_radius`` of the
-    confirmed one that is as well supported and nearer its landmarks is approached instead: the
-    chairs of a dining set all lie within the radius of a laptop on the table; "the chair next
-    to the laptop" is the one nearest it."""
-    min_instance_voxels: int = 0
-    """Spatial verification: a confirmed instance is stopped at only when the map holds at least
-    this many target voxels (``landmark_map.voxel_size`` cubes) of it by then; fewer, after the
-    approach and the sweep at it, means the detector fired on something the target phrase only
-    resembles (a stop where no instance of the category stands), and it is rejected. Found on the
-    tuning split: the wrong stops with no target instance near them were at instances of 1-3
-    voxels. 0 turns it off. With 5 (with rules exclude/prefer, whole tuning split): wrong stops 34
-    -> 21 but step-budget runs 48 -> 60, SR +0.7 points [-4.2, +5.6] (benchmarks/RESULTS.md)."""
     strong_landmark_to_stop: bool = True
     """Spatial verification: stop at a confirmed instance only when its support is *strong*: at
     least one landmark at or above the full ``tau_l`` (not only the spatial threshold
@@ -147,19 +116,13 @@ class VLNConfig:
     was chosen from traced episodes (6-1: chairs 1.55 m from the spot were still revisited with
     1.0) and measured only together with ``strong_landmark_to_stop`` (verifying steps -5.5 per
     episode [-9.4, -1.9] on the tuning split)."""
-    clear_radius: float = 0.0
-    """Spatial verification: when an instance is rejected after its sweep and look-around, the
-    other known instances within this planar distance (m) of its centroid that the map does not
-    support are rejected with it (the look-around already saw their surroundings: the chairs of a
-    dining set share them); they are retried like any rejected instance when landmark evidence
-    appears around them. 0 turns it off."""
 
     def __post_init__(self) -> None:
         for name in ("tau_l", "tau_syn"):
             value = getattr(self, name)
             if value is not None and not math.isfinite(value):
                 raise ValueError(f"VLNConfig.{name} must be None or a finite number, got {value}")
-        for name in ("landmark_weight", "revisit_spacing", "clear_radius"):
+        for name in ("landmark_weight", "revisit_spacing"):
             value = getattr(self, name)
             if not 0.0 <= value < math.inf:
                 raise ValueError(f"VLNConfig.{name} must be a finite number >= 0, got {value}")
@@ -169,8 +132,7 @@ class VLNConfig:
             raise ValueError(
                 f"VLNConfig.min_valid_depth_fraction must lie in [0, 1], got {self.min_valid_depth_fraction}"
             )
-        for name in ("look_around_turns", "min_instance_voxels"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"VLNConfig.{name} must be >= 0, got {getattr(self, name)}")
+        if self.look_around_turns < 0:
+            raise ValueError(f"VLNConfig.look_around_turns must be >= 0, got {self.look_around_turns}")
         if self.max_visits < 1:
             raise ValueError(f"VLNConfig.max_visits must be >= 1, got {self.max_visits}")

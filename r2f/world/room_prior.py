@@ -19,7 +19,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -48,18 +48,11 @@ class RoomPriorConfig(Checked):
     enabled: bool = False
     """Use the tier. Off here (the paper's two tiers); on in the ``ours`` preset, where it raised
     SPL on the tuning houses (benchmarks/RESULTS.md, "What the `ours` preset adds")."""
-    rule: Literal["likely-room", "expected-cost"] = "likely-room"
-    """``likely-room``: the nearest region whose room qualifies (``min_probability``,
-    ``min_lift``). ``expected-cost``: the region with the least path length divided by its
-    probability of holding the target (its best seen room's, else the target's base rate when its
-    rays saw no room; a region that saw only rooms without the target is never chosen by the tier),
-    the expected walk when each region is searched in turn; ``min_probability`` and ``min_lift``
-    are not used by it."""
     min_probability: float = ranged(0.5, ge=0.0, le=1.0)
-    """``likely-room``: a region qualifies when a room type its rays saw holds the target category
+    """A region qualifies when a room type its rays saw holds the target category
     with at least this probability (the target is more likely there than not)."""
     min_lift: float = ranged(1.0, ge=0.0, le=1e6)
-    """``likely-room``: a region qualifies only when its room makes the target at least this many
+    """A region qualifies only when its room makes the target at least this many
     times as likely as a room drawn at random (:meth:`RoomPriors.base_rate`): the tier is for
     categories whose room says where they are (a toilet, a bed), not for those found in most rooms
     alike (a plant, a chair). 1 = no such condition (the default here); 2 in the ``ours`` preset,

@@ -28,7 +28,6 @@ from r2f.world.footprint_prior import FootprintPrior, FootprintPriors
 __all__ = [
     "TargetConfig",
     "TargetEstimate",
-    "box_centres",
     "connected_blob",
     "connected_mask",
     "footprint_prior_centre",
@@ -73,17 +72,6 @@ class TargetConfig(Checked):
     same for any encoder. None: the latest measured argmax patch anchors the target, whatever
     its score. 0.5: halfway, so a half-covered patch never outranks a fully covered one
     (benchmarks/RESULTS.md)."""
-    map_footprint: bool = False
-    """Grow the target's extent with the own occupancy map: occupied voxels at the target points'
-    heights (above ``footprint_min_height`` over the floor) joined to the cells of the target
-    blob, in columns with nothing occupied up to ``footprint_clear_above`` over the blob's top
-    (so a wall or wardrobe beside the object is not joined), within ``cluster_radius`` of the
-    anchor. The detector's target points miss the far half of a bed's top (seen at a grazing
-    angle, in patches below tau_g), while the map has it: tuning split 3-0, 56-0, 62-2, occupied
-    voxels over the whole box against target points over its near 60%. Off: on the whole tuning
-    split it fixed three too-far bed stops and made three others, SR +0.4 points [-1.9, +2.6],
-    but SPL -1.6 [-2.9, -0.3] with losses in every category (96 losses, 38 wins: the grown
-    extent moves the approach target of chairs, sofas, toilets and screens too; not traced)."""
     footprint_min_height: float = ranged(0.2, ge=0.0, le=100.0)
     """Voxels this far (m) or less above the floor are not part of a grown footprint (floor
     voxels would join everything)."""
@@ -191,10 +179,6 @@ class TargetEstimate:
 
     def __init__(self, config: TargetConfig | None = None) -> None:
         self.config = config or TargetConfig()
-        self.occupied_at: OccupiedAt | None = None
-        """The own map's occupancy lookup (set by the policy) for :attr:`TargetConfig.map_footprint`."""
-        self.floor_y = 0.0
-        """The floor height (m) under the target, with ``occupied_at``."""
         self.footprint_prior: FootprintPrior | None = None
         """The target category's footprint (set by the policy) for
         :attr:`TargetConfig.category_footprint_prior`."""
@@ -279,8 +263,7 @@ class TargetEstimate:
         if len(near) == 0:
             self.point = anchor
             return
-        grow = self.occupied_at if cfg.map_footprint else None
-        self.point = self._extent_centre(near, anchor, grow, self.floor_y)
+        self.point = self._extent_centre(near, anchor, None, 0.0)
         self.hidden_centre = self._hidden_centre(near, det.camera_position)
 
     def _next_anchor(self, det: Detection) -> tuple[NDArray[np.float64], float]:
@@ -387,14 +370,6 @@ class TargetEstimate:
             deep = self.hidden_centre
         return self.point.copy() if deep is None else deep
 
-    def box_centres(self) -> NDArray[np.float64] | None:
-        """Where the measured target's centre may lie (K, 3), by :func:`box_centres` of its blob,
-        the last view's camera and the category's footprint prior; None without a measured blob or
-        a prior."""
-        if not self.measured or self.blob is None or self.camera is None or self.footprint_prior is None:
-            return None
-        return box_centres(self.blob, self.camera, self.config.extent_percentile, self.footprint_prior)
-
     def hidden_footprint_centre(self, occupied_at: OccupiedAt, floor_y: float) -> NDArray[np.float64] | None:
         """The centre (3,) of the measured target's extent grown only *behind* what the camera saw:
         in the floor frame of the last view (``along`` from the camera toward the blob, ``across``
@@ -479,62 +454,6 @@ def footprint_prior_centre(
     return _centre_behind(points, camera, percentile, prior.depth_behind)
 
 
-def box_centres(
-    points: NDArray[np.float64],
-    camera: NDArray[np.float64],
-    percentile: float,
-    prior: FootprintPrior,
-    angle_step_deg: float = 2.0,
-    slack: float = 0.1,
-) -> NDArray[np.float64]:
-    """Centres (K, 3), K in 1..2 (equal ones merged), an object of footprint ``prior`` may have
-    whose visible points (N, 3) are ``points``, seen from ``camera`` (3,).
-
-    The object's axes are those of the least-perimeter rectangle round the points' robust
-    extents (``percentile`` to ``100 -`` it; angles every ``angle_step_deg``): furniture is a box,
-    and seen obliquely its visible faces fill a corner of it, not a strip across the view (the
-    view axis of :class:`ViewFrame` then sends the hidden part diagonally, and an oblique face
-    looks wider than any side). Least area would not do: two faces meeting at a corner fit a
-    rectangle along their diagonal of the same area as the one along them. Each of the two ways
-    of laying the category's high sides (``long_high`` and ``short_high``) on those axes gives one
-    centre when the visible extents fit it (each at most ``slack`` m longer than its side; when
-    neither way fits, the way they overrun least): on each axis with the camera outside the
-    visible extent, the side's length not seen lies behind, away from the camera; on an axis the
-    camera faces across, nothing is hidden; a side seen longer than the table's hides nothing.
-    A sofa seen along its front (1.9 m of it, the table's short side 1.2 m) is not also taken
-    for one seen end-on."""
-    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    if len(p) == 0:
-        raise ValueError("box_centres needs at least one point")
-    xz = p[:, [0, 2]]
-    angles = np.radians(np.arange(0.0, 90.0, angle_step_deg))
-    u = np.stack([np.cos(angles), np.sin(angles)], axis=1)  # (A, 2) first axis
-    v = np.stack([-u[:, 1], u[:, 0]], axis=1)  # (A, 2) second axis
-    lo_u, hi_u = np.percentile(xz @ u.T, [percentile, 100.0 - percentile], axis=0)  # (A,) each
-    lo_v, hi_v = np.percentile(xz @ v.T, [percentile, 100.0 - percentile], axis=0)
-    best = int(np.argmin((hi_u - lo_u) + (hi_v - lo_v)))
-    axes = np.stack([u[best], v[best]])  # (2, 2)
-    lo = np.array([lo_u[best], lo_v[best]])
-    hi = np.array([hi_u[best], hi_v[best]])
-    seen = hi - lo
-    cam = axes @ np.asarray(camera, dtype=np.float64)[[0, 2]]
-    behind = np.where(cam < lo, 1.0, np.where(cam > hi, -1.0, 0.0))  # (2,) direction away from the camera
-    long_side, short_side = prior.sides(high=True)
-    middle = (lo + hi) / 2.0
-    y = float(np.median(p[:, 1]))
-    ways = np.array([[long_side, short_side], [short_side, long_side]])  # (2, 2) sides on (u, v)
-    excess = (seen[None, :] - ways).max(axis=1)  # (2,) how much more was seen than a way allows
-    fits = excess <= slack
-    if not fits.any():
-        fits = excess == excess.min()  # larger than the table's (a nightstand joined): the nearer way
-    centres = []
-    for sides in ways[fits]:
-        hidden = np.maximum(sides - seen, 0.0)
-        c = (middle + behind * hidden / 2.0) @ axes
-        centres.append([c[0], y, c[1]])
-    return np.unique(np.round(np.array(centres), 9), axis=0)
-
-
 def wall_behind(
     points: NDArray[np.float64],
     frame: ViewFrame,
@@ -614,7 +533,7 @@ def map_footprint(
     clear_above: float,
 ) -> NDArray[np.float64]:
     """Planar cell centres (K, 2) (x, z) of the object whose visible points are ``points`` (N, 3),
-    grown with the own map (:attr:`TargetConfig.map_footprint`).
+    grown with the own map (the last leg's ``grown-centre`` rule, :meth:`TargetEstimate.footprint_centre`).
 
     On a ``cell`` grid within ``radius`` of ``anchor`` (3,): a cell is *solid* when some voxel at
     the points' heights (their 2nd to 98th percentile, from ``floor_y + min_height``) is occupied

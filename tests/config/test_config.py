@@ -53,7 +53,7 @@ def test_presets_differ_where_their_protocols_do() -> None:
     assert not paper.agent.state_machine.approach_hidden_centre
     assert not paper.agent.state_machine.target.category_footprint_prior
     # ours: R2F's room-prior tier between a glimpse and the nearest frontier; the paper has two tiers
-    assert ours.room_prior.enabled and ours.room_prior.rule == "likely-room"
+    assert ours.room_prior.enabled
     assert not paper.agent.state_machine.room_prior.enabled
 
 

@@ -154,19 +154,6 @@ def test_worst_case_leg_stands_beside_a_long_sofa_seen_end_on() -> None:
     assert planar(position, SOFA_CENTRE) <= 1.2
 
 
-def test_box_centres_leg_also_stands_beside_a_long_sofa_seen_end_on() -> None:
-    """``centres="box"``: the sofa's near end fits the table's sides both ways (its end along the
-    short side, or along the long one), and the leg hedges both and the visible centre."""
-    position, policy = worst_case_stop(centres="box")
-    assert policy.trace.stop_reason.endswith("after the last leg")
-    centres = policy.approach.target.box_centres()
-    prior = policy.approach.target.footprint_prior
-    assert centres is not None and prior is not None and prior.long_high is not None
-    assert centres[:, 2].min() == pytest.approx(-2.0 - prior.long_high / 2.0, abs=0.05)
-    assert abs(position[0]) > 0.5  # beside the sofa, not off its end
-    assert planar(position, SOFA_CENTRE) <= 1.2
-
-
 @pytest.mark.parametrize(
     ("leg", "why"),
     [
@@ -180,28 +167,6 @@ def test_no_worst_case_leg_when_it_does_not_help(leg: dict[str, float], why: str
     position, policy = worst_case_stop(**leg)
     assert "last leg" not in policy.trace.stop_reason, why
     assert planar(position, SOFA_CENTRE) > 1.5, why
-
-
-def test_nudge_steps_to_lower_the_larger_distance_where_the_leg_says_close_enough() -> None:
-    """With ``distance`` 1.9 the leg judges the stop off the sofa's end (larger distance 1.85 m)
-    close enough; the nudge still takes the one step that lowers that distance most, to a free
-    stand 0.25 m away, then STOPs."""
-    before, plain = worst_case_stop(distance=1.9)
-    after, policy = worst_case_stop(distance=1.9, nudge=0.25)
-    assert "last leg" not in plain.trace.stop_reason
-    assert policy.trace.stop_reason.endswith("after the last leg")
-
-    def larger(position: np.ndarray, p: FrontierNavigationPolicy) -> float:
-        deep = p.approach.target.deep_centre()
-        assert deep is not None and p.target_point is not None
-        return max(planar(position, p.target_point), planar(position, deep))
-
-    assert larger(after, policy) <= larger(before, plain) - 0.1
-    assert planar(after, before) <= 0.5
-    assert planar(after, SOFA_CENTRE) < planar(before, SOFA_CENTRE)
-    # A gain it cannot reach in one step: no nudge.
-    _, unmoved = worst_case_stop(distance=1.9, nudge=0.25, nudge_gain=0.5)
-    assert "last leg" not in unmoved.trace.stop_reason
 
 
 def test_bend_turns_counts_the_turns_at_a_paths_corners() -> None:
@@ -219,8 +184,7 @@ def test_bend_turns_counts_the_turns_at_a_paths_corners() -> None:
     ("field", "value"),
     [
         ("distance", -1), ("min_gain", -1), ("max_path", -1), ("extra_steps", -1),
-        ("rule", "nearest"), ("stand_points_per_ring", 0), ("ring_step", 0.0), ("centres", "middle"),
-        ("nudge", -0.25), ("nudge_gain", -1),
+        ("rule", "nearest"), ("stand_points_per_ring", 0), ("ring_step", 0.0),
     ],
 )  # fmt: skip
 def test_bad_final_leg_settings_are_refused(field: str, value: object) -> None:

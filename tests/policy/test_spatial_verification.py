@@ -176,100 +176,27 @@ def _world(encoder: LabelEncoder, fm: FeatureMap, query: str) -> SimpleNamespace
     )
 
 
-@pytest.mark.parametrize("exclude", [False, True])
-def test_target_lookalike_patches_are_no_landmark_evidence(encoder: LabelEncoder, exclude: bool) -> None:
-    """ "the tv next to a tv stand": the television itself scores "tv stand" above the spatial
-    threshold; with ``exclude_target_lookalikes`` only the stand's patch is landmark evidence."""
-    vln = VLNConfig(exclude_target_lookalikes=exclude)
-    policy = r2f_vln_policy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
+def test_landmark_patches_enter_the_map_as_world_points(encoder: LabelEncoder) -> None:
+    """ "the tv next to a tv stand": the stand's patch and the television itself (which scores
+    "tv stand" above the spatial threshold) are both landmark evidence, at their world points."""
+    policy = r2f_vln_policy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False))
     policy.reset(understand_query("the tv next to a tv stand", instruction=True))
     obs, fm = _frame(encoder, [["television", "tv stand"], ["wall", "floor"]])
     tv_as_stand = float((policy.verification.landmark_embeddings[0] @ fm.features[0, 0]).max())
-    assert tv_as_stand >= policy.verification.spatial_verifier.config.tau_l  # the look-alike the rule is for
+    assert tv_as_stand >= policy.verification.spatial_verifier.config.tau_l
     policy.verification.update_landmark_map(obs, _world(encoder, fm, "tv"))  # type: ignore[arg-type]
     evidence = policy.verification.landmark_map.landmarks[0]
-    assert len(evidence) == (1 if exclude else 2)
-    # The stand's patch (top right) is always kept: right of the camera axis, 2 m ahead.
+    assert len(evidence) == 2
+    # The stand's patch (top right): right of the camera axis, 2 m ahead.
     best = evidence.points[np.argmax(evidence.scores)]
     assert best[0] > 0 and best[2] == pytest.approx(-2.0, abs=0.01)
     assert evidence.scores.max() == pytest.approx(1.0, abs=1e-5)
 
 
-def test_better_supported_instance_is_preferred_to_the_confirmed_one(encoder: LabelEncoder) -> None:
-    vln = VLNConfig(prefer_better_supported=True)
-    policy = r2f_vln_policy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
-    policy.reset(understand_query("the bed near the lamp and the dresser", instruction=True))
-    lm = policy.verification.landmark_map
-    a = lm.add_target_points(_blob((0.0, 0.5, -3.0)))[0]
-    b = lm.add_target_points(_blob((0.0, 0.5, -9.0)))[0]
-    lm.add_landmark_points(0, np.array([[1.0, 1.0, -3.5]]), np.array([1.0]))  # lamp near a
-    policy.verification.current_instance = a
-    assert policy.verification.support.supported(a).confirmed  # the paper's rule: one landmark is enough
-    assert (
-        policy.verification.support.better_supported(policy.verification.current_instance, 1) is None
-    )  # b has none
-    lm.add_landmark_points(0, np.array([[1.0, 1.0, -9.5]]), np.array([1.0]))
-    assert (
-        policy.verification.support.better_supported(policy.verification.current_instance, 1) is None
-    )  # b ties with a: a stays
-    lm.add_landmark_points(1, np.array([[-1.0, 0.6, -9.0]]), np.array([0.9]))
-    assert (
-        policy.verification.support.better_supported(policy.verification.current_instance, 1) == b
-    )  # lamp and dresser beat the lamp alone
-    assert policy.verification.support.better_supported(policy.verification.current_instance, 2) is None
-    lm.instances[b].visits = vln.max_visits
-    assert (
-        policy.verification.support.better_supported(policy.verification.current_instance, 1) is None
-    )  # no visits left at b
-
-
-def test_rejection_clears_the_unsupported_neighbours(encoder: LabelEncoder) -> None:
-    """A dining set: chairs 0.7 m apart share their surroundings; one look-around rejects them
-    all, and a landmark seen later next to one of them brings it back."""
-    vln = VLNConfig(clear_radius=1.5)
-    policy = r2f_vln_policy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
-    policy.reset(understand_query("the chair near the lamp and the plant", instruction=True))
-    lm = policy.verification.landmark_map
-    a = lm.add_target_points(_blob((0.0, 0.5, -3.0), spread=0.2))[0]
-    b = lm.add_target_points(_blob((0.7, 0.5, -3.0), spread=0.2))[0]
-    c = lm.add_target_points(_blob((0.0, 0.5, -4.3), spread=0.2))[0]
-    far = lm.add_target_points(_blob((0.0, 0.5, -8.0), spread=0.2))[0]
-    assert len(lm.instances) == 4
-    lm.add_landmark_points(1, np.array([[-2.0, 0.5, -5.0]]), np.array([1.0]))  # plant near c only
-    assert (
-        policy.verification.support.supported(c).confirmed
-        and not policy.verification.support.supported(b).confirmed
-    )
-    policy.verification.current_instance = a
-    policy.verification.reject_unsupported_neighbours()
-    policy.reject_candidate(lm.instances[a].anchor())
-    assert lm.instances[a].rejected and lm.instances[b].rejected
-    assert not lm.instances[c].rejected  # supported: it is not rejected with a
-    assert not lm.instances[far].rejected  # beyond clear_radius
-    assert policy.approach.is_rejected(lm.instances[b].anchor())  # the detector does not fire there
-    assert policy.verification.support.rank() == [c]
-    lm.add_landmark_points(0, np.array([[1.5, 1.0, -2.0]]), np.array([1.0]))  # a lamp next to b
-    assert b in policy.verification.support.rank()
-
-
-def test_neighbours_are_kept_without_clear_radius(encoder: LabelEncoder) -> None:
-    policy = r2f_vln_policy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False))
-    policy.reset(understand_query("the chair near the lamp", instruction=True))
-    lm = policy.verification.landmark_map
-    a = lm.add_target_points(_blob((0.0, 0.5, -3.0), spread=0.2))[0]
-    b = lm.add_target_points(_blob((0.7, 0.5, -3.0), spread=0.2))[0]
-    policy.verification.current_instance = a
-    policy.verification.reject_unsupported_neighbours()
-    assert not lm.instances[b].rejected
-
-
-@pytest.mark.parametrize("nearest", [False, True])
-def test_instance_nearest_its_landmark_goes_first(encoder: LabelEncoder, nearest: bool) -> None:
+def test_equally_supported_instances_rank_by_summed_similarity(encoder: LabelEncoder) -> None:
     """ "the chair next to the laptop": every chair of a dining set is within the radius of the
-    laptop on the table; with ``prefer_nearest_to_landmarks`` the one nearest it ranks first and
-    is preferred to a confirmed neighbour farther from it."""
-    vln = VLNConfig(prefer_nearest_to_landmarks=nearest)
-    policy = r2f_vln_policy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
+    laptop on the table; the one beside the exact sighting ranks first."""
+    policy = r2f_vln_policy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False))
     policy.reset(understand_query("the chair next to the laptop", instruction=True))
     lm = policy.verification.landmark_map
     far_chair = lm.add_target_points(_blob((0.0, 0.5, -3.0), spread=0.2))[0]
@@ -280,48 +207,9 @@ def test_instance_nearest_its_landmark_goes_first(encoder: LabelEncoder, nearest
     lm.add_landmark_points(0, np.array([[-1.1, 0.8, -3.0]]), np.array([0.95]))
     lm.add_landmark_points(0, np.array([[1.8, 0.8, -3.0]]), np.array([1.0]))
     lm.add_landmark_points(0, np.array([[1.0, 0.8, -8.8]]), np.array([0.99]))  # 0.2 m from its chair
-    assert all(
-        policy.verification.support.supported(k).confirmed for k in (far_chair, near_chair, other_room)
-    )
-    policy.verification.current_instance = far_chair
-    if nearest:
-        assert policy.verification.support.rank() == [other_room, near_chair, far_chair]
-        assert (
-            policy.verification.support.nearer_instance(policy.verification.current_instance, 1) == near_chair
-        )  # the other room is beyond the radius
-        policy.verification.current_instance = near_chair
-        assert (
-            policy.verification.support.nearer_instance(policy.verification.current_instance, 1) is None
-        )  # already the nearest: stop here
-    else:  # summed similarity: the exact sightings first
-        assert policy.verification.support.rank() == [near_chair, far_chair, other_room]
-
-
-@pytest.mark.parametrize("min_voxels", [0, 5])
-def test_instance_of_a_few_target_voxels_is_not_stopped_at_without_a_closer_look(
-    encoder: LabelEncoder, min_voxels: int
-) -> None:
-    """The detector fired on 2 voxels next to a lamp: with ``min_instance_voxels`` the agent sweeps
-    there instead of stopping on the map's support alone; a real instance of many voxels stops."""
-    vln = VLNConfig(min_instance_voxels=min_voxels)
-    policy = r2f_vln_policy(StraightLinePlanner(), encoder, PolicyConfig(initial_spin=False), vln_config=vln)
-    policy.reset(understand_query("the bed near the lamp", instruction=True))
-    lm = policy.verification.landmark_map
-    k = lm.add_target_points(np.array([[0.0, 0.5, -2.0], [0.25, 0.5, -2.0]]))[0]
-    lm.add_landmark_points(0, np.array([[1.0, 1.0, -2.0]]), np.array([1.0]))
-    assert len(lm.instances[k].points) == 2 and policy.verification.support.supported(k).confirmed
-    obs, fm = _frame(encoder, [["bed", "lamp"], ["wall", "floor"]])
-    world = _world(encoder, fm, "bed")
-    policy.verification.current_instance = k
-    policy.begin_approach(lm.instances[k].anchor(), True)
-    action = policy.verification.at_target(obs, world, "target reached")  # type: ignore[arg-type]
-    if min_voxels == 0:
-        assert action is Action.STOP and policy.trace.stop_reason.endswith("landmarks verified")
-    else:
-        assert action is not Action.STOP and policy.mode is Mode.VERIFY
-        assert policy.verification.support.too_few_target_voxels(policy.verification.current_instance)
-        lm.add_target_points(_blob((0.1, 0.5, -2.0), n=5, spread=0.4))  # the bed shows up close by
-        assert not policy.verification.support.too_few_target_voxels(policy.verification.current_instance)
+    support = policy.verification.support
+    assert all(support.supported(k).confirmed for k in (far_chair, near_chair, other_room))
+    assert support.rank() == [near_chair, far_chair, other_room]
 
 
 def _vln_world(

@@ -13,8 +13,6 @@ import pytest
 from r2f.geometry import camera_pose, heading_vector, wrap_angle
 from r2f.language.query import TargetQuery
 from r2f.planning.backends import PlannerBackend
-from r2f.planning.config import ControllerConfig, StallEscapeConfig
-from r2f.planning.lattice import escape_actions
 from r2f.policy.baselines import nearest_frontier_policy
 from r2f.policy.config import PolicyConfig
 from r2f.policy.r2f_policy import r2f_policy
@@ -294,43 +292,6 @@ def test_stall_triggers_recovery_and_abandons_goal_after_two() -> None:
     assert world.invalidated, "the goal was abandoned after repeated stalls"
     # Every recovery sequence the policy queued is counted once in its trace.
     assert policy.trace.stall_recoveries == len(starts) >= 2
-
-
-@pytest.mark.parametrize("window", [14, 15])
-@pytest.mark.parametrize("sweep", [False, True])
-def test_a_stall_with_the_escape_on_follows_the_searched_way_then_the_recovery(
-    sweep: bool, window: int
-) -> None:
-    """The first stall emits exactly the lattice search's actions back onto the path (the planner
-    says the floor is free; the bump rules do not re-steer them: with the sweep and a stall that
-    fires while the agent faces the path, its first forward step would become a turn); the wall
-    still blocks them, so the second stall gives the goal up and runs the fixed recovery."""
-    world = FakeWorld({0: np.array([0.0, 0.0, -5.0])})
-    cc = ControllerConfig(stall_window=window, stall_escape=StallEscapeConfig(enabled=True))
-    cfg = PolicyConfig(initial_spin=False, no_goal_turns=0, bump_sweep=sweep)
-    policy = nearest_frontier_policy(StraightLinePlanner(), cfg, cc)
-    policy.reset(TargetQuery("chair", ("chair",)))
-    kin = Kinematics()
-    expected: list[Action] | None = None
-    emitted: list[Action] = []
-    for _ in range(80):
-        path = None if policy.path is None else policy.path.copy()
-        position, yaw = kin.position.copy(), kin.yaw
-        a = policy.act(kin.obs(), world)
-        if expected is None and policy.trace.stall_escapes == 1:
-            assert path is not None
-            expected = escape_actions(
-                position[[0, 2]], yaw, path[:, [0, 2]], lambda p: np.ones(len(p), bool),
-                cc.forward_step, cc.turn_angle_deg, cc.stall_escape,
-            )  # fmt: skip
-            assert expected
-        if expected is not None and len(emitted) < len(expected):
-            emitted.append(a)
-        if a is not Action.MOVE_FORWARD:
-            kin.apply(a)  # a wall in front: forward moves do nothing
-    assert expected is not None and emitted == expected
-    assert policy.trace.stall_escapes == 1 and policy.trace.stall_recoveries >= 1
-    assert world.invalidated, "the goal was given up at the second stall"
 
 
 @pytest.mark.parametrize("avoid", [False, True])
@@ -810,70 +771,6 @@ def test_screen_on_a_wall_is_approached_from_the_front() -> None:
         run(policy, world, Kinematics(), 1)
         assert policy.mode is Mode.APPROACH
         assert (policy.approach.goal_point is not None and policy.approach.goal_point[2] < -2.05) == behind
-
-
-@pytest.mark.parametrize(("behind", "ahead", "chosen_with_turn_cost"), [(2.0, 2.5, 1), (1.0, 5.0, 0)])
-def test_turn_cost_prefers_the_frontier_ahead_unless_the_one_behind_is_much_nearer(
-    behind: float, ahead: float, chosen_with_turn_cost: int
-) -> None:
-    """Facing +heading, a frontier ``behind`` m behind and one ``ahead`` m ahead: by metres the
-    one behind wins; by steps it costs 12 turns (180 deg at 15 deg) more, so it wins only when it
-    is more than 3 m (12 forward steps) nearer."""
-    forward = heading_vector(0.0)
-    for turn_cost, chosen in ((False, 0), (True, chosen_with_turn_cost)):
-        world = FakeWorld(
-            {0: -behind * forward + np.array([0, 1.0, 0]), 1: ahead * forward + np.array([0, 1.0, 0])}
-        )
-        cfg = PolicyConfig(initial_spin=False, turn_cost=turn_cost)
-        policy = nearest_frontier_policy(StraightLinePlanner(), cfg)
-        policy.reset(TargetQuery("chair", ("chair",)))
-        policy.act(Kinematics().obs(), world)
-        assert policy.trace.goals[0].region_id == chosen, (turn_cost, behind, ahead)
-
-
-def test_point_along_a_polyline() -> None:
-    from r2f.policy.candidates import point_along
-
-    start = np.zeros(3)
-    path = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0, 2.0]])
-    assert np.allclose(point_along(start, path, 0.5), [0.5, 0.0, 0.0])
-    assert np.allclose(point_along(start, path, 1.75), [1.0, 0.0, 0.75])
-    assert np.allclose(point_along(start, path, 10.0), [1.0, 0.0, 2.0])
-    assert np.allclose(point_along(start, path[:1], 1.0), [0.0, 0.0, 0.0])
-
-
-class WedgedKinematics(Kinematics):
-    """Turns work, forward moves do not: the body is wedged against something."""
-
-    def apply(self, a: Action) -> None:
-        if a is not Action.MOVE_FORWARD:
-            super().apply(a)
-
-
-def test_approach_cap_counts_stall_recovery_when_asked() -> None:
-    """A wedged agent approaching a target: the 60-step approach cap ends the approach within 60
-    actions (plus the recovery under way) when recovery actions count, much later otherwise."""
-    ends = {}
-    for counts in (True, False):
-        world = FakeWorld({0: np.array([0.0, 0.0, 8.0])})
-        world.detection = FakeDetection(score=0.9, fired=True, hit=True, point=np.array([0.0, 0.5, -3.0]))
-        cfg = PolicyConfig(initial_spin=False, caps_count_scripted_actions=counts)
-        policy = nearest_frontier_policy(StraightLinePlanner(), cfg)
-        policy.reset(TargetQuery("chair", ("chair",)))
-        kin = WedgedKinematics()
-        steps = 0
-        while steps < 400:
-            action = policy.act(kin.obs(), world)
-            if policy.mode is not Mode.APPROACH:
-                break
-            kin.apply(action)
-            world.detection = FakeDetection(score=0.0)
-            steps += 1
-        ends[counts] = steps
-        assert len(policy.approach.rejected) == 1
-    recovery = len(policy.controller_config.recovery_actions)
-    assert ends[True] <= cfg.max_approach_steps + recovery  # a recovery under way is finished
-    assert ends[False] > cfg.max_approach_steps + recovery
 
 
 class GapKinematics(Kinematics):

@@ -1,4 +1,4 @@
-"""The approach target's footprint grown with the own occupancy map (TargetConfig.map_footprint)."""
+"""The target's footprint grown with the own occupancy map (the last leg's ``grown-centre`` rule)."""
 
 from __future__ import annotations
 
@@ -69,37 +69,22 @@ def near_face_detection(pts: NDArray[np.float64]) -> Detection:
     )  # fmt: skip
 
 
-def test_footprint_moves_the_approach_target_to_the_middle_of_the_bed() -> None:
+def test_the_grown_footprint_centre_is_the_middle_of_the_bed() -> None:
     occ = house_map()
     pts = near_face_points()
-    det = near_face_detection(pts)
-    estimates = {}
-    for grow in (False, True):
-        t = TargetEstimate(TargetConfig(map_footprint=grow, cluster_radius=3.0))
-        t.occupied_at = occupied(occ)
-        t.begin(pts.mean(axis=0), measured=True)
-        t.refine(det)
-        assert t.point is not None
-        estimates[grow] = t.point[[0, 2]]
-    assert np.allclose(estimates[False], [1.0, 0.4], atol=0.05)  # the middle of the seen part
-    assert np.allclose(estimates[True], [1.0, 1.2], atol=0.1)  # the middle of the bed
+    t = TargetEstimate(TargetConfig(cluster_radius=3.0))
+    t.begin(pts.mean(axis=0), measured=True)
+    t.refine(near_face_detection(pts))
+    grown = t.footprint_centre(occupied(occ), 0.0)
+    assert t.point is not None and grown is not None
+    assert np.allclose(t.point[[0, 2]], [1.0, 0.4], atol=0.05)  # the middle of the seen part
+    assert np.allclose(grown[[0, 2]], [1.0, 1.2], atol=0.1)  # the middle of the bed
 
 
-def test_no_points_or_no_lookup_gives_no_footprint() -> None:
+def test_no_points_gives_no_footprint() -> None:
     occ = house_map()
     none = map_footprint(np.zeros((0, 3)), np.zeros(3), occupied(occ), VOXEL, 2.0, 0.0, 0.2, 0.8)
     assert none.shape == (0, 2)
-    # Without the map's lookup (a policy that never set it) the option changes nothing.
-    pts = near_face_points()
-    det = near_face_detection(pts)
-    points = []
-    for grow in (False, True):
-        t = TargetEstimate(TargetConfig(map_footprint=grow, cluster_radius=3.0))
-        t.begin(pts.mean(axis=0), measured=True)
-        t.refine(det)
-        points.append(t.point)
-    # Exact: without the lookup both estimates run the same arithmetic on the same inputs.
-    np.testing.assert_array_equal(points[0], points[1])
 
 
 def test_negative_footprint_heights_are_refused() -> None:

@@ -265,18 +265,8 @@ def test_build_script_refuses_a_missing_houses_file_in_one_line(
     assert e.value.code == 2 and "does not exist" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize(
-    ("query", "rule", "chosen"),
-    [
-        ("toilet", "likely-room", 2),  # the nearest region that saw a bathroom
-        ("toilet", "expected-cost", 2),  # 9 m / 0.993 = 9.1 beats 3 m / base rate 0.275 = 10.9
-        ("bed", "likely-room", 2),  # the bedroom, 9 m
-        ("bed", "expected-cost", 0),  # 3 m / base rate 0.375 = 8.0 beats 9 m / 0.974 = 9.2
-    ],
-)
-def test_room_prior_rules_choose_between_near_unknown_and_far_likely_regions(
-    query: str, rule: str, chosen: int
-) -> None:
+@pytest.mark.parametrize("query", ["toilet", "bed"])
+def test_room_prior_takes_the_far_likely_region_over_near_unknown_and_unlikely_ones(query: str) -> None:
     from tests.policy.test_state_machine import FakeRayFrontiers, FakeWorld, Kinematics
 
     class RoomRays(FakeRayFrontiers):
@@ -289,12 +279,12 @@ def test_room_prior_rules_choose_between_near_unknown_and_far_likely_regions(
 
     world = FakeWorld({0: np.array([3.0, 0, 0]), 1: np.array([0.0, 0, 6.0]), 2: np.array([-9.0, 0, 0])})
     world.ray_frontiers = RoomRays()
-    cfg = PolicyConfig(initial_spin=False, room_prior=RoomPriorConfig(enabled=True, rule=rule))  # type: ignore[arg-type]
+    cfg = PolicyConfig(initial_spin=False, room_prior=RoomPriorConfig(enabled=True))
     policy = r2f_policy(StraightLinePlanner(), cfg)
     policy.reset(TargetQuery(query, (query,)))
     policy.act(Kinematics().obs(), world)
     goal = policy.trace.goals[0]
-    assert goal.reason == "room-prior" and goal.region_id == chosen
+    assert goal.reason == "room-prior" and goal.region_id == 2  # the region that saw a bathroom and a bedroom
 
 
 @pytest.mark.parametrize("vln_room_prior", [False, True])
