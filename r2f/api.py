@@ -143,10 +143,15 @@ def evaluate(
     runner: Any = factory
     folder = Path(out)
     if record > 0:
+        from r2f.eval.runner import EPISODES_FILE, read_records, record_key
         from r2f.viz.rerun_log import RecordingRunnerFactory
 
-        ids = [e.episode_id for e in eps[:record]]
-        runner = RecordingRunnerFactory(factory, ids, Path(rerun) if rerun is not None else folder / "rerun")
+        # The first N episodes this call runs: a resumed run records what it has still to do.
+        recorded = read_records(folder / EPISODES_FILE, repair=False)
+        done = {record_key(r["scene_id"], r["episode_id"]) for r in recorded}
+        todo = [e for e in eps if record_key(e.scene_id, e.episode_id) not in done]
+        keys = [(e.scene_id, e.episode_id) for e in todo[:record]]
+        runner = RecordingRunnerFactory(factory, keys, Path(rerun) if rerun is not None else folder / "rerun")
     folder.mkdir(parents=True, exist_ok=True)
     with RunLock(folder):  # before config.yaml is written: two runs on one new folder cannot race
         saved = folder / "config.yaml"

@@ -138,6 +138,29 @@ def _setup_logging(verbose: bool) -> None:
     )
 
 
+SceneOption = Annotated[
+    str | None,
+    typer.Option("--scene", help="The episode's scene id, where its id is used in several scenes."),
+]
+
+
+def _one_episode(episodes: list[Any], episode_id: str, scene: str | None, source: object) -> Any:
+    """The episode ``episode_id`` (of ``scene`` when given) of ``episodes``; an id that several
+    scenes use needs ``--scene`` (Habitat files number episodes per scene)."""
+    found = [e for e in episodes if str(e.episode_id) == episode_id]
+    if scene is not None:
+        found = [e for e in found if e.scene_id == scene or os.path.basename(e.scene_id) == scene]
+    if not found:
+        where = "" if scene is None else f" of scene {scene!r}"
+        _fail(f"no episode {episode_id!r}{where} in {source}")
+    if len(found) > 1:
+        scenes = ", ".join(sorted({e.scene_id for e in found})[:5])
+        _fail(
+            f"episode {episode_id!r} is in {len(found)} scenes of {source} ({scenes}); name one with --scene"
+        )
+    return found[0]
+
+
 def _fail(msg: str) -> NoReturn:
     typer.secho(f"error: {msg}", fg=typer.colors.RED, err=True)
     raise typer.Exit(2)
@@ -349,6 +372,7 @@ def replay(
     config: ConfigOption = None,
     set_: SetOption = None,
     rerun: Annotated[Path | None, typer.Option(help="Also write a Rerun recording (FILE.rrd).")] = None,
+    scene: SceneOption = None,
 ) -> None:
     """Run one episode of a file and draw its top-down replay."""
     from r2f.agent import PLANNING_ALIASES, PLANNING_MODES
@@ -374,9 +398,7 @@ def replay(
         planning=planning,
         max_steps=max_steps,
     )
-    eps = [e for e in _load_episodes(_episodes_file(cfg)) if str(e.episode_id) == episode_id]
-    if not eps:
-        _fail(f"no episode {episode_id!r} in {cfg.run.episodes}")
+    eps = [_one_episode(_load_episodes(_episodes_file(cfg)), episode_id, scene, cfg.run.episodes)]
     _check(lambda: check_view_points(eps, cfg.metrics.success_mode, cfg.run.episodes))
     factory = _runner_factory(cfg)
     r = run_with_replay(factory, eps[0], out, gif=gif, rerun=rerun)
@@ -586,6 +608,7 @@ def bench_step(
         Path | None, typer.Option(help="Time an episode of this file instead of the demo episode.")
     ] = None,
     episode_id: Annotated[str | None, typer.Option(help="The episode of --episodes to time.")] = None,
+    scene: SceneOption = None,
     policy: PolicyOption = None,
     preset: PresetOption = None,
     config: ConfigOption = None,
@@ -613,11 +636,9 @@ def bench_step(
     else:
         if episode_id is None:
             _fail("--episodes needs --episode-id")
-        chosen = [e for e in _load_episodes(episodes) if e.episode_id == episode_id]
-        if not chosen:
-            _fail(f"no episode {episode_id!r} in {episodes}")
+        chosen = _one_episode(_load_episodes(episodes), episode_id, scene, episodes)
         run = _runner_factory(cfg)()
-        record = run(chosen[0])
+        record = run(chosen)
     result: dict[str, Any] = {
         "steps": record["steps"],
         "episode_s": round(float(record["wall_s"]), 3),
@@ -709,6 +730,7 @@ def bag_export(
     rgb_format: Annotated[
         str, typer.Option(help="png (lossless sensor_msgs/CompressedImage on RGB_TOPIC/compressed) or raw.")
     ] = "png",
+    scene: SceneOption = None,
     preset: PresetOption = None,
     config: ConfigOption = None,
     set_: SetOption = None,
@@ -721,9 +743,7 @@ def bag_export(
         lambda: check_choice(compression, "--compression", ("zstd", "none")),
         lambda: check_choice(rgb_format, "--rgb-format", ("png", "raw")),
     )
-    eps = [e for e in _load_episodes(episodes) if str(e.episode_id) == episode_id]
-    if not eps:
-        _fail(f"no episode {episode_id!r} in {episodes}")
+    eps = [_one_episode(_load_episodes(episodes), episode_id, scene, episodes)]
     cfg = _config(
         preset, config, set_, episodes=episodes, scenes_dir=scenes_dir, policy=policy, max_steps=max_steps
     )

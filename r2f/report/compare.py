@@ -97,8 +97,8 @@ def _differences(a: RunData, b: RunData, config: CompareConfig) -> list[dict[str
                 "success_difference": record_success(y) - record_success(ra),
                 "outcome_a": outcome_of(ra),
                 "outcome_b": outcome_of(y),
-                "replay_a": replay_command(a, key[1]),
-                "replay_b": replay_command(b, key[1]),
+                "replay_a": replay_command(a, key[1], scene_id=key[0]),
+                "replay_b": replay_command(b, key[1], scene_id=key[0]),
             }
         )
     rows.sort(

@@ -29,7 +29,6 @@ import json
 import logging
 import math
 import os
-import re
 import shlex
 from collections import Counter
 from collections.abc import Mapping, Sequence
@@ -40,6 +39,7 @@ from typing import Any
 from r2f.eval.outcomes import finite_number
 from r2f.eval.report import STEP_PHASES, summarize
 from r2f.eval.runner import EPISODES_FILE, RUN_FILE, SUMMARY_FILE, read_records
+from r2f.files import file_stem
 from r2f.report.stats import BootstrapConfig, Interval, bootstrap_means, compare_runs, outcome_of
 from r2f.report.stats import record_spl as _spl
 from r2f.report.stats import record_success as _success
@@ -142,9 +142,12 @@ def _read_json(path: Path) -> dict[str, Any]:
     return data
 
 
-def replay_folder(episode_id: Any) -> str:
-    """Folder name of an episode's replay under ``DIR/replays`` (unsafe characters become ``_``)."""
-    return re.sub(r"[^A-Za-z0-9._-]", "_", str(episode_id)) or "_"
+def replay_folder(episode_id: Any, scene_id: Any = None) -> str:
+    """Folder name of an episode's replay under ``DIR/replays``: its (scene, episode) identity
+    made a file name (:func:`r2f.files.file_stem`), so episodes that share an id get a folder
+    each; the episode id alone where no scene is known."""
+    parts = (str(episode_id),) if scene_id is None else (str(scene_id), str(episode_id))
+    return file_stem(*parts)
 
 
 def _path_ratio(r: Mapping[str, Any]) -> float | None:
@@ -174,11 +177,13 @@ def _e(x: Any) -> str:
     return html.escape(str(x), quote=True)
 
 
-def _replay_command(run: RunData, episode_id: Any, config: ReportConfig) -> str:
+def _replay_command(run: RunData, episode_id: Any, config: ReportConfig, scene_id: Any = None) -> str:
     """The ``r2f replay`` command that writes this episode's ``replay.png`` where the report looks."""
+    scene = [] if scene_id is None else ["--scene", str(scene_id)]
+    folder = str(run.folder / REPLAY_DIR / replay_folder(episode_id, scene_id))
     if run.config:  # the run's own configuration reproduces the episode exactly
         args = ["r2f", "replay", "--config", str(run.folder / "config.yaml"), "--episode-id", str(episode_id)]
-        args += ["--out", str(run.folder / REPLAY_DIR / replay_folder(episode_id))]
+        args += [*scene, "--out", folder]
         return " ".join(shlex.quote(a) for a in args)
     meta = run.run
     args = [
@@ -188,8 +193,9 @@ def _replay_command(run: RunData, episode_id: Any, config: ReportConfig) -> str:
         config.episodes_file or "EPISODES",
         "--episode-id",
         str(episode_id),
+        *scene,
         "--out",
-        str(run.folder / REPLAY_DIR / replay_folder(episode_id)),
+        folder,
         "--policy",
         str(meta.get("policy") or run.summary.get("policy") or "r2f"),
     ]
@@ -199,16 +205,19 @@ def _replay_command(run: RunData, episode_id: Any, config: ReportConfig) -> str:
     return " ".join(shlex.quote(a) for a in args)
 
 
-def replay_command(run: RunData, episode_id: Any, config: ReportConfig | None = None) -> str:
+def replay_command(
+    run: RunData, episode_id: Any, config: ReportConfig | None = None, scene_id: Any = None
+) -> str:
     """The ``r2f replay`` command that draws an episode of ``run`` (also used by ``r2f compare``)."""
-    return _replay_command(run, episode_id, config or ReportConfig())
+    return _replay_command(run, episode_id, config or ReportConfig(), scene_id)
 
 
 def _episode_rows(runs: Sequence[RunData], out_dir: Path, config: ReportConfig) -> list[list[Any]]:
     rows: list[list[Any]] = []
     for run in runs:
         for r in run.records:
-            png = run.folder / REPLAY_DIR / replay_folder(r.get("episode_id")) / "replay.png"
+            folder = replay_folder(r.get("episode_id"), r.get("scene_id"))
+            png = run.folder / REPLAY_DIR / folder / "replay.png"
             link = os.path.relpath(png, out_dir) if png.is_file() else ""
             ratio = _path_ratio(r)
             rows.append(
@@ -224,7 +233,7 @@ def _episode_rows(runs: Sequence[RunData], out_dir: Path, config: ReportConfig) 
                     None if ratio is None else round(ratio, 3),
                     None if finite_number(r.get("episode_s")) is None else round(float(r["episode_s"]), 2),
                     link,
-                    _replay_command(run, r.get("episode_id"), config),
+                    _replay_command(run, r.get("episode_id"), config, r.get("scene_id")),
                 ]
             )
     return rows

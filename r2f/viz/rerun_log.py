@@ -338,23 +338,23 @@ class RerunHook:
 class RecordingRunnerFactory:
     """Picklable episode-runner factory for ``r2f eval --record N``: wraps an
     :class:`~r2f.experiment.EpisodeRunnerFactory` and records the episodes whose ids are in
-    ``episode_ids`` to ``folder/<episode id>.rrd`` (the rest run without a hook)."""
+    ``keys`` ((scene id, episode id) pairs) to ``folder/<recording_name>.rrd`` (the rest run
+    without a hook)."""
 
-    def __init__(self, factory: Any, episode_ids: list[str], folder: str | Path) -> None:
+    def __init__(self, factory: Any, keys: list[tuple[str, str]], folder: str | Path) -> None:
         self.factory = factory
-        self.episode_ids = [str(i) for i in episode_ids]
+        self.keys = [(str(s), str(i)) for s, i in keys]
         self.folder = str(folder)
 
     def __call__(self) -> Any:
         fn = self.factory()
-        wanted, folder = set(self.episode_ids), Path(self.folder)
+        wanted, folder = set(self.keys), Path(self.folder)
 
         def run(episode: Any) -> dict[str, Any]:
-            if str(episode.episode_id) not in wanted:
+            key = (str(episode.scene_id), str(episode.episode_id))
+            if key not in wanted:
                 return fn(episode)
-            logger = RerunLogger(
-                folder / f"{recording_name(episode.episode_id)}.rrd", name=str(episode.episode_id)
-            )
+            logger = RerunLogger(folder / f"{recording_name(*key)}.rrd", name=str(episode.episode_id))
             logger.log_goal_objects(
                 np.stack([g.position for g in episode.goals]), [g.object_category for g in episode.goals]
             )
@@ -367,8 +367,10 @@ class RecordingRunnerFactory:
         return run
 
 
-def recording_name(episode_id: Any) -> str:
-    """File stem of an episode's recording (characters unsafe in file names become ``_``)."""
-    import re
+def recording_name(scene_id: str, episode_id: Any) -> str:
+    """File stem of an episode's recording: scene and episode id, cleaned, cut and given a hash
+    of both where needed (:func:`r2f.files.file_stem`), so that one id in two scenes, ``a/b``
+    and ``a_b``, or a 5000-character id each get a file of their own."""
+    from r2f.files import file_stem
 
-    return re.sub(r"[^A-Za-z0-9._-]", "_", str(episode_id)) or "_"
+    return file_stem(scene_id, str(episode_id))

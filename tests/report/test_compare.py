@@ -98,7 +98,7 @@ def test_compare_known_differences(runs: tuple[Path, Path, np.ndarray, np.ndarra
     assert [t["episode_id"] for t in top[:3]] == ["0-0", "0-1", "2-2"]  # +0.9, +0.8, then -0.75 (episode 10)
     assert sum(t["spl_difference"] == pytest.approx(0.1) for t in top) == 3  # of the four +0.1 episodes
     first = top[0]
-    assert first["replay_a"].startswith(f"r2f replay --config {a / 'config.yaml'} --episode-id 0-0 --out ")
+    assert first["replay_a"].startswith(f"r2f replay --config {a / 'config.yaml'} --episode-id 0-0 --scene ")
     assert first["replay_b"].startswith("r2f replay --episodes EPISODES --episode-id 0-0")
 
 

@@ -45,7 +45,9 @@ def test_sr_spl_from_summary_outcome_field_and_replay_links(tmp_path: Path) -> N
     recs[0]["outcome"] = "stopped_too_far"
     run = write_run(tmp_path / "runs" / "a", recs)
     summary = json.loads((run / "summary.json").read_text())
-    png = run / REPLAY_DIR / replay_folder(recs[3]["episode_id"]) / "replay.png"
+    folder = replay_folder(recs[3]["episode_id"], recs[3]["scene_id"])
+    assert folder != replay_folder(recs[3]["episode_id"], "another#0")  # (scene, episode) identity
+    png = run / REPLAY_DIR / folder / "replay.png"
     png.parent.mkdir(parents=True)
     Image.new("RGB", (4, 4)).save(png)
     page = build_report([run], tmp_path / "out" / "report.html", ReportConfig(episodes_file="eps.json.gz"))
@@ -54,10 +56,11 @@ def test_sr_spl_from_summary_outcome_field_and_replay_links(tmp_path: Path) -> N
     assert "stopped_too_far" in page
     rows = _episode_table(page)["rows"]
     links = [r[10] for r in rows if r[10]]
-    assert links == [f"../runs/a/{REPLAY_DIR}/{replay_folder(recs[3]['episode_id'])}/replay.png"]
+    assert links == [f"../runs/a/{REPLAY_DIR}/{folder}/replay.png"]
     cmd = rows[3][11]
-    assert cmd.startswith("r2f replay --episodes eps.json.gz --episode-id 0-3 --out ")
-    assert cmd.endswith(f"{REPLAY_DIR}/0-3 --policy r2f")
+    scene = recs[3]["scene_id"]
+    assert cmd.startswith(f"r2f replay --episodes eps.json.gz --episode-id 0-3 --scene '{scene}' --out ")
+    assert cmd.endswith(f"{REPLAY_DIR}/{folder} --policy r2f")
     assert "Paired comparison" not in page  # one run: nothing to compare
 
 

@@ -16,7 +16,7 @@ from typer.testing import CliRunner
 
 from r2f.cli import app
 from r2f.geometry import direction_bins
-from r2f.viz.rerun_log import direction_bin_centers
+from r2f.viz.rerun_log import direction_bin_centers, recording_name
 from tests.ros.live_episode import live_episode
 
 PER_STEP = {
@@ -108,7 +108,8 @@ def test_eval_record_writes_recordings_of_the_first_episodes(tmp_path: Path) -> 
     res = CliRunner().invoke(app, args)
     assert res.exit_code == 0, res.output
     recordings = sorted((out / "rerun").glob("*.rrd"))
-    assert [p.name for p in recordings] == [f"{live['episode'].episode_id}.rrd"]
+    ep = live["episode"]
+    assert [p.name for p in recordings] == [f"{recording_name(ep.scene_id, ep.episode_id)}.rrd"]
     _verify(recordings[0])
     assert _steps_by_entity(recordings[0])["/world/camera"] == set(range(4))
     first = json.loads((out / "episodes.jsonl").read_text().splitlines()[0])
