@@ -18,8 +18,8 @@ class FinalLegConfig:
     Success counts from the object's centre (ObjectNav: within 1.5 m), and the detector's target
     points cover only what the camera saw of a long object: the near 60% of a bed's top at a
     grazing angle, one end of a sofa. The approach then ends at the reachable point nearest the
-    visible part, 1.5-1.8 m from the true centre (untuned split at 016b6c1: 10 of 17 failures,
-    all beds and sofas). Two rules (``rule``): ``grown-centre`` grows the target blob with the own
+    visible part, 1.5-1.8 m from the true centre (the commonest failure at beds and sofas). Two
+    rules (``rule``): ``grown-centre`` grows the target blob with the own
     map's occupied voxels joined to it, at the stop decision only
     (:meth:`r2f.world.target.TargetEstimate.footprint_centre`), and walks to the reachable point
     nearest that centre; ``worst-case`` (the ``ours`` preset) takes the depth not seen from the
@@ -27,20 +27,11 @@ class FinalLegConfig:
     """
 
     enabled: bool = False
-    """Take the last leg when it helps (see the class docstring and ``rule``). Off here; on in the ``ours``
-    preset with ``rule`` ``worst-case`` and ``distance`` 1.4 (benchmarks/RESULTS.md, session 11):
-    against no leg, tuning split SR +0.7 points [+0.0, +1.9] (2 too-far stops fixed, none made), SPL
-    -0.2 [-1.0, +0.6]; validation part SR +0.4 [+0.0, +1.1] (1 fixed, none made), SPL -0.1 [-0.7,
-    +0.5]; the cost is legs taken beside objects the agent already stood close enough to (8 and 6 of
-    267 episodes). R2F-VLN takes it only with ``VLNConfig.final_leg``. ``grown-centre`` (session 7),
-    growing every joined cell (``behind_only`` False), whole tuning split: SR -0.7 points [-3.0,
-    +1.1], SPL -1.1 [-2.4, +0.0] (3 too-far stops fixed, 4 made): in 22 of 30 legs the visible
-    centre was already within 0.3 m of the true one, and the growth joined neighbouring furniture of
-    the same height (a coffee table, a nightstand, a sink, a stand under a screen). Growing behind
-    the view only: tuning split SR +0.4 [-0.7, +1.5], SPL -0.6 [-1.3, +0.2]; fresh episodes in the
-    same houses (``dev_val``, never tuned on): SR +0.0 [-1.1, +1.1], SPL -0.6 [-1.4, +0.1], 1 of 7
-    too-far stops fixed: at beds seen by their foot the map holds too little of the far half for the
-    growth to reach the centre."""
+    """Take the last leg when it helps (see the class docstring and ``rule``). Off here; on in the
+    ``ours`` preset with ``rule`` ``worst-case`` and ``distance`` 1.4, which fixed too-far stops
+    for a small SPL cost (legs beside objects already within reach); ``grown-centre`` joined
+    neighbouring furniture and lost SPL (benchmarks/RESULTS.md). R2F-VLN takes it only with
+    ``VLNConfig.final_leg``."""
     rule: Literal["grown-centre", "worst-case"] = "grown-centre"
     """Where the leg ends. ``grown-centre``: the reachable point nearest the own map's grown centre of the
     object (``behind_only``), when the agent stands farther than ``distance`` from it.
@@ -127,19 +118,16 @@ class PolicyConfig:
     """Remember the target of every exploration goal given up for stalls
     (``max_stalls_per_goal``), and skip later regions whose navigable projection lies within
     ``revisit_radius`` of one, as for goals already reached. The frontier regrows after
-    invalidation, so without this the agent walks back to the same spot it could not pass (a
-    planned path its discrete headings cannot follow: dev_tune 104-0 spent 248 of its 500 steps
-    wedged there on three more goals at the same frontier). The relaxed last-resort selection
-    ignores it. Off here; on in the ``ours`` preset (tuning split: that episode becomes a success,
-    no other changes; validation split: no change; benchmarks/RESULTS.md, session 12)."""
+    invalidation, so without this the agent walks back to the spot it could not pass. The
+    relaxed last-resort selection ignores it. Off here; on in the ``ours`` preset
+    (benchmarks/RESULTS.md)."""
     look_at_preferred_bin: bool = True
     """On arrival at a semantic goal, turn toward the direction of its best bin."""
     stop_distance: float = 0.5
     """STOP once the agent is within this planar distance (m) of the detected target point (a
     point on the object's visible surface, so the object's centre lies beyond it; usually the
-    path ends first, see ``accept_distance``). 0.25 (the controller's goal radius) together with
-    ``approach_hidden_centre`` was measured on the whole tuning split: SR -0.7 points [-3.0, +1.1],
-    stops too far 7 -> 9 (benchmarks/RESULTS.md "Geometry of the failures"), so 0.5 stays."""
+    path ends first, see ``accept_distance``). 0.25 (the controller's goal radius) moved as many
+    stops out of the success disc as into it (benchmarks/RESULTS.md, "Tried and not adopted")."""
     accept_distance: float = 1.5
     """When the approach path ends (at the reachable point closest to the target) farther than
     ``stop_distance`` from a measured target point, STOP anyway within this distance (wall-mounted
@@ -148,35 +136,25 @@ class PolicyConfig:
     """Arrival radius (m) on the margin-free last bit of an approach (the path to the reachable
     point nearest the target, planned once the margin-keeping path has ended); None: the
     controller's ``goal_radius`` (0.25 m), so the agent may STOP up to that far short of the
-    point nearest the object. 0: walk on while a forward step still gets nearer the path's end
-    (the controller's overshoot guard), as close as the body and the action space allow. 0 on the
-    tuning split (benchmarks/RESULTS.md, session 11): SR +0.4 points [+0.0, +1.1] (1 too-far bed
-    stop fixed), SPL -0.6 [-1.0, +0.2] (126 episodes lose a little: every approach walks its last
-    0.1-0.25 m); so None stays."""
+    point nearest the object. 0: walk on while a forward step still gets nearer the path's end,
+    as close as the body and the action space allow; it fixed one too-far stop and cost every
+    approach a little SPL, so None stays (benchmarks/RESULTS.md, "Tried and not adopted")."""
     frontier_validity: FrontierValidityConfig = field(default_factory=FrontierValidityConfig)
     """Which frontier regions are goals: no mapped obstacle between a region and its floor
     projection (:mod:`r2f.world.frontier_validity`)."""
     approach_hidden_centre: bool = False
-    """Approach the estimated centre of a large object's hidden footprint (the square-footprint
-    prior, :class:`r2f.world.target.TargetConfig`) instead of the middle of its visible face,
-    when the detour to it is short (:class:`r2f.policy.approach.Approach`). Off here (the
-    paper stops at the visible face); on in the ``ours`` preset together with
-    ``target.category_footprint_prior`` and ``hidden_centre_min_shift``: whole tuning split SR +0.0
-    points [-1.5, +1.5] (2 too-far stops fixed, 2 made), validation part SR +1.1 [+0.0, +2.6] (3
-    fixed, 0 made), VLN tuning split SR +0.7 [-1.4, +2.8]; SPL -0.2 / +0.1 / +0.0
-    (benchmarks/RESULTS.md, session 8). With the square prior alone it fixed face-only bed stops
-    but lost as many elsewhere (SR -0.7 points [-3.0, +1.1] on the tuning split; RESULTS "Geometry
-    of the failures")."""
+    """Approach the estimated centre of a large object's hidden footprint
+    (:class:`r2f.world.target.TargetConfig`) instead of the middle of its visible face, when the
+    detour to it is short (:class:`r2f.policy.approach.Approach`). Off here (the paper stops at
+    the visible face); on in the ``ours`` preset together with ``target.category_footprint_prior``
+    and ``hidden_centre_min_shift``; with the square prior alone it moved as many stops out of the
+    success disc as into it (benchmarks/RESULTS.md)."""
     hidden_centre_min_shift: float = 0.25
     """With ``approach_hidden_centre``, the hidden centre is approached only when it lies at least
     this far (m) from the visible centre (the controller's goal radius: a smaller shift changes no
-    stop); otherwise the approach follows the visible centre as it is refined (a chair, a plant).
-    Measured with the category footprint prior, against the preset without the hidden-centre
-    approach: with 0 (always the hidden centre) SR +0.7 / +1.5 / -1.4 points on the tuning split,
-    the validation part and the VLN tuning split; with 0.25, +0.0 / +1.1 / +0.7 (0.25 lost two
-    beds whose small shift had tipped a knife-edge stop into the disc; 0 lost VLN chairs approached
-    at a cached centre 0.01-0.15 m from the visible one, which then took other views, 51-0). 0.25
-    is kept: non-negative on all three splits, fewer side effects."""
+    stop, but approaching a cached centre changes the views and can re-anchor the target on a
+    neighbouring instance); otherwise the approach follows the visible centre as it is refined
+    (a chair, a plant)."""
     target: TargetConfig = field(default_factory=TargetConfig)
     """How the approach target is estimated from the detector's target points."""
     room_prior: RoomPriorConfig = field(default_factory=RoomPriorConfig)
@@ -193,21 +171,15 @@ class PolicyConfig:
     """Steps that shortened the planned path to the target do not count against
     ``max_approach_steps``: the cap counts the approach's steps less the forward steps' worth
     of path gained between the first plan (of the leg) and the latest replan, so it bounds the
-    steps wasted (turns, stalls, detours), not the walk. A target seen 2.7 m away through a
-    doorway can be 11.7 m away by path (tuning split 118-0: the sofa, 2.7 m of path left, was
-    rejected at the cap; 110-1 likewise), and 60 steps do not cover such a walk. On with
-    ``approach_cap_from_measurement``, whole tuning split: SR +1.1 points [-0.7, +3.0], SPL +0.8
-    [+0.1, +1.5] (12 wins, 3 losses), seen-not-reached runs 5 -> 2 (benchmarks/RESULTS.md,
-    session 6); False is the original cap."""
+    steps wasted (turns, stalls, detours), not the walk (a target seen 3 m away through a
+    doorway can be 12 m away by path). False is the original cap (benchmarks/RESULTS.md)."""
     approach_cap_from_measurement: bool = True
     """Count ``max_approach_steps`` from the step at which depth first measured the target, not
     from the detection. A target detected beyond the depth range is followed along its ray
-    first; from a glimpse through a doorway that leg alone can take most of the cap (tuning
-    split 9-1: a toilet first seen 12 m away, reached to 0.52 m at the 61st step of the approach
-    and rejected there, the episode then ran out of steps). Each leg keeps the cap: the leg
-    beyond range ends at the first measurement (or rejects an estimate reached without the
-    target showing up in depth), so an approach takes at most twice ``max_approach_steps``
-    (measured together with ``approach_cap_counts_progress``; False is the original cap)."""
+    first, and from a glimpse through a doorway that leg alone can take most of the cap. Each
+    leg keeps the cap: the leg beyond range ends at the first measurement (or rejects an
+    estimate reached without the target showing up in depth), so an approach takes at most
+    twice ``max_approach_steps``. False is the original cap."""
     rejected_radius: float = 1.0
     """A detection within this distance (m) of a rejected candidate does not retrigger."""
     bump_motion: float = 0.01
@@ -218,10 +190,7 @@ class PolicyConfig:
     nearest the path (:class:`r2f.planning.controller.BlockedHeadings`): forward at it, or turns
     toward it, headings that bumped there skipped. False: the bump rule alone (one turn toward
     the path before pushing again), which in a gap between two discrete headings turns back and
-    forth until the stall recovery (dev_tune 104-0 and 104-1: 80-94-step goals spent on 0.3 m).
-    Off here; on in the ``ours`` preset (tuning / validation splits: SR +1.1 [+0.0, +2.6] points
-    on each, 6 successes made, none lost; SPL +0.8 [+0.1, +1.7] / +0.4 [-0.1, +1.2];
-    benchmarks/RESULTS.md, session 12)."""
+    forth until the stall recovery. Off here; on in the ``ours`` preset (benchmarks/RESULTS.md)."""
     no_goal_turns: int = 24
     """With no frontier left, look around for this many turns before terminating with STOP."""
     max_floor_frontier_points: int = 400
@@ -268,5 +237,5 @@ class PolicyConfig:
 
 
 def authors_policy_config() -> PolicyConfig:
-    """The released R2F code's policy constants (see ../shared/REFERENCE.md)."""
+    """The released R2F code's policy constants (MIT; linked from the paper's project page)."""
     return PolicyConfig(initial_spin=False, max_steps_per_goal=80, max_stalls_per_goal=2)

@@ -23,22 +23,19 @@ class VLNConfig:
     """Synonym threshold; None takes the encoder's calibrated value (paper: 0.60 in SigLIP space)."""
     room_prior: bool = False
     """Use R2F's room-prior tier (``PolicyConfig.room_prior``, on in the ``ours`` preset) in R2F-VLN
-    too. Off: on the VLN tuning split it changed SPL +0.2 points [-2.6, +3.0] and SR -0.7 [-5.6,
-    +4.2] (benchmarks/RESULTS.md, session 9): every VLN target has a same-category distractor,
-    usually in a room of the same type, and the instruction's landmarks, not the room type, say
-    which instance is meant."""
+    too. Off: it gained nothing on the VLN tuning split (benchmarks/RESULTS.md, "Tried and not
+    adopted"): every VLN target has a same-category distractor, usually in a room of the same
+    type, and the instruction's landmarks, not the room type, say which instance is meant."""
     final_leg: bool = False
     """Take the last leg before STOP (``PolicyConfig.final_leg``, on in the ``ours`` preset) in
     R2F-VLN too. Off: R2F-VLN stops at a candidate before its landmarks are verified, and a leg
-    beside a distractor that verification then rejects only moves the agent; on the VLN tuning
-    split it changed SR -0.7 points (1 loss, a chair whose 3 m leg led the search elsewhere),
-    SPL -0.6 (benchmarks/RESULTS.md, session 11)."""
+    beside a distractor that verification then rejects only moves the agent (it cost SR on the
+    VLN tuning split)."""
     keep_instance: bool = False
     """Keep the approach anchor on its instance (``TargetConfig.keep_instance``, on in the ``ours``
-    preset) in R2F-VLN too. Off: on the VLN tuning split it changed SR -2.1 points [-4.9, +0.0]
-    (3 chairs lost, none won) and SPL -1.5 [-3.5, -0.0] (benchmarks/RESULTS.md, session 12):
-    the instruction names one of several instances, and the anchor held on the first one seen
-    is not the one its landmarks single out."""
+    preset) in R2F-VLN too. Off: the instruction names one of several instances, and the anchor
+    held on the first one seen is not the one its landmarks single out (it cost SR on the VLN
+    tuning split)."""
     verify: bool = True
     """False: parse the instruction (target phrase drives scoring and detection) but never verify
     landmarks; this is what ``--policy r2f`` runs on VLN episodes (the paper's ablation)."""
@@ -76,35 +73,23 @@ class VLNConfig:
     ``spatial_tau_l_scale * tau_l``), or at least two landmarks above the spatial threshold. An
     instance supported only weakly gets the sweep and the look-around (the real landmark may show
     up close by) and is then set aside as *tentative*: exploration goes on, and the agent goes back
-    to the best tentative instance only when no frontier is left. Why: on the tuning split the
-    wrong stops traced were mostly at weak support (0.687 "tv stand" on the television itself,
-    "counter" 0.687, "side table" 0.702, "dining table" 0.739, "desk lamp" on a floor lamp 0.757;
-    all-MiniLM-L6-v2, tau_l 0.758), while only 1 of the 142 instructions has no landmark word whose
-    variants reach tau_l on the landmark's own label ("plant" ~ "house plant" 0.726). Measured
-    with ``revisit_spacing`` 1.5 on the whole tuning split (benchmarks/RESULTS.md, session 6):
-    false-positive stops 15 -> 8 of 142, SR +3.5 points [+0.0, +7.7]; the cost: a true landmark
-    seen only blended (19-1) is set aside (``inspect_weak_landmarks`` is for that). On by default
-    with the three rules below (together, whole tuning split: SR 0.451 -> 0.500, +4.9 points
-    [+0.7, +9.9], false-positive stops 15 -> 9, -4.2 points [-8.5, -0.7]); False and the others
-    off (``revisit_spacing`` 0) give the earlier verification."""
+    to the best tentative instance only when no frontier is left. Why: the wrong stops traced were
+    mostly at weak support (look-alike landmark words scoring just under ``tau_l``), while nearly
+    every instruction has a landmark word whose variants reach ``tau_l`` on the landmark's own
+    label. On by default with the three rules below, which together cut false-positive stops on
+    the VLN tuning split (benchmarks/RESULTS.md); False and the others off (``revisit_spacing``
+    0) give the earlier verification."""
     prefer_more_target_voxels: bool = True
     """Spatial verification: among instances the landmark map supports equally (the same ranking
     key), the one with more target voxels goes first (without it, the most recently seen one):
     an instance of 1-3 voxels is mostly a patch that only resembles the target (a blend at an
-    object's edge), and next to a landmark it ties with the real instance beside it (tuning
-    split 13-1: "the bed near the house plant", a 2-voxel "bed" 1.4 m from the plant ranked
-    before the 40-voxel bed 0.2 m from it). Measured only with ``inspect_weak_landmarks`` (see
-    there); 13-1 itself is still lost (the tiny instance was the only supported one then)."""
+    object's edge), and next to a landmark it ties with the real instance beside it."""
     inspect_weak_landmarks: bool = True
     """With ``strong_landmark_to_stop``: before an instance with only weak support is set aside,
     the agent walks to its best weak landmark sighting (a look from closer: a small object blended
     into a patch at a distance is a patch of its own up close, scoring its own label) and then
     goes back to the instance if the support has become strong there, else sets it aside. Once
-    per instance. Tuning split 19-1: "the large bed next to a candle and the chair", the candle
-    seen from the bed's side only blended (0.730 < tau_l 0.758). Measured only together with
-    ``prefer_more_target_voxels`` on top of the two rules above (whole tuning split, benchmarks/
-    RESULTS.md session 6): SR +1.4 points [+0.0, +3.5] over them, 2 wins, no loss (19-1 itself
-    still lost)."""
+    per instance."""
     revisit_spacing: float = 1.5
     """Spatial verification, step economy (m): no look-around within this planar distance of a
     spot where one was already done (it would see the same surroundings), and a detected
@@ -112,10 +97,8 @@ class VLNConfig:
     spot is not approached (it is set aside as rejected at the current evidence, so a landmark
     seen later around it still brings it back, like any rejection): the chairs of a dining set,
     0.6-0.7 m apart, are not visited one by one when the landmark is known to be absent around
-    them. 0 turns it off. 1.5 (the chairs around one table, measured from where the agent stood)
-    was chosen from traced episodes (6-1: chairs 1.55 m from the spot were still revisited with
-    1.0) and measured only together with ``strong_landmark_to_stop`` (verifying steps -5.5 per
-    episode [-9.4, -1.9] on the tuning split)."""
+    them. 0 turns it off. 1.5: the chairs around one table, measured from where the agent stood
+    (with 1.0 chairs 1.55 m from the spot were still revisited)."""
 
     def __post_init__(self) -> None:
         for name in ("tau_l", "tau_syn"):
