@@ -1,4 +1,4 @@
-"""R2F-VLN's spatial verification (issue 12): the landmark map on constructed scenes.
+"""R2F-VLN's spatial verification: the landmark map on constructed scenes.
 
 Real components throughout: the parser, WordNet, the all-MiniLM-L6-v2 text model behind the
 label encoder, :class:`LandmarkMap` and the policy's ranking and retry logic.

@@ -1,5 +1,5 @@
 """A deterministic VLN episode with a distractor: R2F-VLN solves it, R2F without verification
-does not (issue 12).
+does not.
 
 A generated 4-room house (seed 16) with two armchairs; the instruction names the one "in front
 of pans". R2F stops at the first armchair it detects (a false-positive stop at the other one);
