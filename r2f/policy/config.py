@@ -5,13 +5,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from r2f.checks import Checked, ranged
 from r2f.world.frontier_validity import FrontierValidityConfig
 from r2f.world.room_prior import RoomPriorConfig
 from r2f.world.target import TargetConfig
 
 
 @dataclass
-class FinalLegConfig:
+class FinalLegConfig(Checked):
     """The last leg before STOP: walk to where the object's centre is within reach
     (:mod:`r2f.policy.final_leg`).
 
@@ -44,71 +45,56 @@ class FinalLegConfig:
     stop farther from what was seen is the approach's own). Points tried: projections onto the floor
     of ``stand_points_per_ring`` points on rings round the middle of the two centres, every
     ``ring_step`` out to ``accept_distance``."""
-    stand_points_per_ring: int = 16
+    stand_points_per_ring: int = ranged(16, ge=1, le=1000)
     """``worst-case``: points tried per ring (evenly spaced angles)."""
-    ring_step: float = 0.3
+    ring_step: float = ranged(0.3, gt=0.0, le=10.0)
     """``worst-case``: spacing (m) of the rings of points tried."""
     behind_only: bool = True
     """Grow the object only behind what the camera saw
     (:meth:`r2f.world.target.TargetEstimate.hidden_footprint_centre`). False: every occupied
     cell joined to the blob (:meth:`~r2f.world.target.TargetEstimate.footprint_centre`), which
     joined neighbouring furniture (see ``enabled``)."""
-    distance: float = 1.0
+    distance: float = ranged(1.0, ge=0.0, le=100.0)
     """No last leg when the agent already stands within this planar distance (m) of the grown
     centre (``grown-centre``: 0.5 m inside the 1.5 m success radius, for the estimate's own
     error), or of both the visible and the deep centre (``worst-case``; the ``ours`` preset: 1.4,
     just inside ``PolicyConfig.accept_distance``: with 1.0 the leg fired in 18 tuning episodes,
     16 of them already successes, and lost 2, SR +0.0, SPL -0.8 [-1.8, +0.1]; 1.5 fixed one stop
     fewer)."""
-    min_gain: float = 0.3
+    min_gain: float = ranged(0.3, ge=0.0, le=100.0)
     """The leg's end must lie at least this much (m) nearer the grown centre than the agent."""
-    max_path: float = 4.0
+    max_path: float = ranged(4.0, ge=0.0, le=1000.0)
     """The leg's planned path may be at most this long (m): walking round a bed or sofa to its
     side, not a trip to furniture the growth joined by mistake."""
-    extra_steps: int = 12
+    extra_steps: int = ranged(12, ge=0, le=10**6)
     """Steps allowed beyond the leg's length in forward steps (turns) before STOP anyway."""
-
-    def __post_init__(self) -> None:
-        for name in ("distance", "min_gain", "max_path"):
-            value = getattr(self, name)
-            if not value >= 0:
-                raise ValueError(f"FinalLegConfig.{name} must be >= 0 m, got {value}")
-        if self.extra_steps < 0:
-            raise ValueError(f"FinalLegConfig.extra_steps must be >= 0, got {self.extra_steps}")
-        if self.rule not in ("grown-centre", "worst-case"):
-            raise ValueError(f"FinalLegConfig.rule must be grown-centre or worst-case, got {self.rule!r}")
-        if self.stand_points_per_ring < 1:
-            n = self.stand_points_per_ring
-            raise ValueError(f"FinalLegConfig.stand_points_per_ring must be >= 1, got {n}")
-        if not 0.0 < self.ring_step < float("inf"):
-            raise ValueError(f"FinalLegConfig.ring_step must be a finite length > 0 m, got {self.ring_step}")
 
 
 @dataclass
-class PolicyConfig:
+class PolicyConfig(Checked):
     """State-machine thresholds. Defaults follow the paper; see ``authors_policy_config``."""
 
     initial_spin: bool = True
     """Turn a full circle at the start of an episode to seed the map and the ray frontiers
     (turns add no path length, so SPL is unaffected)."""
-    evidence_margin: float | None = None
+    evidence_margin: float | None = ranged(None, ge=0.0, le=2.0)
     """R2F: when set, a region has semantic evidence only if its score exceeds the median score
     of the current regions by this much (encoder similarity units); None is the paper's rule
     (any region with rays has evidence). Measured on the 13 ProcTHOR episodes where R2F and
     nearest-frontier differ most: 0.05 with the label encoder lowered SPL, so it is off."""
-    goal_snap_max: float = 2.0
+    goal_snap_max: float = ranged(2.0, ge=0.0, le=100.0)
     """A region whose centroid lies farther than this (m) from its projection onto the
     navigable surface is skipped (authors' code: 2 m)."""
-    min_goal_distance: float = 0.5
+    min_goal_distance: float = ranged(0.5, ge=0.0, le=100.0)
     """Regions whose projected goal is closer than this (m) to the agent are skipped: the
     agent is already there, the region just has not been invalidated yet."""
-    max_steps_per_goal: int = 80
+    max_steps_per_goal: int = ranged(80, ge=1, le=10**6)
     """Give up on a frontier goal (and invalidate it) after this many steps (authors' code: 80)."""
-    replan_every: int = 10
+    replan_every: int = ranged(10, ge=1, le=10**6)
     """Replan the path to the current goal every this many steps (the map changes)."""
-    max_stalls_per_goal: int = 2
+    max_stalls_per_goal: int = ranged(2, ge=1, le=10**6)
     """Invalidate a goal after this many stalls on the way to it (authors' code: 2)."""
-    revisit_radius: float = 0.75
+    revisit_radius: float = ranged(0.75, ge=0.0, le=100.0)
     """A region whose navigable projection lies within this distance (m) of a goal already
     reached is skipped: standing there again shows the same view. A frontier seen through a
     window or over furniture regrows after invalidation (new voxels, new centroid) and would
@@ -123,16 +109,16 @@ class PolicyConfig:
     (benchmarks/RESULTS.md)."""
     look_at_preferred_bin: bool = True
     """On arrival at a semantic goal, turn toward the direction of its best bin."""
-    stop_distance: float = 0.5
+    stop_distance: float = ranged(0.5, ge=0.0, le=100.0)
     """STOP once the agent is within this planar distance (m) of the detected target point (a
     point on the object's visible surface, so the object's centre lies beyond it; usually the
     path ends first, see ``accept_distance``). 0.25 (the controller's goal radius) moved as many
     stops out of the success disc as into it (benchmarks/RESULTS.md, "Tried and not adopted")."""
-    accept_distance: float = 1.5
+    accept_distance: float = ranged(1.5, ge=0.0, le=100.0)
     """When the approach path ends (at the reachable point closest to the target) farther than
     ``stop_distance`` from a measured target point, STOP anyway within this distance (wall-mounted
     or furniture-surrounded targets cannot be reached closer); farther, reject it and explore."""
-    precise_goal_radius: float | None = None
+    precise_goal_radius: float | None = ranged(None, ge=0.0, le=100.0)
     """Arrival radius (m) on the margin-free last bit of an approach (the path to the reachable
     point nearest the target, planned once the margin-keeping path has ended); None: the
     controller's ``goal_radius`` (0.25 m), so the agent may STOP up to that far short of the
@@ -149,7 +135,7 @@ class PolicyConfig:
     the visible face); on in the ``ours`` preset together with ``target.category_footprint_prior``
     and ``hidden_centre_min_shift``; with the square prior alone it moved as many stops out of the
     success disc as into it (benchmarks/RESULTS.md)."""
-    hidden_centre_min_shift: float = 0.25
+    hidden_centre_min_shift: float = ranged(0.25, ge=0.0, le=100.0)
     """With ``approach_hidden_centre``, the hidden centre is approached only when it lies at least
     this far (m) from the visible centre (the controller's goal radius: a smaller shift changes no
     stop, but approaching a cached centre changes the views and can re-anchor the target on a
@@ -162,7 +148,7 @@ class PolicyConfig:
     (:mod:`r2f.world.room_prior`)."""
     final_leg: FinalLegConfig = field(default_factory=FinalLegConfig)
     """The last leg before STOP, toward the object's centre in the own map."""
-    max_approach_steps: int = 60
+    max_approach_steps: int = ranged(60, ge=1, le=10**6)
     """Give up an approach (reject the candidate, resume exploring) after this many steps
     (counted from the first depth measurement of the target with
     ``approach_cap_from_measurement``); at a measured target within ``accept_distance`` the
@@ -180,9 +166,9 @@ class PolicyConfig:
     leg keeps the cap: the leg beyond range ends at the first measurement (or rejects an
     estimate reached without the target showing up in depth), so an approach takes at most
     twice ``max_approach_steps``. False is the original cap."""
-    rejected_radius: float = 1.0
+    rejected_radius: float = ranged(1.0, ge=0.0, le=100.0)
     """A detection within this distance (m) of a rejected candidate does not retrigger."""
-    bump_motion: float = 0.01
+    bump_motion: float = ranged(0.01, ge=0.0, le=10.0)
     """A MOVE_FORWARD that moved the agent less than this (m) counts as a bump; the next forward
     move is replaced by one turn toward the path."""
     bump_sweep: bool = False
@@ -191,44 +177,22 @@ class PolicyConfig:
     toward it, headings that bumped there skipped. False: the bump rule alone (one turn toward
     the path before pushing again), which in a gap between two discrete headings turns back and
     forth until the stall recovery. Off here; on in the ``ours`` preset (benchmarks/RESULTS.md)."""
-    no_goal_turns: int = 24
+    no_goal_turns: int = ranged(24, ge=0, le=10**6)
     """With no frontier left, look around for this many turns before terminating with STOP."""
-    max_floor_frontier_points: int = 400
+    max_floor_frontier_points: int = ranged(400, ge=1, le=10**7)
     """The 2D-frontier fallback considers at most this many frontier cells (evenly subsampled)."""
-    min_floor_frontier_distance: float = 1.5
+    min_floor_frontier_distance: float = ranged(1.5, ge=0.0, le=100.0)
     """2D frontier cells closer than this (m) are ignored by the fallback: the floor right around
     the agent is below the camera's field of view and stays unknown."""
-    max_planning_candidates: int = 8
+    max_planning_candidates: int = ranged(8, ge=1, le=10**4)
     """At most this many candidate goals are tried (projection + planning) per selection."""
-    distance_weight: float = 0.0
+    distance_weight: float = ranged(0.0, ge=0.0, le=1e6)
     """R2F: a region's utility is ``S_m - distance_weight * path_length`` (similarity units per
     metre); 0 is the paper's pure score ranking (ties to the nearer region). Measured with the
     label encoder on 60 ProcTHOR episodes (benchmarks/RESULTS.md): 0.02 gave SPL 0.532 against
     0.528, within noise, so the paper's rule stays the default."""
 
-    def __post_init__(self) -> None:
-        # Distances in metres (and the similarity-unit weights) must be finite and >= 0; NaN fails.
-        for name in (
-            "goal_snap_max", "min_goal_distance", "revisit_radius", "stop_distance", "accept_distance",
-            "rejected_radius", "bump_motion", "min_floor_frontier_distance",
-            "distance_weight", "hidden_centre_min_shift",
-        ):  # fmt: skip
-            value = getattr(self, name)
-            if not 0.0 <= value < float("inf"):
-                raise ValueError(f"PolicyConfig.{name} must be a finite number >= 0, got {value}")
-        radius = self.precise_goal_radius
-        if radius is not None and not 0.0 <= radius < float("inf"):
-            raise ValueError(f"PolicyConfig.precise_goal_radius must be None or >= 0 m, got {radius}")
-        if self.evidence_margin is not None and not 0.0 <= self.evidence_margin < float("inf"):
-            raise ValueError(f"PolicyConfig.evidence_margin must be None or >= 0, got {self.evidence_margin}")
-        for name in (
-            "max_steps_per_goal", "replan_every", "max_stalls_per_goal", "max_approach_steps",
-            "max_floor_frontier_points", "max_planning_candidates",
-        ):  # fmt: skip
-            if getattr(self, name) < 1:
-                raise ValueError(f"PolicyConfig.{name} must be >= 1, got {getattr(self, name)}")
-        if self.no_goal_turns < 0:
-            raise ValueError(f"PolicyConfig.no_goal_turns must be >= 0, got {self.no_goal_turns}")
+    def check(self) -> None:
         if self.accept_distance < self.stop_distance:
             raise ValueError(
                 f"PolicyConfig.accept_distance ({self.accept_distance}) must be >= stop_distance "

@@ -30,13 +30,14 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from r2f.checks import Checked, ranged
 from r2f.types import Action, FeatureMap
 
 logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
-class VerificationConfig:
+class VerificationConfig(Checked):
     """Parameters of landmark verification.
 
     Attributes:
@@ -52,11 +53,11 @@ class VerificationConfig:
             authors' code).
     """
 
-    tau_l: float = 0.11
+    tau_l: float = ranged(0.11, ge=-1.0, le=1.0)
     rule: Literal["any", "fraction"] = "any"
-    min_fraction: float = 0.6
-    sweep_deg: float = 20.0
-    turn_deg: float = 15.0
+    min_fraction: float = ranged(0.6, ge=0.0, le=1.0)
+    sweep_deg: float = ranged(20.0, ge=0.0, le=360.0)
+    turn_deg: float = ranged(15.0, gt=0.0, le=180.0)
 
     @classmethod
     def authors_code(cls) -> VerificationConfig:
@@ -252,7 +253,7 @@ class LandmarkVerifier:
 
 
 @dataclass(frozen=True)
-class LandmarkMapConfig:
+class LandmarkMapConfig(Checked):
     """Where landmarks were seen: the spatial side of R2F-VLN's verification.
 
     Attributes:
@@ -270,15 +271,10 @@ class LandmarkMapConfig:
         max_points: at most this many points are kept per landmark (the strongest).
     """
 
-    relation_radius: float = 2.5
-    voxel_size: float = 0.2
-    instance_radius: float = 0.8
-    max_points: int = 4000
-
-    def __post_init__(self) -> None:
-        for name in ("relation_radius", "voxel_size", "instance_radius"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"LandmarkMapConfig.{name} must be positive, got {getattr(self, name)}")
+    relation_radius: float = ranged(2.5, gt=0.0, le=100.0)
+    voxel_size: float = ranged(0.2, gt=0.0, le=10.0)
+    instance_radius: float = ranged(0.8, gt=0.0, le=100.0)
+    max_points: int = ranged(4000, ge=1, le=10**8)
 
 
 def _voxel_keys(points: NDArray[np.float64], voxel: float) -> NDArray[np.int64]:

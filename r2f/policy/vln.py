@@ -2,24 +2,24 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
+from r2f.checks import Checked, ranged
 from r2f.language.variants import VariantConfig
 from r2f.policy.verification import LandmarkMapConfig, VerificationConfig
 
 
 @dataclass
-class VLNConfig:
+class VLNConfig(Checked):
     """R2F-VLN settings beyond R2F's."""
 
     verification: VerificationConfig = field(default_factory=VerificationConfig)
     """Verification rule and sweep; ``tau_l`` (below) overrides its threshold when set."""
     variants: VariantConfig = field(default_factory=VariantConfig)
     """WordNet variant generation; ``tau_syn`` (below) overrides its threshold when set."""
-    tau_l: float | None = None
+    tau_l: float | None = ranged(None, ge=-1.0, le=1.0)
     """Landmark threshold; None takes the encoder's calibrated value (paper: 0.11 in SigLIP space)."""
-    tau_syn: float | None = None
+    tau_syn: float | None = ranged(None, ge=-1.0, le=1.0)
     """Synonym threshold; None takes the encoder's calibrated value (paper: 0.60 in SigLIP space)."""
     room_prior: bool = False
     """Use R2F's room-prior tier (``PolicyConfig.room_prior``, on in the ``ours`` preset) in R2F-VLN
@@ -43,7 +43,7 @@ class VLNConfig:
     """True: sweep for landmarks where the detector fires, then approach (the paper). False
     (default): approach at once, accumulating landmark evidence on every frame of the approach,
     and sweep at the target before STOP: landmarks seen from afar and from close by both count."""
-    landmark_weight: float = 0.0
+    landmark_weight: float = ranged(0.0, ge=0.0, le=1e3)
     """Frontier score bonus per unit of mean landmark similarity (paper: none, 0; the authors' code
     adds 0.3 x the mean over landmarks of each landmark's best bin similarity)."""
     spatial: bool = True
@@ -51,20 +51,20 @@ class VLNConfig:
     ``landmark_map.relation_radius`` of the candidate. False: the sweep's frames decide (paper)."""
     landmark_map: LandmarkMapConfig = field(default_factory=LandmarkMapConfig)
     """Radius of the proximity relations and the map's resolution."""
-    look_around_turns: int = 24
+    look_around_turns: int = ranged(24, ge=0, le=10**4)
     """Spatial verification: a candidate the sweep does not confirm gets this many more turns on
     the spot (24 x 15 deg = a full turn) before it is rejected; 0 rejects after the sweep."""
-    max_visits: int = 2
+    max_visits: int = ranged(2, ge=1, le=10**4)
     """Spatial verification: an instance is approached at most this many times (the first visit
     and retries after new landmark evidence)."""
-    spatial_tau_l_scale: float = 0.9
+    spatial_tau_l_scale: float = ranged(0.9, gt=0.0, le=10.0)
     """Spatial verification counts a landmark patch at or above ``spatial_tau_l_scale * tau_l``:
     the proximity test already rules out most look-alikes elsewhere, and label texts differ from
     instruction words ("plant" ~ "house plant" 0.726, "shelf" ~ "shelving unit" 0.690 in
     all-MiniLM-L6-v2 space, both under the label encoder's tau_l 0.758; 0.9 x 0.758 = 0.682;
     pairs still below it: "tv" ~ "tv stand" 0.629, "decor" ~ "table top decor" 0.619). In SigLIP
     space 0.9 x 0.11 = 0.099 is the authors' code's 0.10."""
-    min_valid_depth_fraction: float = 0.5
+    min_valid_depth_fraction: float = ranged(0.5, ge=0.0, le=1.0)
     """A patch enters the landmark map only when this fraction of its pixels has in-range depth
     (a patch on a far object's edge must not put the landmark on the wall behind it)."""
     strong_landmark_to_stop: bool = True
@@ -90,7 +90,7 @@ class VLNConfig:
     into a patch at a distance is a patch of its own up close, scoring its own label) and then
     goes back to the instance if the support has become strong there, else sets it aside. Once
     per instance."""
-    revisit_spacing: float = 1.5
+    revisit_spacing: float = ranged(1.5, ge=0.0, le=100.0)
     """Spatial verification, step economy (m): no look-around within this planar distance of a
     spot where one was already done (it would see the same surroundings), and a detected
     instance that the map does not support and whose centroid lies within this distance of such a
@@ -99,23 +99,3 @@ class VLNConfig:
     0.6-0.7 m apart, are not visited one by one when the landmark is known to be absent around
     them. 0 turns it off. 1.5: the chairs around one table, measured from where the agent stood
     (with 1.0 chairs 1.55 m from the spot were still revisited)."""
-
-    def __post_init__(self) -> None:
-        for name in ("tau_l", "tau_syn"):
-            value = getattr(self, name)
-            if value is not None and not math.isfinite(value):
-                raise ValueError(f"VLNConfig.{name} must be None or a finite number, got {value}")
-        for name in ("landmark_weight", "revisit_spacing"):
-            value = getattr(self, name)
-            if not 0.0 <= value < math.inf:
-                raise ValueError(f"VLNConfig.{name} must be a finite number >= 0, got {value}")
-        if not 0.0 < self.spatial_tau_l_scale < math.inf:
-            raise ValueError(f"VLNConfig.spatial_tau_l_scale must be > 0, got {self.spatial_tau_l_scale}")
-        if not 0.0 <= self.min_valid_depth_fraction <= 1.0:
-            raise ValueError(
-                f"VLNConfig.min_valid_depth_fraction must lie in [0, 1], got {self.min_valid_depth_fraction}"
-            )
-        if self.look_around_turns < 0:
-            raise ValueError(f"VLNConfig.look_around_turns must be >= 0, got {self.look_around_turns}")
-        if self.max_visits < 1:
-            raise ValueError(f"VLNConfig.max_visits must be >= 1, got {self.max_visits}")

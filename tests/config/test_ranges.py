@@ -42,8 +42,6 @@ def _is_numeric(tp: Any) -> bool:
 
 
 LEAVES = {key: (f, v, tp) for name in PRESETS for key, f, v, tp in _leaves(preset(name))}
-PENDING = ("agent.state_machine.", "agent.vln.")
-"""The policy's fields, whose classes are being recomposed: converted after that lands."""
 RANGED = sorted(k for k, (f, _, _) in LEAVES.items() if RANGE in f.metadata and k not in DERIVED)
 
 
@@ -51,7 +49,7 @@ def test_every_number_has_a_range_and_every_enum_is_a_literal() -> None:
     unranged = sorted(
         k
         for k, (f, _, tp) in LEAVES.items()
-        if _is_numeric(tp) and RANGE not in f.metadata and not k.startswith(PENDING)
+        if _is_numeric(tp) and RANGE not in f.metadata
     )
     assert not unranged, f"numeric fields without ranged(...): {unranged}"
     plain = sorted(
@@ -100,7 +98,7 @@ def test_derived_values_are_checked_through_their_source() -> None:
         if RANGE in f.metadata:
             with pytest.raises(ConfigError, match=rf"^--set: {source} must be"):
                 compose("ours", overrides=[f"{source}=-1"])
-            assert RANGE in LEAVES[target][0].metadata or target.startswith(PENDING), target
+            assert RANGE in LEAVES[target][0].metadata, target
 
 
 def test_literal_enums_are_refused_naming_the_choices() -> None:

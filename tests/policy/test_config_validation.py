@@ -64,7 +64,7 @@ def test_every_preset_passes_validation(preset: str) -> None:
 
 
 def test_a_bad_override_is_refused_by_name() -> None:
-    with pytest.raises(ValueError, match=r"PolicyConfig\.stop_distance"):
+    with pytest.raises(ValueError, match=r"agent\.state_machine\.stop_distance must be in \[0, 100\]"):
         compose("ours", overrides=["agent.state_machine.stop_distance=-1"])
 
 
