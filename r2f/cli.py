@@ -138,6 +138,9 @@ def _setup_logging(verbose: bool) -> None:
     )
 
 
+MAX_PER_HOUSE = 1000
+"""Most episodes ``episodes make`` draws per house (a house holds a few dozen distinct goals)."""
+
 SceneOption = Annotated[
     str | None,
     typer.Option("--scene", help="The episode's scene id, where its id is used in several scenes."),
@@ -450,7 +453,7 @@ def episodes_make(
         lambda: check_input_file(houses, "HOUSES", (".jsonl.gz", ".jsonl")),
         lambda: check_output_file(out, "--out", (".json.gz", ".json")),
         lambda: check_choice(task, "--task", ("objectnav", "vln")),
-        lambda: check_count(per_house, "--per-house", 1),
+        lambda: check_count(per_house, "--per-house", 1, MAX_PER_HOUSE),
         lambda: check_count(seed, "--seed", 0),
         lambda: house_indices is None or parse_index_ranges(house_indices, "--houses"),
     )

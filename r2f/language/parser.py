@@ -243,6 +243,10 @@ class ParserConfig:
 _NOMINAL_DEPS = frozenset({"pobj", "dobj", "nsubj", "nsubjpass", "attr", "appos", "oprd", "dative", "ROOT"})
 
 
+MAX_INSTRUCTION_CHARS = 2000
+"""Longest instruction parsed (R2R-style instructions run to a few hundred characters)."""
+
+
 def _mods_children(mods: list[Any], index: int, mod_ids: set[int]) -> list[Any]:
     """The modifiers among ``mods`` that are children of the token at ``index``."""
     return [t for t in mods if t.i in mod_ids and t.head.i == index and t.i != index]
@@ -348,6 +352,11 @@ class InstructionParser:
 
     # ------------------------------------------------------------------ checks
     def _check_text(self, text: str) -> str:
+        if len(text) > MAX_INSTRUCTION_CHARS:  # before any work: the parse is not linear in length
+            raise InstructionParseError(
+                f"instruction of {len(text)} characters: at most {MAX_INSTRUCTION_CHARS} are parsed; "
+                "shorten it"
+            )
         stripped = " ".join(text.split())
         if not stripped:
             raise InstructionParseError("empty instruction: nothing to navigate to")

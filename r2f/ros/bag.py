@@ -674,6 +674,10 @@ class BagRunResult:
     summary: dict[str, Any]
 
 
+MAX_QUERY_CHARS = 200
+"""Longest category query a bag run takes (``"arm chair"``, ``"the bed"``)."""
+
+
 def _target_forms(query: str) -> list[str]:
     """The forms an R2F agent searches for a category query (:func:`r2f.language.query.understand_query`)."""
     from r2f.language.query import understand_query
@@ -722,6 +726,9 @@ def run_bag(
     q = query or bag.query
     if not q:
         raise BagError(f"bag {path} has no query on {config.topics.query}; pass --query")
+    if len(q) > MAX_QUERY_CHARS:  # a category name, not a document: refused before any model runs
+        n = len(q)
+        raise BagError(f"bag {path}: the query has {n} characters, at most {MAX_QUERY_CHARS}; pass --query")
     if need_semantic:
         assert bag.labels is not None
         world.encoder.reset(category_of=bag.labels)

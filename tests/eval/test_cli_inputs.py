@@ -69,7 +69,7 @@ BAD_INPUTS: list[tuple[str, str]] = [
     ("houses make --out {d}", "is a folder, expected a file name"),
     ("houses make --out {file}/h.jsonl.gz", "is a file, not a folder"),
     ("houses make --out /proc/r2f-test/h.jsonl.gz", "cannot write in /proc"),
-    ("episodes make {houses} --out {d}/e.json.gz --per-house 0", "--per-house must be >= 1, got 0"),
+    ("episodes make {houses} --out {d}/e.json.gz --per-house 0", "--per-house must be between 1 and 1000"),
     ("episodes make {houses} --out {d}/e.json.gz --task foo", "--task must be one of objectnav, vln"),
     ("episodes make {d}/nope.jsonl.gz --out {d}/e.json.gz", "nope.jsonl.gz does not exist"),
     ("episodes make {houses} --out {d}/e.txt", "must end in .json.gz or .json"),
