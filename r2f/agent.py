@@ -30,6 +30,8 @@ Dijkstra; the paper's setting, which it runs on Habitat's navmesh); ``map``: the
 occupancy map."""
 PLANNING_ALIASES = {"navmesh": "grid"}
 """Former names of planning modes, still read (configurations saved before the rename)."""
+PLANNING_CHOICES = (*PLANNING_MODES, *PLANNING_ALIASES)
+"""What ``--planning`` accepts: the modes and their former names."""
 
 
 @dataclass

@@ -155,11 +155,11 @@ def evaluate(
     folder.mkdir(parents=True, exist_ok=True)
     with RunLock(folder):  # before config.yaml is written: two runs on one new folder cannot race
         saved = folder / "config.yaml"
+        resumed_differently = saved.exists() and saved.read_text() != to_yaml(config)
         if not saved.exists():  # a resumed run keeps its file; a different one is refused below
             save_config(config, saved)
-        elif saved.read_text() != to_yaml(config):
+        elif resumed_differently:
             log.info("%s differs from this run's configuration; the resume check decides", saved)
-        resumed_differently = saved.read_text() != to_yaml(config)
         summary = run_evaluation(
             eps,
             PerProcess(runner),

@@ -204,7 +204,7 @@ def demo(
     rerun: Annotated[Path | None, typer.Option(help="Also write a Rerun recording (FILE.rrd).")] = None,
 ) -> None:
     """One ObjectNav episode with R2F and the label encoder in a generated house, with a replay."""
-    from r2f.agent import PLANNING_ALIASES, PLANNING_MODES
+    from r2f.agent import PLANNING_CHOICES
     from r2f.demo import run_demo
     from r2f.policy.registry import policy_names
 
@@ -212,7 +212,7 @@ def demo(
         lambda: check_count(seed, "--seed", 0),
         lambda: check_count(rooms, "--rooms", 3, 10),
         lambda: check_choice(policy, "--policy", policy_names()),
-        lambda: check_choice(planning, "--planning", (*PLANNING_MODES, *PLANNING_ALIASES)),
+        lambda: check_choice(planning, "--planning", PLANNING_CHOICES),
         lambda: check_count(max_steps, "--max-steps", 1),
         lambda: check_output_dir(out),
     )
@@ -272,7 +272,7 @@ def evaluate(
     last line; fix the cause and rerun with --retry-errors), 2 for bad input, a
     refused resume or a locked folder, 128 + N when stopped by signal N.
     """
-    from r2f.agent import PLANNING_ALIASES, PLANNING_MODES
+    from r2f.agent import PLANNING_CHOICES
     from r2f.api import evaluate as api_evaluate
     from r2f.eval.runner import BACKENDS, EvaluationInterrupted
     from r2f.perception.registry import ENCODER_NAMES
@@ -284,7 +284,7 @@ def evaluate(
         lambda: check_choice(policy, "--policy", policy_names()),
         lambda: check_choice(encoder, "--encoder", ENCODER_NAMES),
         lambda: check_choice(task, "--task", ("objectnav", "vln")),
-        lambda: check_choice(planning, "--planning", (*PLANNING_MODES, *PLANNING_ALIASES)),
+        lambda: check_choice(planning, "--planning", PLANNING_CHOICES),
         lambda: check_count(workers, "--workers", 1),
         lambda: check_count(max_steps, "--max-steps", 1),
         lambda: check_count(limit, "--limit", 1),
@@ -378,7 +378,7 @@ def replay(
     scene: SceneOption = None,
 ) -> None:
     """Run one episode of a file and draw its top-down replay."""
-    from r2f.agent import PLANNING_ALIASES, PLANNING_MODES
+    from r2f.agent import PLANNING_CHOICES
     from r2f.demo import run_with_replay
     from r2f.eval.validation import check_view_points
     from r2f.policy.registry import policy_names
@@ -387,7 +387,7 @@ def replay(
         lambda: None if episodes is None else _check_episodes_path(episodes, "--episodes"),
         lambda: check_output_dir(out),
         lambda: check_choice(policy, "--policy", policy_names()),
-        lambda: check_choice(planning, "--planning", (*PLANNING_MODES, *PLANNING_ALIASES)),
+        lambda: check_choice(planning, "--planning", PLANNING_CHOICES),
         lambda: check_count(max_steps, "--max-steps", 1),
         lambda: _check_dir(scenes_dir, "--scenes-dir"),
     )

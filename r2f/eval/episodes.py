@@ -375,6 +375,11 @@ def parse_episodes(data: Any, path: str | os.PathLike[str] = "<memory>") -> list
     return episodes
 
 
+def episode_files(folder: Path) -> list[Path]:
+    """The episode files of a dataset folder (e.g. Habitat's ``content/``), in file-name order."""
+    return sorted(f for f in folder.iterdir() if f.name.endswith((".json.gz", ".json")))
+
+
 def load_episodes(path: str | os.PathLike[str]) -> list[Episode]:
     """Read an episode file (``.json.gz`` or ``.json``), or every such file of a folder.
 
@@ -385,7 +390,7 @@ def load_episodes(path: str | os.PathLike[str]) -> list[Episode]:
     """
     p = Path(path)
     if p.is_dir():
-        files = sorted(f for f in p.iterdir() if f.name.endswith((".json.gz", ".json")))
+        files = episode_files(p)
         if not files:
             raise EpisodeFileError(p, "folder holds no .json or .json.gz episode files")
         out: list[Episode] = []

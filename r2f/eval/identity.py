@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 import r2f
+from r2f.eval.episodes import episode_files
 from r2f.types import Episode
 
 __all__ = ["code_version", "episode_fingerprint", "file_sha256", "run_identity"]
@@ -55,7 +56,7 @@ def file_sha256(path: str | os.PathLike[str]) -> str:
     """SHA-256 of a file's bytes; of a folder of episode files (``content/``), of their names
     and hashes."""
     if Path(path).is_dir():
-        files = sorted(f for f in Path(path).iterdir() if f.name.endswith((".json.gz", ".json")))
+        files = episode_files(Path(path))
         return _sha256_json([[f.name, file_sha256(f)] for f in files])
     h = hashlib.sha256()
     with open(path, "rb") as f:

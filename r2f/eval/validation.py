@@ -259,12 +259,6 @@ def check_house_bounds(house: dict[str, Any], where: str, config: PlausibilityCo
                 f"{where}: {path} = {value:g} is beyond the plausible +-{lim:g} m "
                 "(PlausibilityConfig.max_abs_coordinate_m)"
             )
-    for path, x, z in _points(house, ""):
-        if not (abs(x) <= lim and abs(z) <= lim):  # also catches nan
-            raise ValueError(
-                f"{where}: coordinate ({x:g}, {z:g}) at {path} is beyond the plausible "
-                f"+-{lim:g} m (PlausibilityConfig.max_abs_coordinate_m)"
-            )
     # The extent counts world-frame points only: rotations are angles, and door / window
     # ``holePolygon`` / ``assetPosition`` are offsets along their wall.
     pts = [(x, z) for path, x, z in _points(house, "") if _WORLD_POINT.search(path)]
