@@ -136,7 +136,6 @@ class ControllerConfig(Checked):
     written measured worse on the development set (benchmarks/RESULTS.md, "Tried and not
     adopted")."""
 
-
     @property
     def tolerance_rad(self) -> float:
         """Heading tolerance in radians (see ``heading_tolerance_deg``)."""

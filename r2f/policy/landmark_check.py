@@ -126,17 +126,15 @@ class LandmarkCheck(TargetCheck):
         w = self.config.landmark_weight
         if w == 0.0 or not self.landmark_embeddings or not region_ids:
             return np.zeros(len(region_ids))
-        lm = np.concatenate(self.landmark_embeddings, axis=0)
-        owner = np.concatenate([np.full(len(e), i) for i, e in enumerate(self.landmark_embeddings)])
         bonus = np.zeros(len(region_ids))
         for k, rid in enumerate(region_ids):
             if not world.ray_frontiers.has_evidence(rid):
                 continue
             _, means, _ = world.ray_frontiers.bin_means(rid)
             means = means / np.maximum(np.linalg.norm(means, axis=1, keepdims=True), 1e-12)
-            sims = (means @ lm.T).max(axis=0)  # best bin per variant
+            sims = (means @ self._all_landmarks.T).max(axis=0)  # best bin per variant
             per_landmark = np.full(len(self.landmark_embeddings), -np.inf)
-            np.maximum.at(per_landmark, owner, sims)
+            np.maximum.at(per_landmark, self._owner, sims)
             bonus[k] = w * float(per_landmark.mean())
         return bonus
 

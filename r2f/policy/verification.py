@@ -327,7 +327,6 @@ class PointEvidence:
         near = d <= radius
         return float(self.scores[box][near].max()) if near.any() else -math.inf
 
-
     def best_point_near(self, anchors: NDArray[np.float64], radius: float) -> NDArray[np.float64] | None:
         """(3,) the best-scoring point within planar ``radius`` of any of the (M, 3) ``anchors``
         (the point :meth:`best_near` scores), or None."""
@@ -338,6 +337,7 @@ class PointEvidence:
         if not len(near):
             return None
         return np.asarray(self.points[near[int(np.argmax(self.scores[near]))]], dtype=np.float64)
+
 
 @dataclass
 class TargetInstance:

@@ -69,7 +69,6 @@ class DetectorConfig(Checked):
     beyond_range_distance: float | None = ranged(None, gt=0.0, le=1000.0)
     """Distance (m, along the ray) reported for a patch without valid depth; ``None`` = ``r_max``."""
 
-
     @classmethod
     def paper(cls) -> DetectorConfig:
         return cls()

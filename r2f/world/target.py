@@ -263,7 +263,7 @@ class TargetEstimate:
         if len(near) == 0:
             self.point = anchor
             return
-        self.point = self._extent_centre(near, anchor, None, 0.0)
+        self.point = self._extent_centre(near, anchor)
         self.hidden_centre = self._hidden_centre(near, det.camera_position)
 
     def _next_anchor(self, det: Detection) -> tuple[NDArray[np.float64], float]:
@@ -316,8 +316,8 @@ class TargetEstimate:
         self,
         blob: NDArray[np.float64],
         anchor: NDArray[np.float64],
-        occupied_at: OccupiedAt | None,
-        floor_y: float,
+        occupied_at: OccupiedAt | None = None,
+        floor_y: float = 0.0,
     ) -> NDArray[np.float64]:
         """The middle (3,) of the robust extent of ``blob`` (K, 3), grown with the own map's
         footprint (:func:`map_footprint`) when ``occupied_at`` is given."""
